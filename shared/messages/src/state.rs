@@ -1,0 +1,54 @@
+//! Platform state from the autopilot bridge: the UAV and the gimbal.
+
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use crate::{impl_message, Header};
+
+/// Where `UavState::height_above_ground_m` comes from; the paper notes that altitude is the
+/// least accurate input, so consumers may weigh it by source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub enum AltitudeSource {
+    #[default]
+    Unknown,
+    Gps,
+    Barometer,
+    Rangefinder,
+    /// The autopilot's own fused estimate.
+    Fused,
+}
+
+/// The vehicle's state, in local NED at the home point and in WGS84.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct UavState {
+    pub header: Header,
+    pub position_ned_m: [f64; 3],
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// Above mean sea level.
+    pub altitude_amsl_m: f64,
+    pub height_above_ground_m: f64,
+    pub altitude_source: AltitudeSource,
+    pub velocity_ned_m_s: [f64; 3],
+    /// Attitude as the quaternion `ned_from_body` (w, x, y, z); body axes are FRD.
+    pub ned_from_body_wxyz: [f64; 4],
+    /// Body rates about the FRD axes (p, q, r); q is the paper's pitch rate w_p.
+    pub body_rates_rad_s: [f64; 3],
+}
+
+/// Gimbal joint angles under trackdrop's convention: yaw about the base z-axis (positive turns
+/// right, seen from above), tilt from nadir (0 looks straight down, positive raises the axis
+/// toward the nose).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct GimbalState {
+    pub header: Header,
+    pub yaw_rad: f64,
+    pub tilt_rad: f64,
+    pub yaw_rate_rad_s: f64,
+    pub tilt_rate_rad_s: f64,
+}
+
+impl_message!(UavState, GimbalState);

@@ -1,1 +1,121 @@
-//! placeholder
+//! The bus: typed publish/subscribe between trackdrop's services.
+//!
+//! One [`Transport`] trait, three implementations:
+//! - [`ipc::IpcBus`]: iceoryx2 shared memory between processes on board. Frames are loaned,
+//!   written in place and sent without a copy; subscribers wait on iceoryx2 events.
+//! - [`zenoh::ZenohBus`]: Zenoh between machines (the gateway to the ground station), with the
+//!   [`trackdrop_messages::wire`] encoding.
+//! - [`in_process::InProcessBus`]: queues inside one process, for tests that run a service's
+//!   logic without processes or swap one service for a test double.
+//!
+//! Service names are `trackdrop/<vehicle>/<topic>` on every transport, so one vehicle id keeps
+//! vehicles (and parallel tests) apart.
+//!
+//! Publishers send what they are given: filling in the header (sequence number, source) is the
+//! service runtime's job, so that a gateway can forward a message unchanged.
+
+mod error;
+pub mod in_process;
+pub mod ipc;
+mod queue;
+mod signal;
+pub mod zenoh;
+
+use core::time::Duration;
+
+pub use error::{OpenError, ReceiveError, SendError, WaitError};
+use trackdrop_messages::{FrameHeader, FrameTopic, Message, Topic};
+
+/// The key of a topic on one vehicle: `trackdrop/<vehicle>/<topic>`.
+pub fn topic_key(vehicle: &str, topic: &str) -> String {
+    format!("trackdrop/{vehicle}/{topic}")
+}
+
+/// A way to move messages between services.
+pub trait Transport {
+    type Publisher<M: Message>: Publisher<M>;
+    type Subscriber<M: Message>: Subscriber<M, Waker = Self::Waker>;
+    type FramePublisher: FramePublisher;
+    type FrameSubscriber: FrameSubscriber<Waker = Self::Waker>;
+    /// What [`Transport::wait_any`] waits on; each subscriber hands out its own.
+    type Waker: ?Sized;
+
+    fn publisher<M: Message>(&self, topic: Topic<M>) -> Result<Self::Publisher<M>, OpenError>;
+    fn subscriber<M: Message>(&self, topic: Topic<M>) -> Result<Self::Subscriber<M>, OpenError>;
+    /// `max_frame_bytes` sizes the shared-memory pool on transports that have one.
+    fn frame_publisher(
+        &self,
+        topic: FrameTopic,
+        max_frame_bytes: usize,
+    ) -> Result<Self::FramePublisher, OpenError>;
+    fn frame_subscriber(&self, topic: FrameTopic) -> Result<Self::FrameSubscriber, OpenError>;
+
+    /// Blocks until one of the subscribers behind `wakers` may have data, or `timeout` passes.
+    /// Returns early on a signal too, so that a stop request is seen promptly. A wake-up is a
+    /// hint: receive with `try_recv` until it returns `None`.
+    fn wait_any(&self, wakers: &[&Self::Waker], timeout: Duration) -> Result<Wake, WaitError>;
+}
+
+/// Why [`Transport::wait_any`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    Data,
+    Timeout,
+    /// A signal arrived (e.g. SIGTERM): check whether to stop.
+    Interrupted,
+}
+
+pub trait Publisher<M: Message> {
+    fn send(&mut self, message: &M) -> Result<(), SendError>;
+}
+
+pub trait Subscriber<M: Message> {
+    type Waker: ?Sized;
+
+    /// The next message, if one is waiting. A payload that cannot be decoded is an error for
+    /// that message only: the next call goes on with the next one.
+    fn try_recv(&mut self) -> Result<Option<M>, ReceiveError>;
+    fn waker(&self) -> &Self::Waker;
+}
+
+pub trait FramePublisher {
+    /// Loans a buffer of `header.payload_len()` bytes, lets `fill` write every byte of it in
+    /// place and sends it. On iceoryx2 the buffer is the shared memory the subscriber reads.
+    fn publish_with(
+        &mut self,
+        header: &FrameHeader,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<(), SendError>;
+}
+
+pub trait FrameSubscriber {
+    type Waker: ?Sized;
+
+    /// Hands the next frame's header and pixels to `read`, if a frame is waiting. The payload
+    /// is checked against the header first.
+    fn try_recv_with<R>(
+        &mut self,
+        read: impl FnOnce(&FrameHeader, &[u8]) -> R,
+    ) -> Result<Option<R>, ReceiveError>;
+    fn waker(&self) -> &Self::Waker;
+}
+
+/// Waits on one subscriber for its next message.
+pub fn recv_timeout<T: Transport, M: Message>(
+    bus: &T,
+    subscriber: &mut T::Subscriber<M>,
+    timeout: Duration,
+) -> Result<Option<M>, ReceiveError> {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(message) = subscriber.try_recv()? {
+            return Ok(Some(message));
+        }
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Ok(None);
+        }
+        bus.wait_any(&[subscriber.waker()], left)
+            .map_err(ReceiveError::Wait)?;
+    }
+}

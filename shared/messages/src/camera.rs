@@ -4,7 +4,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-use crate::Header;
+use crate::{impl_message, Header};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
@@ -93,6 +93,8 @@ impl FrameHeader {
         Ok(())
     }
 }
+
+impl_message!(FrameHeader);
 
 #[cfg(test)]
 mod tests {

@@ -13,7 +13,7 @@
 //! instead of decoding into nonsense. Decoding never panics and never allocates more than
 //! [`MAX_PAYLOAD_BYTES`], whatever the bytes.
 
-use crate::{Message, SCHEMA_VERSION};
+use crate::{FrameHeader, Message, SCHEMA_VERSION};
 
 pub const ENVELOPE_BYTES: usize = 8;
 /// Larger payloads are refused before decoding.
@@ -50,6 +50,31 @@ pub enum DecodeError {
         type_name: &'static str,
         trailing: usize,
     },
+}
+
+/// A camera frame off shared memory: a u32 little-endian length, the encoded [`FrameHeader`]
+/// of that length, then the pixels. Frames are the one payload allowed past
+/// [`MAX_PAYLOAD_BYTES`].
+pub fn encode_frame(header: &FrameHeader, pixels: &[u8]) -> Result<Vec<u8>, EncodeError> {
+    let encoded = encode(header)?;
+    let mut out = Vec::with_capacity(4 + encoded.len() + pixels.len());
+    out.extend_from_slice(&(encoded.len() as u32).to_le_bytes());
+    out.extend_from_slice(&encoded);
+    out.extend_from_slice(pixels);
+    Ok(out)
+}
+
+/// Splits a payload made by [`encode_frame`]; the caller checks the pixels against the header.
+pub fn decode_frame(payload: &[u8]) -> Result<(FrameHeader, &[u8]), DecodeError> {
+    let Some((len, rest)) = payload.split_first_chunk::<4>() else {
+        return Err(DecodeError::TooShort { len: payload.len() });
+    };
+    let len = u32::from_le_bytes(*len) as usize;
+    if len > rest.len() {
+        return Err(DecodeError::TooShort { len: rest.len() });
+    }
+    let (header, pixels) = rest.split_at(len);
+    Ok((decode(header)?, pixels))
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

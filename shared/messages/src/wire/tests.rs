@@ -255,6 +255,24 @@ fn a_name_longer_than_its_capacity_is_refused() {
     ));
 }
 
+#[test]
+fn a_frame_round_trips_with_its_pixels() {
+    let header = FrameHeader::packed(header(), 2, 2, PixelEncoding::Gray8);
+    let bytes = encode_frame(&header, &[1, 2, 3, 4]).unwrap();
+    let (decoded, pixels) = decode_frame(&bytes).unwrap();
+    assert_eq!((decoded, pixels), (header, &[1u8, 2, 3, 4][..]));
+}
+
+#[test]
+fn a_frame_with_a_header_length_past_the_end_is_refused() {
+    let mut bytes = encode_frame(&FrameHeader::default(), &[]).unwrap();
+    bytes[0] = 0xff;
+    assert!(matches!(
+        decode_frame(&bytes),
+        Err(DecodeError::TooShort { .. })
+    ));
+}
+
 proptest! {
     #[test]
     fn arbitrary_bytes_never_panic(body in proptest::collection::vec(any::<u8>(), 0..600)) {

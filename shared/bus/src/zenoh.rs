@@ -1,0 +1,237 @@
+//! Zenoh: the link off the vehicle (ground station, other vehicles). Messages travel in the
+//! [`trackdrop_messages::wire`] encoding under `trackdrop/<vehicle>/<topic>`.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use trackdrop_messages::{wire, FrameHeader, FrameTopic, Message, Topic};
+use zenoh::Wait;
+
+use crate::queue::{Inbox, QueueFrameSubscriber, QueueSubscriber};
+use crate::signal::Signal;
+use crate::{
+    topic_key, FramePublisher, OpenError, Publisher, SendError, Transport, WaitError, Wake,
+};
+
+/// How a process joins the Zenoh network. The defaults keep it on this machine: no multicast
+/// scouting (which would announce the vehicle on every interface) and loopback endpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohSettings {
+    /// `peer`, `client` or `router`.
+    pub mode: String,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    pub multicast_scouting: bool,
+}
+
+impl Default for ZenohSettings {
+    fn default() -> Self {
+        Self {
+            mode: "peer".to_owned(),
+            listen: vec!["tcp/127.0.0.1:0".to_owned()],
+            connect: Vec::new(),
+            multicast_scouting: false,
+        }
+    }
+}
+
+impl ZenohSettings {
+    pub fn to_config(&self) -> Result<zenoh::Config, OpenError> {
+        let mut config = zenoh::Config::default();
+        let settings = [
+            ("mode", serde_json::json!(self.mode)),
+            ("listen/endpoints", serde_json::json!(self.listen)),
+            ("connect/endpoints", serde_json::json!(self.connect)),
+            (
+                "scouting/multicast/enabled",
+                serde_json::json!(self.multicast_scouting),
+            ),
+        ];
+        for (key, value) in settings {
+            config
+                .insert_json5(key, &value.to_string())
+                .map_err(|e| OpenError::Connect {
+                    reason: format!("zenoh setting {key} = {value}: {e}"),
+                })?;
+        }
+        Ok(config)
+    }
+
+    pub fn open(&self) -> Result<zenoh::Session, OpenError> {
+        zenoh::open(self.to_config()?)
+            .wait()
+            .map_err(|e| OpenError::Connect {
+                reason: format!("cannot open a zenoh session: {e}"),
+            })
+    }
+}
+
+/// One process's Zenoh endpoint for one vehicle's topics.
+pub struct ZenohBus {
+    session: zenoh::Session,
+    vehicle: String,
+    signal: Arc<Signal>,
+    seen: Mutex<u64>,
+}
+
+impl ZenohBus {
+    pub fn new(session: zenoh::Session, vehicle: &str) -> Self {
+        Self {
+            session,
+            vehicle: vehicle.to_owned(),
+            signal: Arc::new(Signal::default()),
+            seen: Mutex::new(0),
+        }
+    }
+
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    fn publisher_for(&self, key: &str) -> Result<ZenohPublisherCore, OpenError> {
+        let publisher = self
+            .session
+            .declare_publisher(key.to_owned())
+            .wait()
+            .map_err(|e| OpenError::Port {
+                topic: key.to_owned(),
+                reason: e.to_string(),
+            })?;
+        Ok(ZenohPublisherCore {
+            key: key.to_owned(),
+            publisher,
+        })
+    }
+
+    fn inbox_for(&self, key: &str) -> Result<(Arc<Inbox>, ZenohKeepalive), OpenError> {
+        let inbox = Inbox::new(self.signal.clone());
+        let sink = inbox.clone();
+        let subscriber = self
+            .session
+            .declare_subscriber(key.to_owned())
+            .callback(move |sample| sink.deliver(sample.payload().to_bytes().into_owned()))
+            .wait()
+            .map_err(|e| OpenError::Port {
+                topic: key.to_owned(),
+                reason: e.to_string(),
+            })?;
+        Ok((inbox, ZenohKeepalive(subscriber)))
+    }
+}
+
+/// Undeclares the Zenoh subscriber when the trackdrop subscriber is dropped.
+pub struct ZenohKeepalive(#[allow(dead_code)] zenoh::pubsub::Subscriber<()>);
+
+struct ZenohPublisherCore {
+    key: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+impl ZenohPublisherCore {
+    fn put(&self, payload: Vec<u8>) -> Result<(), SendError> {
+        self.publisher
+            .put(payload)
+            .wait()
+            .map_err(|e| SendError::Transport {
+                topic: self.key.clone(),
+                reason: e.to_string(),
+            })
+    }
+}
+
+pub struct ZenohPublisher<M> {
+    core: ZenohPublisherCore,
+    _message: core::marker::PhantomData<fn(M)>,
+}
+
+impl<M: Message> Publisher<M> for ZenohPublisher<M> {
+    fn send(&mut self, message: &M) -> Result<(), SendError> {
+        let payload = wire::encode(message).map_err(|e| SendError::Encode {
+            topic: self.core.key.clone(),
+            reason: e.to_string(),
+        })?;
+        self.core.put(payload)
+    }
+}
+
+pub struct ZenohFramePublisher {
+    core: ZenohPublisherCore,
+}
+
+impl FramePublisher for ZenohFramePublisher {
+    fn publish_with(
+        &mut self,
+        header: &FrameHeader,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<(), SendError> {
+        let key = &self.core.key;
+        let len = header.payload_len().map_err(|source| SendError::Frame {
+            topic: key.clone(),
+            source,
+        })?;
+        let mut pixels = vec![0u8; len];
+        fill(&mut pixels);
+        let payload = wire::encode_frame(header, &pixels).map_err(|e| SendError::Encode {
+            topic: key.clone(),
+            reason: e.to_string(),
+        })?;
+        self.core.put(payload)
+    }
+}
+
+impl Transport for ZenohBus {
+    type Publisher<M: Message> = ZenohPublisher<M>;
+    type Subscriber<M: Message> = QueueSubscriber<M, ZenohKeepalive>;
+    type FramePublisher = ZenohFramePublisher;
+    type FrameSubscriber = QueueFrameSubscriber<ZenohKeepalive>;
+    type Waker = Signal;
+
+    fn publisher<M: Message>(&self, topic: Topic<M>) -> Result<Self::Publisher<M>, OpenError> {
+        Ok(ZenohPublisher {
+            core: self.publisher_for(&topic_key(&self.vehicle, topic.name()))?,
+            _message: core::marker::PhantomData,
+        })
+    }
+
+    fn subscriber<M: Message>(&self, topic: Topic<M>) -> Result<Self::Subscriber<M>, OpenError> {
+        let key = topic_key(&self.vehicle, topic.name());
+        let (inbox, keepalive) = self.inbox_for(&key)?;
+        Ok(QueueSubscriber::new(
+            &key,
+            inbox,
+            self.signal.clone(),
+            keepalive,
+        ))
+    }
+
+    fn frame_publisher(
+        &self,
+        topic: FrameTopic,
+        _max_frame_bytes: usize,
+    ) -> Result<Self::FramePublisher, OpenError> {
+        Ok(ZenohFramePublisher {
+            core: self.publisher_for(&topic_key(&self.vehicle, topic.name()))?,
+        })
+    }
+
+    fn frame_subscriber(&self, topic: FrameTopic) -> Result<Self::FrameSubscriber, OpenError> {
+        let key = topic_key(&self.vehicle, topic.name());
+        let (inbox, keepalive) = self.inbox_for(&key)?;
+        Ok(QueueFrameSubscriber::new(
+            &key,
+            inbox,
+            self.signal.clone(),
+            keepalive,
+        ))
+    }
+
+    /// Every subscriber of this bus shares its signal, so the list is not needed.
+    fn wait_any(&self, _wakers: &[&Signal], timeout: Duration) -> Result<Wake, WaitError> {
+        let mut seen = self.seen.lock().unwrap_or_else(|e| e.into_inner());
+        Ok(self.signal.wait_past(&mut seen, timeout))
+    }
+}

@@ -1,1 +1,27 @@
-//! placeholder
+//! What every trackdrop service shares: its command line, config loading, logging, the clock,
+//! stop signals, health counters and heartbeats, and the stamping of outgoing messages.
+//!
+//! A service's `main` is [`service_main`] around a `run` function of its library part; tests
+//! call that `run` directly with an in-process bus and a [`ManualClock`].
+
+mod args;
+mod clock;
+mod config;
+mod counters;
+mod exit;
+mod logging;
+mod node;
+mod outbox;
+mod stop;
+
+pub use args::ServiceArgs;
+pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use config::{load_config, ConfigError, ServiceConfig};
+pub use counters::SharedCounters;
+pub use exit::{
+    ipc_service_main, service_main, RunError, EXIT_CONFIG, EXIT_FAILURE, EXIT_UNAVAILABLE,
+};
+pub use logging::init_logging;
+pub use node::{ServiceNode, DEFAULT_HEARTBEAT_PERIOD};
+pub use outbox::Outbox;
+pub use stop::StopFlag;

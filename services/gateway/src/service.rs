@@ -1,0 +1,64 @@
+use std::sync::Arc;
+use std::time::Duration;
+
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::zenoh::ZenohBus;
+use trackdrop_messages::ServiceState;
+use trackdrop_runtime::{RunError, ServiceNode};
+
+use crate::{pump, Direction, GatewayConfig};
+
+/// Runs both directions: the downlink on this thread (with the node's heartbeat), the uplink
+/// on a second thread with its own iceoryx2 node, as iceoryx2 ports stay on their thread.
+pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(), RunError> {
+    let session = config.zenoh.open()?;
+    let zenoh = Arc::new(ZenohBus::new(session, node.vehicle()));
+    let to_ground: Vec<String> = config
+        .topics(Direction::ToGround)
+        .iter()
+        .map(|t| t.to_string())
+        .collect();
+    let from_ground: Vec<String> = config
+        .topics(Direction::FromGround)
+        .iter()
+        .map(|t| t.to_string())
+        .collect();
+    tracing::info!(?to_ground, ?from_ground, zenoh = ?config.zenoh, "gateway routes");
+
+    let uplink = {
+        let zenoh = zenoh.clone();
+        let counters = node.counters().clone();
+        let stop = node.stop_flag().clone();
+        let vehicle = node.vehicle().to_owned();
+        let name = format!("{}-uplink", node.name());
+        std::thread::Builder::new()
+            .name("uplink".into())
+            .spawn(move || -> Result<(), RunError> {
+                let bus = IpcBus::open(&vehicle, &name)?;
+                let topics: Vec<&str> = from_ground.iter().map(String::as_str).collect();
+                pump(&*zenoh, &bus, &topics, &counters, &stop, || {
+                    Ok(Duration::MAX)
+                })
+            })
+            .map_err(|e| RunError::Failed(format!("cannot start the uplink thread: {e}")))?
+    };
+
+    node.set_state(ServiceState::Running)?;
+    let topics: Vec<&str> = to_ground.iter().map(String::as_str).collect();
+    let downlink = pump(
+        node.bus(),
+        &*zenoh,
+        &topics,
+        node.counters(),
+        node.stop_flag(),
+        || {
+            node.keep_alive()?;
+            Ok(node.until_next_beat())
+        },
+    );
+    node.stop_flag().request();
+    let uplink = uplink
+        .join()
+        .map_err(|_| RunError::Failed("the uplink thread panicked".into()))?;
+    downlink.and(uplink)
+}

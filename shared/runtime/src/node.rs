@@ -1,0 +1,176 @@
+use std::cell::RefCell;
+use std::sync::Arc;
+use std::time::Duration;
+
+use trackdrop_bus::{OpenError, ReceiveError, SendError, Subscriber, Transport, WaitError, Wake};
+use trackdrop_messages::{topics, Heartbeat, Message, Name, ServiceState, Topic};
+
+use crate::{Clock, Outbox, RunError, SharedCounters, StopFlag};
+
+/// Often enough that a supervisor notices a hung service within a second.
+pub const DEFAULT_HEARTBEAT_PERIOD: Duration = Duration::from_millis(200);
+
+/// A running service's place on the bus: its identity, clock, counters and heartbeat.
+pub struct ServiceNode<T: Transport> {
+    bus: T,
+    clock: Arc<dyn Clock>,
+    name: Name,
+    vehicle: String,
+    stop: StopFlag,
+    counters: SharedCounters,
+    /// Behind a `RefCell` so that a loop can beat while it holds borrows of the bus.
+    heart: RefCell<Heart<T::Publisher<Heartbeat>>>,
+}
+
+struct Heart<P> {
+    outbox: Outbox<P, Heartbeat>,
+    period_ns: u64,
+    next_beat_ns: u64,
+    state: ServiceState,
+}
+
+impl<T: Transport> ServiceNode<T> {
+    pub fn new(
+        bus: T,
+        clock: Arc<dyn Clock>,
+        vehicle: &str,
+        name: &str,
+        stop: StopFlag,
+    ) -> Result<Self, RunError> {
+        let name = Name::new(name).map_err(|e| RunError::Failed(e.to_string()))?;
+        let counters = SharedCounters::default();
+        let heart = Heart {
+            outbox: Outbox::new(bus.publisher(topics::HEARTBEAT)?, name, counters.clone()),
+            period_ns: DEFAULT_HEARTBEAT_PERIOD.as_nanos() as u64,
+            next_beat_ns: clock.now_ns(),
+            state: ServiceState::Starting,
+        };
+        Ok(Self {
+            bus,
+            clock,
+            name,
+            vehicle: vehicle.to_owned(),
+            stop,
+            counters,
+            heart: RefCell::new(heart),
+        })
+    }
+
+    pub fn bus(&self) -> &T {
+        &self.bus
+    }
+
+    pub fn now_ns(&self) -> u64 {
+        self.clock.now_ns()
+    }
+
+    pub fn clock(&self) -> &Arc<dyn Clock> {
+        &self.clock
+    }
+
+    pub fn name(&self) -> Name {
+        self.name
+    }
+
+    pub fn vehicle(&self) -> &str {
+        &self.vehicle
+    }
+
+    pub fn stop_flag(&self) -> &StopFlag {
+        &self.stop
+    }
+
+    pub fn counters(&self) -> &SharedCounters {
+        &self.counters
+    }
+
+    pub fn should_stop(&self) -> bool {
+        self.stop.is_requested()
+    }
+
+    /// A publisher whose messages carry this service's name and their own sequence numbers.
+    pub fn outbox<M: Message>(
+        &self,
+        topic: Topic<M>,
+    ) -> Result<Outbox<T::Publisher<M>, M>, OpenError> {
+        Ok(Outbox::new(
+            self.bus.publisher(topic)?,
+            self.name,
+            self.counters.clone(),
+        ))
+    }
+
+    pub fn subscriber<M: Message>(&self, topic: Topic<M>) -> Result<T::Subscriber<M>, OpenError> {
+        self.bus.subscriber(topic)
+    }
+
+    /// Changes the reported state; a change is announced at once, not at the next beat.
+    pub fn set_state(&self, state: ServiceState) -> Result<(), SendError> {
+        let mut heart = self.heart.borrow_mut();
+        if state != heart.state {
+            heart.state = state;
+            self.beat(&mut heart)?;
+        }
+        Ok(())
+    }
+
+    pub fn state(&self) -> ServiceState {
+        self.heart.borrow().state
+    }
+
+    /// Sends a heartbeat when one is due; call it on every loop iteration.
+    pub fn keep_alive(&self) -> Result<(), SendError> {
+        let mut heart = self.heart.borrow_mut();
+        if self.clock.now_ns() >= heart.next_beat_ns {
+            self.beat(&mut heart)?;
+        }
+        Ok(())
+    }
+
+    fn beat(&self, heart: &mut Heart<T::Publisher<Heartbeat>>) -> Result<(), SendError> {
+        let now = self.clock.now_ns();
+        heart.next_beat_ns = now + heart.period_ns;
+        let beat = Heartbeat {
+            state: heart.state,
+            pid: std::process::id(),
+            counters: self.counters.snapshot(),
+            ..Default::default()
+        };
+        heart.outbox.publish(now, beat)
+    }
+
+    /// Time left until the next heartbeat is due.
+    pub fn until_next_beat(&self) -> Duration {
+        let next = self.heart.borrow().next_beat_ns;
+        Duration::from_nanos(next.saturating_sub(self.clock.now_ns()))
+    }
+
+    /// Waits for data on `wakers` for at most `max_wait`, and never past the next heartbeat.
+    pub fn wait(&self, wakers: &[&T::Waker], max_wait: Duration) -> Result<Wake, WaitError> {
+        self.bus
+            .wait_any(wakers, max_wait.min(self.until_next_beat()))
+    }
+
+    /// Hands every waiting message to `handle`, counting each as received. Undecodable ones
+    /// are counted as rejected, logged and skipped; only a broken link is an error.
+    pub fn drain<M: Message, S: Subscriber<M>>(
+        &self,
+        subscriber: &mut S,
+        mut handle: impl FnMut(M),
+    ) -> Result<(), ReceiveError> {
+        loop {
+            match subscriber.try_recv() {
+                Ok(Some(message)) => {
+                    self.counters.received();
+                    handle(message);
+                }
+                Ok(None) => return Ok(()),
+                Err(e) if e.is_bad_message() => {
+                    self.counters.rejected();
+                    tracing::warn!(error = %e, "rejected a message");
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}

@@ -11,7 +11,8 @@ use trackdrop_messages::{wire, FrameHeader, FrameTopic, Message, Topic};
 use crate::queue::{Inbox, QueueFrameSubscriber, QueueSubscriber};
 use crate::signal::Signal;
 use crate::{
-    topic_key, FramePublisher, OpenError, Publisher, SendError, Transport, WaitError, Wake,
+    encode_filled_frame, topic_key, FramePublisher, OpenError, Publisher, SendError, Transport,
+    WaitError, Wake,
 };
 
 type Routes = Mutex<HashMap<String, Vec<Weak<Inbox>>>>;
@@ -93,19 +94,10 @@ pub struct InProcessFramePublisher {
 impl FramePublisher for InProcessFramePublisher {
     fn publish_with(
         &mut self,
-        header: &FrameHeader,
-        fill: impl FnOnce(&mut [u8]),
+        header: FrameHeader,
+        fill: impl FnOnce(&mut FrameHeader, &mut [u8]),
     ) -> Result<(), SendError> {
-        let frame_error = |source| SendError::Frame {
-            topic: self.key.clone(),
-            source,
-        };
-        let mut pixels = vec![0u8; header.payload_len().map_err(frame_error)?];
-        fill(&mut pixels);
-        let payload = wire::encode_frame(header, &pixels).map_err(|e| SendError::Encode {
-            topic: self.key.clone(),
-            reason: e.to_string(),
-        })?;
+        let payload = encode_filled_frame(&self.key, header, fill)?;
         deliver(&self.routes, &self.key, payload);
         Ok(())
     }

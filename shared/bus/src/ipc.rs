@@ -25,8 +25,8 @@ use iceoryx2::waitset::WaitSetRunResult;
 use trackdrop_messages::{FrameHeader, FrameTopic, Message, Topic};
 
 use crate::{
-    topic_key, FramePublisher, FrameSubscriber, OpenError, Publisher, ReceiveError, SendError,
-    Subscriber, Transport, WaitError, Wake,
+    check_frame_len, frame_len, topic_key, FramePublisher, FrameSubscriber, OpenError, Publisher,
+    ReceiveError, SendError, Subscriber, Transport, WaitError, Wake,
 };
 
 type Ipc = ipc::Service;
@@ -255,27 +255,25 @@ pub struct IpcFramePublisher {
 impl FramePublisher for IpcFramePublisher {
     fn publish_with(
         &mut self,
-        header: &FrameHeader,
-        fill: impl FnOnce(&mut [u8]),
+        mut header: FrameHeader,
+        fill: impl FnOnce(&mut FrameHeader, &mut [u8]),
     ) -> Result<(), SendError> {
-        let len = header.payload_len().map_err(|source| SendError::Frame {
-            topic: self.key.clone(),
-            source,
-        })?;
+        let len = frame_len(&self.key, &header)?;
         let transport = |e: &dyn core::fmt::Display| SendError::Transport {
             topic: self.key.clone(),
             reason: e.to_string(),
         };
-        let mut sample = self
+        let sample = self
             .publisher
             .loan_slice_uninit(len)
             .map_err(|e| transport(&e))?;
-        *sample.user_header_mut() = *header;
         // SAFETY: the loaned chunk is mapped shared memory, zero-filled by the kernel when the
         // segment was created and since then only ever written with whole bytes, so every
         // byte is an initialised u8. `fill` is documented to write the whole frame.
         let mut sample = unsafe { sample.assume_init() };
-        fill(sample.payload_mut());
+        fill(&mut header, sample.payload_mut());
+        check_frame_len(&self.key, &header, len)?;
+        *sample.user_header_mut() = header;
         sample.send().map_err(|e| transport(&e))?;
         notify(&self.notifier, &self.key);
         Ok(())

@@ -81,11 +81,52 @@ pub trait Subscriber<M: Message> {
 pub trait FramePublisher {
     /// Loans a buffer of `header.payload_len()` bytes, lets `fill` write every byte of it in
     /// place and sends it. On iceoryx2 the buffer is the shared memory the subscriber reads.
+    /// `fill` may finish the header too (a camera knows the exposure time only once the
+    /// driver hands over the buffer), but not change the payload length.
     fn publish_with(
         &mut self,
-        header: &FrameHeader,
-        fill: impl FnOnce(&mut [u8]),
+        header: FrameHeader,
+        fill: impl FnOnce(&mut FrameHeader, &mut [u8]),
     ) -> Result<(), SendError>;
+}
+
+/// The frame geometry may not change while `fill` runs: the buffer is already loaned.
+fn check_frame_len(topic: &str, header: &FrameHeader, loaned: usize) -> Result<(), SendError> {
+    let frame = |source| SendError::Frame {
+        topic: topic.to_owned(),
+        source,
+    };
+    let len = header.payload_len().map_err(frame)?;
+    if len != loaned {
+        return Err(frame(trackdrop_messages::FrameError::PayloadLength {
+            expected: len,
+            actual: loaned,
+        }));
+    }
+    Ok(())
+}
+
+/// The copying transports' frame path: a buffer on the heap, filled, then encoded.
+fn encode_filled_frame(
+    topic: &str,
+    mut header: FrameHeader,
+    fill: impl FnOnce(&mut FrameHeader, &mut [u8]),
+) -> Result<Vec<u8>, SendError> {
+    let mut pixels = vec![0u8; frame_len(topic, &header)?];
+    fill(&mut header, &mut pixels);
+    check_frame_len(topic, &header, pixels.len())?;
+    trackdrop_messages::wire::encode_frame(&header, &pixels).map_err(|e| SendError::Encode {
+        topic: topic.to_owned(),
+        reason: e.to_string(),
+    })
+}
+
+/// A frame's payload length, or the send error that says why the header describes none.
+fn frame_len(topic: &str, header: &FrameHeader) -> Result<usize, SendError> {
+    header.payload_len().map_err(|source| SendError::Frame {
+        topic: topic.to_owned(),
+        source,
+    })
 }
 
 pub trait FrameSubscriber {

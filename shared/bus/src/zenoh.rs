@@ -11,7 +11,8 @@ use zenoh::Wait;
 use crate::queue::{Inbox, QueueFrameSubscriber, QueueSubscriber};
 use crate::signal::Signal;
 use crate::{
-    topic_key, FramePublisher, OpenError, Publisher, SendError, Transport, WaitError, Wake,
+    encode_filled_frame, topic_key, FramePublisher, OpenError, Publisher, SendError, Transport,
+    WaitError, Wake,
 };
 
 /// How a process joins the Zenoh network. The defaults keep it on this machine: no multicast
@@ -165,20 +166,10 @@ pub struct ZenohFramePublisher {
 impl FramePublisher for ZenohFramePublisher {
     fn publish_with(
         &mut self,
-        header: &FrameHeader,
-        fill: impl FnOnce(&mut [u8]),
+        header: FrameHeader,
+        fill: impl FnOnce(&mut FrameHeader, &mut [u8]),
     ) -> Result<(), SendError> {
-        let key = &self.core.key;
-        let len = header.payload_len().map_err(|source| SendError::Frame {
-            topic: key.clone(),
-            source,
-        })?;
-        let mut pixels = vec![0u8; len];
-        fill(&mut pixels);
-        let payload = wire::encode_frame(header, &pixels).map_err(|e| SendError::Encode {
-            topic: key.clone(),
-            reason: e.to_string(),
-        })?;
+        let payload = encode_filled_frame(&self.core.key, header, fill)?;
         self.core.put(payload)
     }
 }

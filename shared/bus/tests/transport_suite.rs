@@ -157,7 +157,7 @@ fn a_frame_arrives_with_its_pixels<T: Transport>((a, b): (T, T)) {
     let start = Instant::now();
     let checked = loop {
         publisher
-            .publish_with(&header, |pixels| {
+            .publish_with(header, |_, pixels| {
                 for (i, p) in pixels.iter_mut().enumerate() {
                     *p = pattern(i);
                 }
@@ -180,6 +180,18 @@ fn a_frame_arrives_with_its_pixels<T: Transport>((a, b): (T, T)) {
         assert!(start.elapsed() < PATIENCE, "no frame arrived");
     };
     assert_eq!(checked, (header, true, len));
+}
+
+fn a_frame_whose_size_changes_while_filling_is_refused<T: Transport>((a, _): (T, T)) {
+    let header = FrameHeader::packed(Header::default(), 4, 4, PixelEncoding::Gray8);
+    let mut publisher = a.frame_publisher(topics::CAMERA_FRAME, 16).unwrap();
+    let err = publisher
+        .publish_with(header, |header, _| header.width_px = 8)
+        .unwrap_err();
+    assert!(
+        matches!(err, trackdrop_bus::SendError::Frame { .. }),
+        "{err}"
+    );
 }
 
 fn another_vehicle_is_not_heard<T: Transport>((a, b): (T, T), other: T) {
@@ -220,6 +232,11 @@ macro_rules! suite {
             #[test]
             fn a_frame_arrives_with_its_pixels() {
                 super::a_frame_arrives_with_its_pixels($pair());
+            }
+
+            #[test]
+            fn a_frame_whose_size_changes_while_filling_is_refused() {
+                super::a_frame_whose_size_changes_while_filling_is_refused($pair());
             }
 
             #[test]

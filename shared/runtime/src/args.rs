@@ -13,7 +13,7 @@ pub struct ServiceArgs {
     #[arg(long, env = "TRACKDROP_SERVICE_NAME")]
     pub name: Option<String>,
     /// Log filter, e.g. `info` or `trackdrop=debug,zenoh=warn`.
-    #[arg(long, env = "TRACKDROP_LOG", default_value = "info")]
+    #[arg(long, env = "TRACKDROP_LOG", default_value = "info,zenoh=warn")]
     pub log_level: String,
     /// Log as JSON lines instead of text.
     #[arg(long, env = "TRACKDROP_LOG_JSON")]

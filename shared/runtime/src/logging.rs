@@ -1,3 +1,5 @@
+use std::io::IsTerminal;
+
 use tracing_subscriber::EnvFilter;
 
 /// Logs go to stderr (the supervisor collects them), as text or as JSON lines.
@@ -8,6 +10,7 @@ pub fn init_logging(filter: &str, json: bool) {
     });
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     // A second initialisation (tests running several services in one process) keeps the first.
     let _ = if json {

@@ -1,1 +1,74 @@
-fn main() {}
+//! `trackdrop`: the user's entry point.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod status;
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "trackdrop: vision-based gimbal tracking and payload release"
+)]
+struct Cli {
+    #[arg(
+        long,
+        global = true,
+        env = "TRACKDROP_LOG",
+        default_value = "info,zenoh=warn"
+    )]
+    log_level: String,
+    #[arg(long, global = true, env = "TRACKDROP_LOG_JSON")]
+    log_json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start the supervisor with a deploy file: every service it lists runs and is watched.
+    Run {
+        /// e.g. deploy/sil.toml
+        deploy: PathBuf,
+        /// Validate the deploy file and exit.
+        #[arg(long)]
+        check: bool,
+    },
+    /// Print the supervisor's health table, received over Zenoh.
+    Status(status::StatusArgs),
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        bench: bench::BenchCommand,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { deploy, check } => {
+            trackdrop_supervision::supervise_main(&deploy, check, &cli.log_level, cli.log_json)
+        }
+        Command::Status(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(status::run(&args))
+        }
+        Command::Bench { bench } => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(bench::run(bench))
+        }
+    }
+}
+
+fn report(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

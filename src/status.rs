@@ -33,9 +33,12 @@ pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
         multicast_scouting: false,
     };
     let bus = ZenohBus::new(
-        settings
-            .open()
-            .context("cannot join the vehicle's Zenoh network")?,
+        settings.open().with_context(|| {
+            format!(
+                "cannot reach vehicle `{}` at {}: is `trackdrop run` up there?",
+                args.vehicle, args.connect
+            )
+        })?,
         &args.vehicle,
     );
     let mut health = bus.subscriber(topics::HEALTH)?;
@@ -44,7 +47,7 @@ pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
         let start = Instant::now();
         let Some(table) = recv_timeout(&bus, &mut health, timeout)? else {
             bail!(
-                "no health table from vehicle `{}` at {} within {:.1} s: is `trackdrop run` up?",
+                "no health table from vehicle `{}` at {} within {:.1} s: is `trackdrop run` up there?",
                 args.vehicle,
                 args.connect,
                 start.elapsed().as_secs_f64()

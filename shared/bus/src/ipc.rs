@@ -13,6 +13,7 @@
 use core::time::Duration;
 use std::sync::Once;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
@@ -482,4 +483,22 @@ impl IpcBus {
                 .map_err(|e| (pubsub_retryable(&e), e.to_string()))
         })
     }
+}
+
+/// Process ids of iceoryx2 nodes whose process died without cleaning up, machine-wide.
+pub fn dead_node_pids() -> Result<Vec<u32>, OpenError> {
+    quiet_iceoryx_logs();
+    let mut pids = Vec::new();
+    Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = &state {
+            if let Some(details) = NodeView::details(view) {
+                pids.push(details.process_id().value() as u32);
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| OpenError::Connect {
+        reason: format!("cannot list iceoryx2 nodes: {e}"),
+    })?;
+    Ok(pids)
 }

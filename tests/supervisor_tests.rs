@@ -1,0 +1,344 @@
+//! The supervisor as a user runs it: `trackdrop run DEPLOY`, real service processes, signals.
+
+mod common;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::*;
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::{recv_timeout, Subscriber, Transport};
+use trackdrop_messages::{topics, EventKind, Health, Heartbeat, ServiceEvent, SupervisedState};
+
+const SERVICES: &str = r#"
+[[service]]
+name = "echo"
+binary = "trackdrop-echo"
+
+[[service]]
+name = "ticker"
+binary = "trackdrop-ticker"
+after = ["echo"]
+"#;
+
+struct Vehicle {
+    _dir: tempfile::TempDir,
+    deploy: std::path::PathBuf,
+    bus: IpcBus,
+    health: <IpcBus as Transport>::Subscriber<Health>,
+}
+
+impl Vehicle {
+    fn new(test: &str, supervisor: &str) -> Self {
+        let vehicle = unique_vehicle(test);
+        let dir = tempfile::tempdir().unwrap();
+        let deploy = deploy_file(dir.path(), &vehicle, supervisor, SERVICES);
+        let bus = IpcBus::open(&vehicle, "test").unwrap();
+        let health = bus.subscriber(topics::HEALTH).unwrap();
+        Self {
+            _dir: dir,
+            deploy,
+            bus,
+            health,
+        }
+    }
+
+    fn start(&self) -> Running {
+        Running::spawn(Command::new(bin("trackdrop")).arg("run").arg(&self.deploy))
+    }
+
+    /// The next health table in which `accept` holds.
+    fn health_where(
+        &mut self,
+        timeout: Duration,
+        accept: impl Fn(&Health) -> bool,
+    ) -> Option<Health> {
+        let (bus, health) = (&self.bus, &mut self.health);
+        wait_for(timeout, || {
+            recv_timeout(bus, health, Duration::from_millis(50))
+                .unwrap()
+                .filter(|h| accept(h))
+        })
+    }
+
+    fn all_running(&mut self, timeout: Duration) -> Option<Health> {
+        self.health_where(timeout, |h| {
+            h.services.len() == 2
+                && h.services
+                    .iter()
+                    .all(|s| s.state == SupervisedState::Running && s.heartbeat_age_ns != u64::MAX)
+        })
+    }
+}
+
+fn pid_of(health: &Health, name: &str) -> u32 {
+    health
+        .services
+        .iter()
+        .find(|s| s.name.as_str() == name)
+        .unwrap()
+        .pid
+}
+
+const FAST: &str = "health_period_ms = 50\nheartbeat_timeout_ms = 600\nstop_grace_ms = 2000";
+
+#[test]
+fn a_sigkilled_service_is_back_and_beating_within_one_second() {
+    let _serial = serial();
+    let mut vehicle = Vehicle::new("sigkill", FAST);
+    let mut events = vehicle.bus.subscriber(topics::SERVICE_EVENT).unwrap();
+    let mut beats = vehicle.bus.subscriber(topics::HEARTBEAT).unwrap();
+    let _supervisor = vehicle.start();
+    let health = vehicle
+        .all_running(Duration::from_secs(15))
+        .expect("the services never all ran");
+    let old = pid_of(&health, "echo");
+    while events.try_recv().unwrap().is_some() {}
+
+    let killed = Instant::now();
+    kill(old, libc::SIGKILL);
+    let beat = wait_for(Duration::from_secs(3), || {
+        let beat: Heartbeat =
+            recv_timeout(&vehicle.bus, &mut beats, Duration::from_millis(20)).unwrap()?;
+        (beat.header.source.as_str() == "echo" && beat.pid != old).then_some(beat)
+    })
+    .expect("no heartbeat from a new echo");
+    let back_after = killed.elapsed();
+    eprintln!(
+        "echo back and beating {} ms after SIGKILL",
+        back_after.as_millis()
+    );
+    assert!(back_after < Duration::from_secs(1), "took {back_after:?}");
+
+    let mut kinds = Vec::new();
+    while let Some(event) = events.try_recv().unwrap() {
+        let event: ServiceEvent = event;
+        if event.service.as_str() == "echo" {
+            kinds.push((event.kind, event.exit_code));
+        }
+    }
+    assert!(
+        kinds.contains(&(EventKind::Exited, -libc::SIGKILL)),
+        "{kinds:?}"
+    );
+    assert!(
+        kinds.iter().any(|(k, _)| *k == EventKind::Restarted),
+        "{kinds:?}"
+    );
+    let health = vehicle
+        .health_where(Duration::from_secs(2), |h| {
+            h.services
+                .iter()
+                .any(|s| s.name.as_str() == "echo" && s.pid == beat.pid && s.restarts == 1)
+        })
+        .expect("the health table does not show the restart");
+    assert_eq!(
+        pid_of(&health, "ticker"),
+        pid_of(
+            &vehicle.all_running(Duration::from_secs(2)).unwrap(),
+            "ticker"
+        )
+    );
+}
+
+#[test]
+fn a_hung_service_is_killed_for_its_missing_heartbeats_and_restarted() {
+    let _serial = serial();
+    let mut vehicle = Vehicle::new("hung", FAST);
+    let mut events = vehicle.bus.subscriber(topics::SERVICE_EVENT).unwrap();
+    let _supervisor = vehicle.start();
+    let health = vehicle
+        .all_running(Duration::from_secs(15))
+        .expect("the services never all ran");
+    let old = pid_of(&health, "ticker");
+    kill(old, libc::SIGSTOP);
+    let missed = wait_for(Duration::from_secs(3), || {
+        let event: ServiceEvent =
+            recv_timeout(&vehicle.bus, &mut events, Duration::from_millis(20)).unwrap()?;
+        (event.kind == EventKind::HeartbeatMissed && event.pid == old).then_some(event)
+    })
+    .expect("the supervisor did not notice the silent ticker");
+    assert!(
+        missed.detail.as_str().contains("no heartbeat"),
+        "{}",
+        missed.detail
+    );
+    assert!(!alive(old), "the hung process was left running");
+    vehicle
+        .health_where(Duration::from_secs(3), |h| {
+            h.services.iter().any(|s| {
+                s.name.as_str() == "ticker"
+                    && s.pid != old
+                    && s.state == SupervisedState::Running
+                    && s.heartbeat_age_ns != u64::MAX
+            })
+        })
+        .expect("the ticker was not restarted");
+}
+
+#[test]
+fn a_sigkilled_supervisor_leaves_no_orphans_and_a_new_one_starts_cleanly() {
+    let _serial = serial();
+    let mut vehicle = Vehicle::new("orphans", FAST);
+    let first = vehicle.start();
+    let health = vehicle
+        .all_running(Duration::from_secs(15))
+        .expect("the services never all ran");
+    let children = [pid_of(&health, "echo"), pid_of(&health, "ticker")];
+    first.signal(libc::SIGKILL);
+    let gone = wait_for(Duration::from_secs(2), || {
+        children.iter().all(|&pid| !alive(pid)).then_some(())
+    });
+    assert!(
+        gone.is_some(),
+        "children outlived their supervisor: {children:?}"
+    );
+    drop(first);
+
+    let _second = vehicle.start();
+    let health = vehicle
+        .health_where(Duration::from_secs(15), |h| {
+            h.services.iter().all(|s| {
+                s.state == SupervisedState::Running
+                    && s.heartbeat_age_ns != u64::MAX
+                    && !children.contains(&s.pid)
+            })
+        })
+        .expect("a new supervisor did not bring the services up over the stale resources");
+    assert_eq!(health.services.len(), 2);
+}
+
+#[test]
+fn sigterm_stops_every_service_and_the_supervisor_exits_cleanly() {
+    let _serial = serial();
+    let mut vehicle = Vehicle::new("sigterm", FAST);
+    let mut supervisor = vehicle.start();
+    let health = vehicle
+        .all_running(Duration::from_secs(15))
+        .expect("the services never all ran");
+    let children = [pid_of(&health, "echo"), pid_of(&health, "ticker")];
+    supervisor.signal(libc::SIGTERM);
+    let status = supervisor
+        .wait_exit(Duration::from_secs(5))
+        .expect("the supervisor did not stop");
+    assert!(status.success(), "{status}");
+    assert!(
+        children.iter().all(|&pid| !alive(pid)),
+        "services outlived a clean stop"
+    );
+}
+
+#[test]
+fn trackdrop_status_prints_the_health_table_over_zenoh() {
+    let _serial = serial();
+    let port = free_port();
+    let supervisor_settings = format!(
+        "{FAST}\n[supervisor.zenoh]\nmode = \"router\"\nlisten = [\"tcp/127.0.0.1:{port}\"]\nmulticast_scouting = false"
+    );
+    let mut vehicle = Vehicle::new("status", &supervisor_settings);
+    let _supervisor = vehicle.start();
+    vehicle
+        .all_running(Duration::from_secs(15))
+        .expect("the services never all ran");
+    let name = vehicle_name(&vehicle);
+    let output = Command::new(bin("trackdrop"))
+        .args([
+            "status",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--vehicle",
+            &name,
+            "--timeout-s",
+            "10",
+        ])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let lines: Vec<&str> = table.lines().collect();
+    assert!(lines[0].starts_with("SERVICE"), "{table}");
+    for service in ["echo", "ticker"] {
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with(service) && l.contains("running")),
+            "no running {service} in:\n{table}"
+        );
+    }
+}
+
+fn vehicle_name(vehicle: &Vehicle) -> String {
+    let text = std::fs::read_to_string(&vehicle.deploy).unwrap();
+    text.lines()
+        .next()
+        .unwrap()
+        .split('"')
+        .nth(1)
+        .unwrap()
+        .to_owned()
+}
+
+#[test]
+fn status_without_a_vehicle_says_so_instead_of_hanging_or_panicking() {
+    let port = free_port();
+    let output = Command::new(bin("trackdrop"))
+        .args([
+            "status",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--timeout-s",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("is `trackdrop run` up"), "{stderr}");
+}
+
+#[test]
+fn an_invalid_deploy_file_is_refused_with_the_config_exit_code_and_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let deploy = deploy_file(
+        dir.path(),
+        "v",
+        "",
+        &SERVICES.replace("after = [\"echo\"]", "after = [\"camera\"]"),
+    );
+    let output = Command::new(bin("trackdrop"))
+        .args(["run", "--check"])
+        .arg(&deploy)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("camera"));
+}
+
+#[test]
+fn a_service_with_a_misspelt_config_key_exits_with_the_config_code_and_names_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("ticker.toml");
+    std::fs::write(&config, "rate_hzz = 5.0\n").unwrap();
+    let output = Command::new(bin("trackdrop-ticker"))
+        .arg("--check")
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("rate_hzz"));
+
+    std::fs::write(&config, "rate_hz = 5.0\n").unwrap();
+    let output = Command::new(bin("trackdrop-ticker"))
+        .arg("--check")
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert!(output.status.success());
+    assert!(String::from_utf8_lossy(&output.stdout).contains("answer_timeout_s = 1.0"));
+}

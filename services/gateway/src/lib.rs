@@ -121,10 +121,7 @@ impl<A: Transport, B: Transport, M: Message> Carry<A> for TypedCarry<A, B, M> {
                     carried += 1;
                 }
                 Ok(None) => return Ok(carried),
-                Err(e) if e.is_bad_message() => {
-                    counters.rejected();
-                    tracing::warn!(error = %e, "rejected a message");
-                }
+                Err(e) if e.is_bad_message() => counters.reject(&e),
                 Err(e) => return Err(e.into()),
             }
         }

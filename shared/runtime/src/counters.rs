@@ -26,6 +26,15 @@ impl SharedCounters {
         self.0[REJECTED].fetch_add(1, Ordering::Relaxed);
     }
 
+    /// Counts a rejected input and logs why; a flood of bad input is logged at the 1st, 2nd,
+    /// 4th, 8th... occurrence, so it cannot drown the log.
+    pub fn reject(&self, why: &dyn core::fmt::Display) {
+        let count = self.0[REJECTED].fetch_add(1, Ordering::Relaxed) + 1;
+        if count.is_power_of_two() {
+            tracing::warn!(rejected_so_far = count, "rejected input: {why}");
+        }
+    }
+
     /// Too old or out of order, dropped.
     pub fn stale(&self) {
         self.0[STALE].fetch_add(1, Ordering::Relaxed);

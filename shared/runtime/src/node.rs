@@ -165,10 +165,7 @@ impl<T: Transport> ServiceNode<T> {
                     handle(message);
                 }
                 Ok(None) => return Ok(()),
-                Err(e) if e.is_bad_message() => {
-                    self.counters.rejected();
-                    tracing::warn!(error = %e, "rejected a message");
-                }
+                Err(e) if e.is_bad_message() => self.counters.reject(&e),
                 Err(e) => return Err(e),
             }
         }

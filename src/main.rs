@@ -1,6 +1,5 @@
 //! `trackdrop`: the user's entry point.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -30,13 +29,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Start the supervisor with a deploy file: every service it lists runs and is watched.
-    Run {
-        /// e.g. deploy/sil.toml
-        deploy: PathBuf,
-        /// Validate the deploy file and exit.
-        #[arg(long)]
-        check: bool,
-    },
+    Run(trackdrop_supervision::SuperviseArgs),
     /// Print the supervisor's health table, received over Zenoh.
     Status(status::StatusArgs),
     /// Benchmarks.
@@ -49,8 +42,8 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { deploy, check } => {
-            trackdrop_supervision::supervise_main(&deploy, check, &cli.log_level, cli.log_json)
+        Command::Run(args) => {
+            trackdrop_supervision::supervise_main(&args, &cli.log_level, cli.log_json)
         }
         Command::Status(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);

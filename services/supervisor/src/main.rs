@@ -1,17 +1,14 @@
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use trackdrop_supervision::SuperviseArgs;
 
 /// Starts and watches every service of a deploy file (the same as `trackdrop run`).
 #[derive(Parser)]
 #[command(version)]
 struct Args {
-    /// The deploy file (TOML), e.g. deploy/sil.toml.
-    deploy: PathBuf,
-    /// Validate the deploy file and exit.
-    #[arg(long)]
-    check: bool,
+    #[command(flatten)]
+    supervise: SuperviseArgs,
     #[arg(long, env = "TRACKDROP_LOG", default_value = "info,zenoh=warn")]
     log_level: String,
     #[arg(long, env = "TRACKDROP_LOG_JSON")]
@@ -20,5 +17,5 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    trackdrop_supervision::supervise_main(&args.deploy, args.check, &args.log_level, args.log_json)
+    trackdrop_supervision::supervise_main(&args.supervise, &args.log_level, args.log_json)
 }

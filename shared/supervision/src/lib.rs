@@ -10,4 +10,4 @@ pub mod policy;
 pub mod supervisor;
 
 pub use deploy::{DeployFile, RestartPolicy, ServiceSpec, SupervisorSettings};
-pub use supervisor::{supervise_main, Supervisor};
+pub use supervisor::{supervise_main, SuperviseArgs, Supervisor};

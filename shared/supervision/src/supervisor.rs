@@ -1,7 +1,7 @@
 //! The supervisor's loop: start in order, reap exits, watch heartbeats, restart per policy,
 //! publish health and events, and stop every child on the way out.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
@@ -391,15 +391,24 @@ impl<T: Transport> Supervisor<T> {
     }
 }
 
-/// The whole supervisor program, shared by `trackdrop run` and `trackdrop-supervisor`:
-/// `check` only validates the deploy file.
-pub fn supervise_main(
-    deploy_path: &Path,
-    check: bool,
-    log_filter: &str,
-    log_json: bool,
-) -> ExitCode {
+/// The command line of `trackdrop run` and `trackdrop-supervisor`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SuperviseArgs {
+    /// The deploy file (TOML), e.g. deploy/sil.toml.
+    pub deploy: PathBuf,
+    /// Validate the deploy file and exit.
+    #[arg(long)]
+    pub check: bool,
+    /// Stop everything after this many seconds (default: run until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+}
+
+/// The whole supervisor program, shared by `trackdrop run` and `trackdrop-supervisor`.
+pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) -> ExitCode {
     init_logging(log_filter, log_json);
+    let deploy_path = args.deploy.as_path();
+    let check = args.check;
     let deploy = match DeployFile::load(deploy_path) {
         Ok(deploy) => deploy,
         Err(e) => {
@@ -419,6 +428,9 @@ pub fn supervise_main(
     let result = StopFlag::on_signals()
         .map_err(|e| RunError::Failed(format!("cannot install signal handlers: {e}")))
         .and_then(|stop| {
+            if let Some(seconds) = args.duration_s {
+                stop_after(stop.clone(), seconds)?;
+            }
             let bus = IpcBus::open(&deploy.vehicle, "supervisor")?;
             let node = ServiceNode::new(bus, Arc::new(MonotonicClock), &deploy.vehicle, "supervisor", stop)?;
             tracing::info!(deploy = %deploy_path.display(), vehicle = %deploy.vehicle, services = deploy.services.len(), "supervising");
@@ -434,4 +446,18 @@ pub fn supervise_main(
             })
         }
     }
+}
+
+fn stop_after(stop: StopFlag, seconds: f64) -> Result<(), RunError> {
+    let duration = Duration::try_from_secs_f64(seconds)
+        .map_err(|e| RunError::Failed(format!("--duration-s {seconds}: {e}")))?;
+    std::thread::Builder::new()
+        .name("duration".into())
+        .spawn(move || {
+            std::thread::sleep(duration);
+            tracing::info!(seconds, "run duration reached, stopping");
+            stop.request();
+        })
+        .map_err(|e| RunError::Failed(format!("cannot start the duration timer: {e}")))?;
+    Ok(())
 }

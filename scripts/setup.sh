@@ -16,8 +16,11 @@ done
 if [ ${#missing[@]} -gt 0 ]; then
   echo "setup: installing ${missing[*]}"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
+    -o Dpkg::Use-Pty=0 "${missing[@]}" > /tmp/trackdrop-apt.log 2>&1 ||
+    { cat /tmp/trackdrop-apt.log; exit 1; }
 fi
+command -v cargo > /dev/null || { echo "setup: cargo not found; install Rust (rustup) first" >&2; exit 1; }
 
 # Python test peers in a project-local virtual environment (tests find it at .venv/bin/python).
 VENV=.venv

@@ -2,7 +2,9 @@
 //! message, over iceoryx2, Zenoh on loopback and a Unix socket with the wire encoding, in one
 //! run. The sender and the receiver share `CLOCK_MONOTONIC`, so the receiver measures one-way
 //! latency directly: from just before the send (after the frame is written) to the moment the
-//! receiving process holds the message, woken by the transport's own event.
+//! receiving process holds the message. The receiver either blocks until the transport wakes it
+//! (`event`, as services run) or spins on a non-blocking receive (`poll`, which leaves out the
+//! operating system's wake-up and shows the transport's own cost).
 
 mod peer;
 mod sender;
@@ -22,6 +24,14 @@ pub enum Medium {
     Iceoryx2,
     Zenoh,
     Unix,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+pub enum Receive {
+    /// Block until the transport's event wakes the receiver.
+    Event,
+    /// Spin on a non-blocking receive.
+    Poll,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
@@ -73,6 +83,9 @@ pub enum BenchCommand {
         /// Transports to measure (default: all three).
         #[arg(long, value_delimiter = ',')]
         transports: Vec<Medium>,
+        /// How the receiver waits (default: both).
+        #[arg(long, value_delimiter = ',')]
+        receive: Vec<Receive>,
         /// Print the rows as JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -84,6 +97,8 @@ pub enum BenchCommand {
         medium: Medium,
         #[arg(long)]
         payload: Payload,
+        #[arg(long)]
+        receive: Receive,
         #[arg(long)]
         vehicle: String,
         /// Zenoh endpoint or Unix socket path.
@@ -99,6 +114,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Bus {
             plan,
             transports,
+            receive,
             json,
         } => {
             let transports = if transports.is_empty() {
@@ -106,11 +122,18 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             } else {
                 transports
             };
+            let modes = if receive.is_empty() {
+                vec![Receive::Event, Receive::Poll]
+            } else {
+                receive
+            };
             let mut rows = Vec::new();
-            for medium in transports {
-                for payload in [Payload::Frame, Payload::Small] {
-                    eprintln!("measuring {medium:?} {payload:?} ...");
-                    rows.push(measure(medium, payload, plan)?);
+            for mode in modes {
+                for &medium in &transports {
+                    for payload in [Payload::Frame, Payload::Small] {
+                        eprintln!("measuring {medium:?} {payload:?} ({mode:?}) ...");
+                        rows.push(measure(medium, payload, mode, plan)?);
+                    }
                 }
             }
             if json {
@@ -123,18 +146,19 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Peer {
             medium,
             payload,
+            receive,
             vehicle,
             address,
             plan,
         } => {
-            let summary = peer::receive(medium, payload, &vehicle, &address, plan)?;
+            let summary = peer::receive(medium, payload, receive, &vehicle, &address, plan)?;
             println!("{}", serde_json::to_string(&summary)?);
             Ok(())
         }
     }
 }
 
-fn measure(medium: Medium, payload: Payload, plan: Plan) -> anyhow::Result<Row> {
+fn measure(medium: Medium, payload: Payload, mode: Receive, plan: Plan) -> anyhow::Result<Row> {
     let vehicle = format!("bench-{}", std::process::id());
     let address = match medium {
         Medium::Zenoh => format!("tcp/127.0.0.1:{}", free_port()?),
@@ -157,6 +181,8 @@ fn measure(medium: Medium, payload: Payload, plan: Plan) -> anyhow::Result<Row> 
             value_name(medium)?.as_str(),
             "--payload",
             value_name(payload)?.as_str(),
+            "--receive",
+            value_name(mode)?.as_str(),
         ])
         .args([
             "--warmup",
@@ -188,7 +214,7 @@ fn measure(medium: Medium, payload: Payload, plan: Plan) -> anyhow::Result<Row> 
     }
     let summary: Summary =
         serde_json::from_str(&summary).with_context(|| format!("bad summary `{summary}`"))?;
-    Ok(Row::new(medium, payload, plan, sent, summary))
+    Ok(Row::new(medium, payload, mode, plan, sent, summary))
 }
 
 fn value_name(value: impl clap::ValueEnum) -> anyhow::Result<String> {

@@ -1,5 +1,5 @@
-use std::io::{BufReader, Read, Write};
-use std::os::unix::net::UnixListener;
+use std::io::{ErrorKind, Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -9,7 +9,7 @@ use trackdrop_bus::{FrameSubscriber, Subscriber, Transport};
 use trackdrop_messages::{topics, wire, FrameHeader, Ping};
 use trackdrop_runtime::{Clock, MonotonicClock};
 
-use super::{Medium, Payload, Plan, Summary, END_SEQ};
+use super::{Medium, Payload, Plan, Receive, Summary, END_SEQ};
 
 /// Gives up when nothing arrives for this long.
 const IDLE: Duration = Duration::from_secs(5);
@@ -81,6 +81,7 @@ fn ready() -> anyhow::Result<()> {
 pub fn receive(
     medium: Medium,
     payload: Payload,
+    mode: Receive,
     vehicle: &str,
     address: &str,
     plan: Plan,
@@ -93,6 +94,7 @@ pub fn receive(
         Medium::Iceoryx2 => over_transport(
             &IpcBus::open(vehicle, "bench-receiver")?,
             payload,
+            mode,
             &mut tally,
         )?,
         Medium::Zenoh => {
@@ -100,13 +102,10 @@ pub fn receive(
                 listen: vec![address.to_owned()],
                 ..Default::default()
             };
-            over_transport(
-                &ZenohBus::new(settings.open()?, vehicle),
-                payload,
-                &mut tally,
-            )?
+            let bus = ZenohBus::new(settings.open()?, vehicle);
+            over_transport(&bus, payload, mode, &mut tally)?
         }
-        Medium::Unix => over_unix_socket(address, payload, &mut tally)?,
+        Medium::Unix => over_unix_socket(address, payload, mode, &mut tally)?,
     }
     Ok(tally.summary)
 }
@@ -114,6 +113,7 @@ pub fn receive(
 fn over_transport<T: Transport>(
     bus: &T,
     payload: Payload,
+    mode: Receive,
     tally: &mut Tally,
 ) -> anyhow::Result<()> {
     let mut small = match payload {
@@ -149,30 +149,58 @@ fn over_transport<T: Transport>(
         if last.elapsed() > IDLE {
             return Ok(());
         }
-        let waker = match (&small, &frames) {
-            (Some(s), _) => s.waker(),
-            (_, Some(f)) => f.waker(),
-            _ => unreachable!("one subscriber is open"),
-        };
-        bus.wait_any(&[waker], Duration::from_millis(100))?;
+        match mode {
+            Receive::Poll => std::hint::spin_loop(),
+            Receive::Event => {
+                let waker = match (&small, &frames) {
+                    (Some(s), _) => s.waker(),
+                    (_, Some(f)) => f.waker(),
+                    _ => unreachable!("one subscriber is open"),
+                };
+                bus.wait_any(&[waker], Duration::from_millis(100))?;
+            }
+        }
     }
 }
 
-fn over_unix_socket(path: &str, payload: Payload, tally: &mut Tally) -> anyhow::Result<()> {
+/// Fills `buffer` from the socket; false at the end of the stream. In poll mode the socket is
+/// non-blocking and this spins.
+fn read_exact(stream: &mut UnixStream, buffer: &mut [u8]) -> anyhow::Result<bool> {
+    let mut filled = 0;
+    while filled < buffer.len() {
+        match stream.read(&mut buffer[filled..]) {
+            Ok(0) => return Ok(false),
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(true)
+}
+
+fn over_unix_socket(
+    path: &str,
+    payload: Payload,
+    mode: Receive,
+    tally: &mut Tally,
+) -> anyhow::Result<()> {
     let _ = std::fs::remove_file(path);
     let listener = UnixListener::bind(path).with_context(|| format!("cannot bind {path}"))?;
     ready()?;
-    let (stream, _) = listener.accept()?;
+    let (mut stream, _) = listener.accept()?;
     let _ = std::fs::remove_file(path);
-    let mut reader = BufReader::with_capacity(1 << 20, stream);
+    stream.set_nonblocking(mode == Receive::Poll)?;
     let mut buffer = Vec::new();
     loop {
         let mut len = [0u8; 4];
-        if reader.read_exact(&mut len).is_err() {
+        if !read_exact(&mut stream, &mut len)? {
             return Ok(());
         }
         buffer.resize(u32::from_le_bytes(len) as usize, 0);
-        reader.read_exact(&mut buffer)?;
+        if !read_exact(&mut stream, &mut buffer)? {
+            return Ok(());
+        }
         let arrival = match payload {
             Payload::Small => ping_arrival(&wire::decode::<Ping>(&buffer)?),
             Payload::Frame => {

@@ -150,6 +150,8 @@ fn drive(sender: &mut dyn Send, plan: Plan) -> anyhow::Result<u64> {
         next += period;
         sender.send(seq)?;
     }
+    // Let the receiver take the last paced message before the burst can overflow its queue.
+    std::thread::sleep(Duration::from_millis(50));
     let burst_start = plan.warmup + plan.messages;
     for seq in burst_start..burst_start + plan.burst {
         sender.send(seq)?;

@@ -1,6 +1,6 @@
 use serde::{Deserialize, Serialize};
 
-use super::{Medium, Payload, Plan};
+use super::{Medium, Payload, Plan, Receive};
 
 /// What the receiver saw.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -18,6 +18,7 @@ pub struct Summary {
 pub struct Row {
     pub transport: Medium,
     pub payload: Payload,
+    pub receive: Receive,
     pub payload_bytes: usize,
     pub sent: u64,
     pub received: usize,
@@ -44,6 +45,7 @@ impl Row {
     pub fn new(
         transport: Medium,
         payload: Payload,
+        receive: Receive,
         plan: Plan,
         sent: u64,
         summary: Summary,
@@ -64,6 +66,7 @@ impl Row {
         Self {
             transport,
             payload,
+            receive,
             payload_bytes,
             sent,
             received: sorted.len(),
@@ -82,9 +85,10 @@ impl Row {
 
 pub fn table(rows: &[Row]) -> String {
     let mut out = format!(
-        "{:<9} {:<7} {:>8} {:>11} {:>9} {:>9} {:>9} {:>9} {:>12} {:>10} {:>12}\n",
+        "{:<9} {:<7} {:<6} {:>8} {:>11} {:>9} {:>9} {:>9} {:>9} {:>12} {:>10} {:>12}\n",
         "transport",
         "payload",
+        "recv",
         "bytes",
         "recv/sent",
         "p50 us",
@@ -95,11 +99,13 @@ pub fn table(rows: &[Row]) -> String {
         "MiB/s",
         "burst recv"
     );
+    let lower = |v: &dyn core::fmt::Debug| format!("{v:?}").to_lowercase();
     for r in rows {
         out += &format!(
-            "{:<9} {:<7} {:>8} {:>11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>12.0} {:>10.1} {:>12}\n",
-            format!("{:?}", r.transport).to_lowercase(),
-            format!("{:?}", r.payload).to_lowercase(),
+            "{:<9} {:<7} {:<6} {:>8} {:>11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>12.0} {:>10.1} {:>12}\n",
+            lower(&r.transport),
+            lower(&r.payload),
+            lower(&r.receive),
             r.payload_bytes,
             format!("{}/{}", r.received, r.sent),
             r.p50_us,
@@ -114,18 +120,21 @@ pub fn table(rows: &[Row]) -> String {
             out += &format!("  !! {} corrupt frames\n", r.corrupt);
         }
     }
-    let find = |t: Medium, p: Payload| rows.iter().find(|r| r.transport == t && r.payload == p);
-    if let (Some(frame), Some(small)) = (
-        find(Medium::Iceoryx2, Payload::Frame),
-        find(Medium::Iceoryx2, Payload::Small),
-    ) {
-        out += &format!(
-            "\niceoryx2 frame p99 {:.1} us (target < 20 us): {}; frame/small p99 ratio {:.2} (target <= 2): {}\n",
-            frame.p99_us,
-            verdict(frame.p99_us < 20.0),
-            frame.p99_us / small.p99_us,
-            verdict(frame.p99_us / small.p99_us <= 2.0),
-        );
+    for mode in [Receive::Event, Receive::Poll] {
+        let find = |p: Payload| {
+            rows.iter()
+                .find(|r| r.transport == Medium::Iceoryx2 && r.payload == p && r.receive == mode)
+        };
+        if let (Some(frame), Some(small)) = (find(Payload::Frame), find(Payload::Small)) {
+            out += &format!(
+                "iceoryx2 ({}): frame p99 {:.1} us (target < 20 us): {}; frame/small p99 {:.2} (target <= 2): {}\n",
+                lower(&mode),
+                frame.p99_us,
+                verdict(frame.p99_us < 20.0),
+                frame.p99_us / small.p99_us,
+                verdict(frame.p99_us / small.p99_us <= 2.0),
+            );
+        }
     }
     out
 }

@@ -14,7 +14,7 @@ use core::time::Duration;
 use std::sync::Once;
 
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -406,6 +406,15 @@ impl Transport for IpcBus {
         }
         if pending > 0 {
             return Ok(Wake::Data);
+        }
+        // One input, the common case: block on its listener alone, without a WaitSet's epoll.
+        if let [listener] = wakers {
+            return match listener.timed_wait(|_| {}, timeout) {
+                Ok(0) => Ok(Wake::Timeout),
+                Ok(_) => Ok(Wake::Data),
+                Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+                Err(e) => Err(failed(&e)),
+            };
         }
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)

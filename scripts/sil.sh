@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The main job: set up (idempotent), build, and run the stack in the loop against the simulator,
+# watched over Zenoh from a second process. Until the pipeline services land, stand-ins (a
+# ticker and an echo) exchange messages over iceoryx2; this run also SIGKILLs one service to
+# show the supervisor bringing it back.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+cargo build --workspace --release --quiet
+bin=target/release
+
+"$bin/trackdrop" run deploy/sil.toml --duration-s 12 &
+supervisor=$!
+trap 'kill "$supervisor" 2> /dev/null || true' EXIT
+
+sleep 3
+echo "== health table, read over Zenoh by a second process =="
+"$bin/trackdrop" status --connect tcp/127.0.0.1:7447 --vehicle uav1
+echo0=$("$bin/trackdrop" status --json | python3 -c 'import json,sys; print(next(s["pid"] for s in json.load(sys.stdin)["services"] if s["name"]=="echo"))')
+echo "== SIGKILL the echo (pid $echo0) =="
+kill -9 "$echo0"
+sleep 2
+"$bin/trackdrop" status --connect tcp/127.0.0.1:7447 --vehicle uav1
+wait "$supervisor"
+trap - EXIT
+echo "== stopped cleanly =="

@@ -318,27 +318,32 @@ fn an_invalid_deploy_file_is_refused_with_the_config_exit_code_and_the_reason() 
     assert!(String::from_utf8_lossy(&output.stderr).contains("camera"));
 }
 
-#[test]
-fn a_service_with_a_misspelt_config_key_exits_with_the_config_code_and_names_the_key() {
+fn check_ticker_config(text: &str) -> std::process::Output {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ticker.toml");
-    std::fs::write(&config, "rate_hzz = 5.0\n").unwrap();
-    let output = Command::new(bin("trackdrop-ticker"))
+    std::fs::write(&config, text).unwrap();
+    Command::new(bin("trackdrop-ticker"))
         .arg("--check")
         .arg("--config")
         .arg(&config)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn a_service_with_a_misspelt_config_key_exits_with_the_config_code_and_names_the_key() {
+    let output = check_ticker_config("rate_hzz = 5.0\n");
     assert_eq!(output.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&output.stderr).contains("rate_hzz"));
+}
 
-    std::fs::write(&config, "rate_hz = 5.0\n").unwrap();
-    let output = Command::new(bin("trackdrop-ticker"))
-        .arg("--check")
-        .arg("--config")
-        .arg(&config)
-        .output()
-        .unwrap();
+#[test]
+fn a_valid_service_config_is_printed_with_its_defaults_filled_in() {
+    let output = check_ticker_config("rate_hz = 5.0\n");
     assert!(output.status.success());
-    assert!(String::from_utf8_lossy(&output.stdout).contains("answer_timeout_s = 1.0"));
+    let printed = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        printed.contains("rate_hz = 5.0") && printed.contains("answer_timeout_s = 1.0"),
+        "{printed}"
+    );
 }

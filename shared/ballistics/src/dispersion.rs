@@ -1,0 +1,231 @@
+//! How far the impacts of a planned release scatter around the target, given what is uncertain
+//! at release time (ours; the paper reports one drop). A Monte Carlo over the error sources with
+//! a fixed seed, so that a plan and its figures are reproducible.
+
+use nalgebra::{Matrix3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::release::ReleaseProblem;
+use crate::{Drag, Environment};
+
+/// One-sigma uncertainties of the inputs of a release, all independent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Uncertainty {
+    /// Of the target's fused position (the track's covariance), m^2.
+    pub target_position_cov_m2: Matrix3<f64>,
+    /// Of the target's fused velocity, (m/s)^2.
+    pub target_velocity_cov_m2_s2: Matrix3<f64>,
+    /// Per horizontal axis, of the UAV's velocity (GPS), m/s.
+    pub uav_velocity_sigma_m_s: f64,
+    /// Of the UAV's height above the ground (barometer), m.
+    pub height_sigma_m: f64,
+    /// Relative, of the drag coefficient.
+    pub drag_sigma_fraction: f64,
+    /// Per horizontal axis, of the wind, m/s.
+    pub wind_sigma_m_s: f64,
+    /// Of the release mechanism's latency, s.
+    pub latency_sigma_s: f64,
+}
+
+impl Default for Uncertainty {
+    fn default() -> Self {
+        Self {
+            target_position_cov_m2: Matrix3::zeros(),
+            target_velocity_cov_m2_s2: Matrix3::zeros(),
+            uav_velocity_sigma_m_s: 0.0,
+            height_sigma_m: 0.0,
+            drag_sigma_fraction: 0.0,
+            wind_sigma_m_s: 0.0,
+            latency_sigma_s: 0.0,
+        }
+    }
+}
+
+/// Radial miss statistics in the ground plane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Dispersion {
+    /// Half of the impacts land within this radius of the target.
+    pub cep50_m: f64,
+    /// 95% land within this radius.
+    pub r95_m: f64,
+    /// Mean impact offset from the target, NED (a bias in the plan or the model).
+    pub mean_offset_ned_m: Vector3<f64>,
+    pub samples: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DispersionError {
+    #[error("covariance of the {0} is not positive semi-definite")]
+    Covariance(&'static str),
+    #[error("need at least 10 samples, got {0}")]
+    TooFewSamples(usize),
+}
+
+/// Square root of a covariance for sampling: Cholesky, after adding a tiny jitter so that a
+/// semi-definite matrix (a zero row, say) passes.
+fn sqrt_cov(cov: &Matrix3<f64>, what: &'static str) -> Result<Matrix3<f64>, DispersionError> {
+    if cov.iter().any(|v| !v.is_finite()) {
+        return Err(DispersionError::Covariance(what));
+    }
+    let jittered = cov + Matrix3::identity() * 1e-18;
+    jittered
+        .cholesky()
+        .map(|c| c.l())
+        .ok_or(DispersionError::Covariance(what))
+}
+
+/// Scatter of the impacts when the release is commanded at `command_in_s`, as planned from
+/// `problem` (the estimates), while the truth differs from the estimates by `uncertainty`.
+pub fn dispersion(
+    env: &Environment,
+    problem: &ReleaseProblem,
+    command_in_s: f64,
+    uncertainty: &Uncertainty,
+    samples: usize,
+    seed: u64,
+) -> Result<Dispersion, DispersionError> {
+    if samples < 10 {
+        return Err(DispersionError::TooFewSamples(samples));
+    }
+    let position_sqrt = sqrt_cov(&uncertainty.target_position_cov_m2, "target position")?;
+    let velocity_sqrt = sqrt_cov(&uncertainty.target_velocity_cov_m2_s2, "target velocity")?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+    let mut misses = Vec::with_capacity(samples);
+    let mut offset_sum = Vector3::zeros();
+    for _ in 0..samples {
+        let mut truth = *problem;
+        let mut world = *env;
+        let mut n3 = || Vector3::new(normal(), normal(), normal());
+        truth.target.position_ned_m += position_sqrt * n3();
+        truth.target.velocity_ned_m_s += velocity_sqrt * n3();
+        let horizontal = |sigma: f64, n: Vector3<f64>| Vector3::new(n.x, n.y, 0.0) * sigma;
+        truth.uav_velocity_ned_m_s += horizontal(uncertainty.uav_velocity_sigma_m_s, n3());
+        world.wind_ned_m_s += horizontal(uncertainty.wind_sigma_m_s, n3());
+        let n = n3();
+        truth.uav_position_ned_m.z += n.x * uncertainty.height_sigma_m;
+        truth.latency_s = (truth.latency_s + n.y * uncertainty.latency_sigma_s).max(0.0);
+        let scale = (1.0 + n.z * uncertainty.drag_sigma_fraction).max(0.0);
+        world.drag = match world.drag {
+            Drag::None => Drag::None,
+            Drag::Linear { k_per_s } => Drag::Linear {
+                k_per_s: k_per_s * scale,
+            },
+            Drag::Quadratic { c_per_m } => Drag::Quadratic {
+                c_per_m: c_per_m * scale,
+            },
+        };
+        // A sample whose release would not fall (height error past the ground) is a miss as
+        // large as the release altitude: it counts against the plan, never silently vanishes.
+        match truth.outcome(&world, command_in_s) {
+            Ok(outcome) => {
+                let offset = outcome.impact.position_ned_m - outcome.target_at_impact_ned_m;
+                offset_sum += Vector3::new(offset.x, offset.y, 0.0);
+                misses.push(offset.xy().norm());
+            }
+            Err(_) => misses.push(problem.ground_down_m - problem.uav_position_ned_m.z),
+        }
+    }
+    misses.sort_by(f64::total_cmp);
+    let quantile = |q: f64| misses[((q * (samples - 1) as f64).round() as usize).min(samples - 1)];
+    Ok(Dispersion {
+        cep50_m: quantile(0.5),
+        r95_m: quantile(0.95),
+        mean_offset_ned_m: offset_sum / samples as f64,
+        samples,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::release::{solve, Target};
+
+    fn problem() -> ReleaseProblem {
+        ReleaseProblem {
+            uav_position_ned_m: Vector3::new(0.0, 0.0, -20.0),
+            uav_velocity_ned_m_s: Vector3::new(5.0, 0.0, 0.0),
+            target: Target {
+                position_ned_m: Vector3::new(40.0, 0.0, 0.0),
+                velocity_ned_m_s: Vector3::new(2.0, 0.0, 0.0),
+            },
+            ground_down_m: 0.0,
+            latency_s: 0.1,
+            horizon_s: 20.0,
+            hit_radius_m: 0.5,
+        }
+    }
+
+    #[test]
+    fn isotropic_target_position_error_gives_the_rayleigh_radii() {
+        // A circular normal error of sigma per axis: radial miss is Rayleigh, with median
+        // sigma sqrt(2 ln 2) and 95th percentile sigma sqrt(-2 ln 0.05).
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let sigma = 0.3;
+        let uncertainty = Uncertainty {
+            target_position_cov_m2: Matrix3::from_diagonal(&Vector3::new(
+                sigma * sigma,
+                sigma * sigma,
+                0.0,
+            )),
+            ..Default::default()
+        };
+        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
+        let cep = sigma * (2.0 * 2f64.ln()).sqrt();
+        let r95 = sigma * (-2.0 * 0.05f64.ln()).sqrt();
+        assert!(
+            (d.cep50_m - cep).abs() / cep < 0.03,
+            "{} vs {cep}",
+            d.cep50_m
+        );
+        assert!((d.r95_m - r95).abs() / r95 < 0.03, "{} vs {r95}", d.r95_m);
+        assert!(d.mean_offset_ned_m.norm() < 0.01);
+    }
+
+    #[test]
+    fn without_uncertainty_every_impact_is_the_plan() {
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let d = dispersion(
+            &env,
+            &problem(),
+            plan.command_in_s,
+            &Uncertainty::default(),
+            50,
+            1,
+        )
+        .unwrap();
+        assert!(d.r95_m < 1e-6 && d.cep50_m <= d.r95_m);
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_figures() {
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let uncertainty = Uncertainty {
+            wind_sigma_m_s: 1.0,
+            height_sigma_m: 1.0,
+            ..Default::default()
+        };
+        let run = |seed| dispersion(&env, &problem(), 2.0, &uncertainty, 200, seed).unwrap();
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3), run(4));
+    }
+
+    #[test]
+    fn a_covariance_that_is_not_one_is_refused() {
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let uncertainty = Uncertainty {
+            target_position_cov_m2: -Matrix3::identity(),
+            ..Default::default()
+        };
+        assert_eq!(
+            dispersion(&env, &problem(), 0.0, &uncertainty, 100, 0),
+            Err(DispersionError::Covariance("target position"))
+        );
+    }
+}

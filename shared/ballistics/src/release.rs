@@ -1,0 +1,240 @@
+//! The release decision's geometry (paper eqs 2-3): given the UAV and the target, each at
+//! constant velocity during the short approach, find when to command the release so that the
+//! payload lands as close as possible to where the target will be.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::fall::{impact, FallError, Impact};
+use crate::{Environment, PayloadState};
+
+/// Paper eq 2: the target moves in a straight line at constant velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    pub position_ned_m: Vector3<f64>,
+    pub velocity_ned_m_s: Vector3<f64>,
+}
+
+impl Target {
+    /// `p_t(t) = p_t(0) + v_t t`.
+    pub fn at(&self, t: f64) -> Vector3<f64> {
+        self.position_ned_m + self.velocity_ned_m_s * t
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReleaseProblem {
+    pub uav_position_ned_m: Vector3<f64>,
+    /// The payload leaves with this velocity (paper: it inherits the UAV's).
+    pub uav_velocity_ned_m_s: Vector3<f64>,
+    pub target: Target,
+    /// NED down coordinate of the flat ground.
+    pub ground_down_m: f64,
+    /// From the release command to the payload leaving the hook.
+    pub latency_s: f64,
+    /// Latest command time considered.
+    pub horizon_s: f64,
+    /// A release is only offered if its miss is within this radius.
+    pub hit_radius_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReleaseSolution {
+    /// When to send the release command, from now.
+    pub command_in_s: f64,
+    pub release_point_ned_m: Vector3<f64>,
+    pub impact: Impact,
+    /// Where the target is when the payload lands (eq 2 at t_f).
+    pub target_at_impact_ned_m: Vector3<f64>,
+    /// Paper eq 3's objective: the horizontal distance between the two.
+    pub miss_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReleaseError {
+    #[error("no release within {horizon_s} s lands within {hit_radius_m} m: the best misses by {best_miss_m:.2} m (command in {best_command_in_s:.2} s)")]
+    OutOfReach {
+        horizon_s: f64,
+        hit_radius_m: f64,
+        best_miss_m: f64,
+        best_command_in_s: f64,
+    },
+    #[error("invalid release problem: {0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Fall(#[from] FallError),
+}
+
+impl ReleaseProblem {
+    /// The outcome of commanding the release `command_in_s` from now.
+    pub fn outcome(
+        &self,
+        env: &Environment,
+        command_in_s: f64,
+    ) -> Result<ReleaseSolution, FallError> {
+        let leaves_at = command_in_s + self.latency_s;
+        let release = PayloadState {
+            position_ned_m: self.uav_position_ned_m + self.uav_velocity_ned_m_s * leaves_at,
+            velocity_ned_m_s: self.uav_velocity_ned_m_s,
+        };
+        let impact = impact(env, &release, self.ground_down_m)?;
+        let target = self.target.at(leaves_at + impact.fall_time_s);
+        Ok(ReleaseSolution {
+            command_in_s,
+            release_point_ned_m: release.position_ned_m,
+            impact,
+            target_at_impact_ned_m: target,
+            miss_m: (impact.position_ned_m - target).xy().norm(),
+        })
+    }
+
+    fn validate(&self) -> Result<(), ReleaseError> {
+        let finite = [
+            self.uav_position_ned_m,
+            self.uav_velocity_ned_m_s,
+            self.target.position_ned_m,
+            self.target.velocity_ned_m_s,
+        ]
+        .iter()
+        .flat_map(|v| v.iter())
+        .chain([
+            &self.ground_down_m,
+            &self.latency_s,
+            &self.horizon_s,
+            &self.hit_radius_m,
+        ])
+        .all(|v| v.is_finite());
+        if !finite {
+            return Err(ReleaseError::Invalid("non-finite input".into()));
+        }
+        if self.latency_s < 0.0 || self.horizon_s < 0.0 || self.hit_radius_m <= 0.0 {
+            return Err(ReleaseError::Invalid(format!(
+                "need latency_s >= 0 ({}), horizon_s >= 0 ({}), hit_radius_m > 0 ({})",
+                self.latency_s, self.horizon_s, self.hit_radius_m
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Samples over the horizon, then refines around the best sample.
+const SAMPLES: usize = 400;
+
+/// Paper eq 3: the command time in `[0, horizon_s]` that minimises the miss.
+pub fn solve(env: &Environment, problem: &ReleaseProblem) -> Result<ReleaseSolution, ReleaseError> {
+    problem.validate()?;
+    let miss = |t: f64| problem.outcome(env, t).map(|s| s.miss_m);
+    let step = problem.horizon_s / SAMPLES as f64;
+    let mut best = (0.0, miss(0.0)?);
+    for i in 1..=SAMPLES {
+        let t = i as f64 * step;
+        let m = miss(t)?;
+        if m < best.1 {
+            best = (t, m);
+        }
+    }
+    // Golden-section search on the bracket around the best sample.
+    let (mut a, mut b) = (
+        (best.0 - step).max(0.0),
+        (best.0 + step).min(problem.horizon_s),
+    );
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - ratio * (b - a), a + ratio * (b - a));
+    let (mut fc, mut fd) = (miss(c)?, miss(d)?);
+    while b - a > 1e-9 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - ratio * (b - a);
+            fc = miss(c)?;
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + ratio * (b - a);
+            fd = miss(d)?;
+        }
+    }
+    let refined = problem.outcome(env, 0.5 * (a + b))?;
+    let solution = if refined.miss_m <= best.1 {
+        refined
+    } else {
+        problem.outcome(env, best.0)?
+    };
+    if solution.miss_m > problem.hit_radius_m {
+        return Err(ReleaseError::OutOfReach {
+            horizon_s: problem.horizon_s,
+            hit_radius_m: problem.hit_radius_m,
+            best_miss_m: solution.miss_m,
+            best_command_in_s: solution.command_in_s,
+        });
+    }
+    Ok(solution)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Drag;
+
+    fn problem(target_x: f64, target_vx: f64, latency_s: f64) -> ReleaseProblem {
+        ReleaseProblem {
+            uav_position_ned_m: Vector3::new(0.0, 0.0, -20.0),
+            uav_velocity_ned_m_s: Vector3::new(5.0, 0.0, 0.0),
+            target: Target {
+                position_ned_m: Vector3::new(target_x, 0.0, 0.0),
+                velocity_ned_m_s: Vector3::new(target_vx, 0.0, 0.0),
+            },
+            ground_down_m: 0.0,
+            latency_s,
+            horizon_s: 20.0,
+            hit_radius_m: 0.5,
+        }
+    }
+
+    #[test]
+    fn in_vacuum_a_still_target_is_hit_from_v_times_fall_time_before_it() {
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let fall = (2.0 * 20.0 / env.gravity_m_s2).sqrt();
+        let solution = solve(&env, &problem(40.0, 0.0, 0.0)).unwrap();
+        // The payload leaves 5 * fall metres short of the target: at x = 40 - 5 fall.
+        assert!((solution.release_point_ned_m.x - (40.0 - 5.0 * fall)).abs() < 1e-6);
+        assert!((solution.command_in_s - (40.0 - 5.0 * fall) / 5.0).abs() < 1e-6);
+        assert!(solution.miss_m < 1e-6);
+    }
+
+    #[test]
+    fn latency_moves_the_command_earlier_by_the_latency() {
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let prompt = solve(&env, &problem(40.0, 1.5, 0.0)).unwrap();
+        let late = solve(&env, &problem(40.0, 1.5, 0.25)).unwrap();
+        assert!((prompt.command_in_s - late.command_in_s - 0.25).abs() < 1e-6);
+        assert!((prompt.release_point_ned_m - late.release_point_ned_m).norm() < 1e-5);
+    }
+
+    #[test]
+    fn a_moving_target_is_led_by_its_velocity_times_the_time_to_impact() {
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let solution = solve(&env, &problem(40.0, 2.0, 0.1)).unwrap();
+        let hit_time = solution.command_in_s + 0.1 + solution.impact.fall_time_s;
+        assert!((solution.target_at_impact_ned_m.x - (40.0 + 2.0 * hit_time)).abs() < 1e-9);
+        assert!(
+            (solution.impact.position_ned_m.x - solution.target_at_impact_ned_m.x).abs() < 1e-6
+        );
+    }
+
+    #[test]
+    fn a_target_behind_the_uav_is_out_of_reach_and_the_error_says_by_how_much() {
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let err = solve(&env, &problem(-30.0, 0.0, 0.0)).unwrap_err();
+        let fall = (2.0 * 20.0 / env.gravity_m_s2).sqrt();
+        match err {
+            ReleaseError::OutOfReach {
+                best_miss_m,
+                best_command_in_s,
+                ..
+            } => {
+                assert!((best_miss_m - (30.0 + 5.0 * fall)).abs() < 1e-6);
+                assert_eq!(best_command_in_s, 0.0);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}

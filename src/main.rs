@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod eval;
 mod status;
 
 #[derive(Parser)]
@@ -32,6 +33,11 @@ enum Command {
     Run(trackdrop_supervision::SuperviseArgs),
     /// Print the supervisor's health table, received over Zenoh.
     Status(status::StatusArgs),
+    /// Evaluations of the pure cores against the paper's scenarios.
+    Eval {
+        #[command(subcommand)]
+        eval: eval::EvalCommand,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -48,6 +54,10 @@ fn main() -> ExitCode {
         Command::Status(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(status::run(&args))
+        }
+        Command::Eval { eval } => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(eval::run(eval))
         }
         Command::Bench { bench } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);

@@ -19,6 +19,7 @@
 mod controllers;
 mod plane;
 pub mod projection;
+pub mod scenario;
 mod servo;
 
 pub use controllers::{Controller, ControllerKind, DampedJacobian, PdAngle, Rates, TrackingInput};

@@ -1,0 +1,34 @@
+//! `trackdrop eval ...`: the evaluations whose figures docs/results.md reports.
+
+mod ballistics;
+mod gimbal;
+mod plot;
+
+use std::path::PathBuf;
+
+#[derive(clap::Subcommand)]
+pub enum EvalCommand {
+    /// Time of fall, drift, closed form vs RK4, and the miss caused by each error source.
+    Ballistics {
+        /// Print the tables as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's 5.2 gimbal scenarios for the damped Jacobian, the undamped pseudo-inverse
+    /// and PD angle tracking; writes SVG plots.
+    Gimbal {
+        /// Folder for the plots.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(command: EvalCommand) -> anyhow::Result<()> {
+    match command {
+        EvalCommand::Ballistics { json } => ballistics::run(json),
+        EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
+    }
+}

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod eval;
+mod geolocate;
 mod status;
 
 #[derive(Parser)]
@@ -33,6 +34,12 @@ enum Command {
     Run(trackdrop_supervision::SuperviseArgs),
     /// Print the supervisor's health table, received over Zenoh.
     Status(status::StatusArgs),
+    /// Pixels to ground points: JSON lines on stdin (or a file) to JSON lines on stdout
+    /// (docs/geolocate.md).
+    Geolocate {
+        /// Read from this file instead of stdin.
+        input: Option<std::path::PathBuf>,
+    },
     /// Evaluations of the pure cores against the paper's scenarios.
     Eval {
         #[command(subcommand)]
@@ -55,6 +62,7 @@ fn main() -> ExitCode {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(status::run(&args))
         }
+        Command::Geolocate { input } => report(geolocate::run(input)),
         Command::Eval { eval } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(eval::run(eval))

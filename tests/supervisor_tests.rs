@@ -163,7 +163,8 @@ fn a_hung_service_is_killed_for_its_missing_heartbeats_and_restarted() {
         "{}",
         missed.detail
     );
-    assert!(!alive(old), "the hung process was left running");
+    let killed = wait_for(Duration::from_secs(1), || (!alive(old)).then_some(()));
+    assert!(killed.is_some(), "the hung process was left running");
     vehicle
         .health_where(Duration::from_secs(3), |h| {
             h.services.iter().any(|s| {

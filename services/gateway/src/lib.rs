@@ -64,10 +64,24 @@ impl Default for GatewayConfig {
     }
 }
 
+/// What the ground may put on the vehicle's bus: operator commands (checked by the planner)
+/// and diagnostics. Anything else from outside (release commands, gimbal rates, heartbeats
+/// that would keep a hung service alive) would bypass the vehicle's own checks.
+pub const FROM_GROUND_TOPICS: &[&str] = &["ground/operator_command", "diagnostics/ping"];
+
 impl ServiceConfig for GatewayConfig {
     fn validate(&self) -> Result<(), String> {
         let mut seen = std::collections::HashMap::new();
         for route in &self.routes {
+            if route.direction == Direction::FromGround
+                && !FROM_GROUND_TOPICS.contains(&route.topic.as_str())
+            {
+                return Err(format!(
+                    "routes: `{}` may not come from the ground; allowed from_ground: {}",
+                    route.topic,
+                    FROM_GROUND_TOPICS.join(", ")
+                ));
+            }
             if !MESSAGE_TOPIC_NAMES.contains(&route.topic.as_str()) {
                 return Err(format!(
                     "routes: unknown topic `{}` (frames are never routed); known topics: {}",
@@ -182,4 +196,54 @@ pub fn pump<A: Transport, B: Transport>(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(routes: &[(&str, Direction)]) -> GatewayConfig {
+        GatewayConfig {
+            routes: routes
+                .iter()
+                .map(|(topic, direction)| Route {
+                    topic: topic.to_string(),
+                    direction: *direction,
+                })
+                .collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_default_routes_are_valid() {
+        GatewayConfig::default().validate().unwrap();
+    }
+
+    #[test]
+    fn a_release_command_from_the_ground_is_refused() {
+        let err = config(&[("planner/release_command", Direction::FromGround)])
+            .validate()
+            .unwrap_err();
+        assert!(err.contains("may not come from the ground"), "{err}");
+    }
+
+    #[test]
+    fn a_topic_routed_both_ways_is_refused() {
+        let err = config(&[
+            ("diagnostics/ping", Direction::ToGround),
+            ("diagnostics/ping", Direction::FromGround),
+        ])
+        .validate()
+        .unwrap_err();
+        assert!(err.contains("routed twice"), "{err}");
+    }
+
+    #[test]
+    fn frames_are_never_routed() {
+        let err = config(&[("camera/frame", Direction::ToGround)])
+            .validate()
+            .unwrap_err();
+        assert!(err.contains("unknown topic"), "{err}");
+    }
 }

@@ -34,11 +34,20 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
         std::thread::Builder::new()
             .name("uplink".into())
             .spawn(move || -> Result<(), RunError> {
-                let bus = IpcBus::open(&vehicle, &name)?;
                 let topics: Vec<&str> = from_ground.iter().map(String::as_str).collect();
-                pump(&*zenoh, &bus, &topics, &counters, &stop, || {
-                    Ok(Duration::MAX)
-                })
+                let result = IpcBus::open(&vehicle, &name)
+                    .map_err(RunError::from)
+                    .and_then(|bus| {
+                        pump(&*zenoh, &bus, &topics, &counters, &stop, || {
+                            Ok(Duration::MAX)
+                        })
+                    });
+                // A gateway that can no longer carry the operator's commands must not go on
+                // beating as healthy: stop the downlink too, so the supervisor restarts us.
+                if result.is_err() {
+                    stop.request();
+                }
+                result
             })
             .map_err(|e| RunError::Failed(format!("cannot start the uplink thread: {e}")))?
     };

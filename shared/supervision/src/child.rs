@@ -43,7 +43,7 @@ pub fn resolve_binary(binary: &Path) -> Result<PathBuf, String> {
 
 /// Starts one service. The child dies with the supervisor, even when the supervisor is
 /// SIGKILLed (PR_SET_PDEATHSIG), and gets its own process group, so a Ctrl-C on the terminal
-/// reaches only the supervisor, which then stops the services in order.
+/// reaches only the supervisor, which then stops the services itself (SIGTERM, then SIGKILL).
 pub fn spawn(spec: &ServiceSpec, binary: &Path, vehicle: &str) -> io::Result<std::process::Child> {
     let mut command = Command::new(binary);
     command

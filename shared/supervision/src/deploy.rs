@@ -106,6 +106,22 @@ pub struct DeployFile {
     pub services: Vec<ServiceSpec>,
 }
 
+/// A heartbeat timeout must span several heartbeats (every 200 ms), or healthy services are
+/// killed; more than an hour is no watch at all.
+const HEARTBEAT_TIMEOUT_MS: std::ops::RangeInclusive<u64> = 400..=3_600_000;
+
+fn in_range(key: &str, value: u64, range: std::ops::RangeInclusive<u64>) -> Result<(), String> {
+    if range.contains(&value) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key} = {value} is outside [{}, {}]",
+            range.start(),
+            range.end()
+        ))
+    }
+}
+
 impl DeployFile {
     /// Reads, checks and resolves a deploy file: config paths become relative to its folder.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -141,8 +157,33 @@ impl DeployFile {
             ));
         }
         Name::new(&self.vehicle).map_err(|e| format!("vehicle: {e}"))?;
+        let supervisor = &self.supervisor;
+        in_range(
+            "supervisor.heartbeat_timeout_ms",
+            supervisor.heartbeat_timeout_ms,
+            HEARTBEAT_TIMEOUT_MS,
+        )?;
+        in_range(
+            "supervisor.health_period_ms",
+            supervisor.health_period_ms,
+            10..=60_000,
+        )?;
+        in_range(
+            "supervisor.stop_grace_ms",
+            supervisor.stop_grace_ms,
+            0..=600_000,
+        )?;
         let mut names = HashSet::new();
         for service in &self.services {
+            let key = |field: &str| format!("service `{}`: {field}", service.name);
+            if let Some(timeout) = service.heartbeat_timeout_ms {
+                in_range(&key("heartbeat_timeout_ms"), timeout, HEARTBEAT_TIMEOUT_MS)?;
+            }
+            in_range(
+                &key("backoff_max_ms"),
+                service.backoff_max_ms,
+                1..=3_600_000,
+            )?;
             let name = &service.name;
             Name::new(name).map_err(|e| format!("service name: {e}"))?;
             if name.is_empty()
@@ -168,7 +209,7 @@ impl DeployFile {
                     service.backoff_initial_ms, service.backoff_max_ms
                 ));
             }
-            if !(service.restart_window_s > 0.0 && service.restart_window_s.is_finite()) {
+            if !(service.restart_window_s > 0.0 && service.restart_window_s <= 86_400.0) {
                 return Err(format!(
                     "service `{name}`: restart_window_s must be positive"
                 ));
@@ -262,6 +303,18 @@ mod tests {
     fn an_unknown_key_is_refused_by_name() {
         let err = parse(&TWO.replace("restart = ", "restrat = ")).unwrap_err();
         assert!(err.contains("restrat"), "{err}");
+    }
+
+    #[test]
+    fn a_heartbeat_timeout_shorter_than_two_heartbeats_is_refused() {
+        let err = parse(&format!(
+            "{TWO}\n[supervisor]\nheartbeat_timeout_ms = 100\n"
+        ))
+        .unwrap_err();
+        assert!(
+            err.contains("heartbeat_timeout_ms = 100 is outside"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -32,6 +32,9 @@ enum Phase {
     Running {
         child: std::process::Child,
         started_ns: u64,
+        /// SIGKILLed for missing heartbeats; reaped on a later turn, never waited for, since a
+        /// process stuck in the kernel (a hung camera driver) may take its time to die.
+        hung: bool,
     },
     /// Not restarted: its policy says so, or it restarted too often.
     Down { gave_up: bool },
@@ -174,11 +177,11 @@ impl<T: Transport> Supervisor<T> {
             self.receive_heartbeats(now)?;
             for i in 0..self.services.len() {
                 self.reap(i, now)?;
-                self.check_heartbeat(i, now)?;
-                self.start_if_due(i, now)?;
+                self.check_heartbeat(i, now);
+                self.start_if_due(i, now);
             }
             if now >= self.next_health_ns {
-                self.publish_health(now)?;
+                self.publish_health(now);
                 self.next_health_ns = now + self.health_period_ns;
             }
             self.node.keep_alive()?;
@@ -203,7 +206,12 @@ impl<T: Transport> Supervisor<T> {
 
     fn reap(&mut self, i: usize, now: u64) -> Result<(), RunError> {
         let service = &mut self.services[i];
-        let Phase::Running { child, started_ns } = &mut service.phase else {
+        let Phase::Running {
+            child,
+            started_ns,
+            hung,
+        } = &mut service.phase
+        else {
             return Ok(());
         };
         let status = match child.try_wait() {
@@ -216,63 +224,70 @@ impl<T: Transport> Supervisor<T> {
                 )))
             }
         };
-        let ran_for = now.saturating_sub(*started_ns);
-        let pid = child.id();
-        self.on_exit(i, exit_of(status), pid, now, ran_for)
+        let exit = if *hung { Exit::Hung } else { exit_of(status) };
+        let (ran_for, pid) = (now.saturating_sub(*started_ns), child.id());
+        self.on_exit(i, exit, pid, now, ran_for, "");
+        Ok(())
     }
 
-    fn check_heartbeat(&mut self, i: usize, now: u64) -> Result<(), RunError> {
+    fn check_heartbeat(&mut self, i: usize, now: u64) {
         let service = &mut self.services[i];
-        let Phase::Running { child, started_ns } = &mut service.phase else {
-            return Ok(());
+        let Phase::Running {
+            child,
+            started_ns,
+            hung: hung @ false,
+        } = &mut service.phase
+        else {
+            return;
         };
         let last = service.heartbeat.map_or(*started_ns, |(at, _)| at);
         if now.saturating_sub(last) <= service.heartbeat_timeout_ns {
-            return Ok(());
+            return;
         }
         let pid = child.id();
-        let ran_for = now.saturating_sub(*started_ns);
         signal(pid, libc::SIGKILL);
-        let _ = child.wait();
+        *hung = true;
         let detail = format!("no heartbeat for {} ms", now.saturating_sub(last) / MS);
         tracing::warn!(service = %service.spec.name, pid, %detail, "killing a hung service");
-        self.event(i, EventKind::HeartbeatMissed, pid, 0, &detail)?;
-        self.on_exit(i, Exit::Hung, pid, now, ran_for)
+        self.event(i, EventKind::HeartbeatMissed, pid, 0, &detail);
     }
 
-    fn on_exit(
-        &mut self,
-        i: usize,
-        exit: Exit,
-        pid: u32,
-        now: u64,
-        ran_for: u64,
-    ) -> Result<(), RunError> {
+    /// Decides what follows an exit; `why`, if given, says more than the exit itself.
+    fn on_exit(&mut self, i: usize, exit: Exit, pid: u32, now: u64, ran_for: u64, why: &str) {
         let service = &mut self.services[i];
         service.last_exit_code = exit.as_code();
         service.heartbeat = None;
         let decision = service.tracker.on_exit(exit, now, ran_for);
         tracing::warn!(service = %service.spec.name, pid, ?exit, ?decision, "service exited");
+        let cause = if why.is_empty() {
+            format!("{exit:?}")
+        } else {
+            why.to_owned()
+        };
         let (phase, kind, detail) = match decision {
             Decision::RestartAt { at_ns } => (
                 Phase::Pending { at_ns },
                 EventKind::Exited,
-                format!("{exit:?}; restart in {} ms", at_ns.saturating_sub(now) / MS),
+                format!("{cause}; restart in {} ms", at_ns.saturating_sub(now) / MS),
             ),
-            Decision::Stay { reason } => {
-                (Phase::Down { gave_up: false }, EventKind::Stopped, reason)
-            }
-            Decision::GiveUp { reason } => {
-                (Phase::Down { gave_up: true }, EventKind::GaveUp, reason)
-            }
+            Decision::Stay { reason } => (
+                Phase::Down { gave_up: false },
+                EventKind::Stopped,
+                format!("{cause}; {reason}"),
+            ),
+            Decision::GiveUp { reason } => (
+                Phase::Down { gave_up: true },
+                EventKind::GaveUp,
+                format!("{cause}; {reason}"),
+            ),
         };
         service.phase = phase;
-        self.event(i, kind, pid, exit.as_code(), &detail)
+        self.event(i, kind, pid, exit.as_code(), &detail);
     }
 
-    fn start_if_due(&mut self, i: usize, now: u64) -> Result<(), RunError> {
+    fn start_if_due(&mut self, i: usize, now: u64) {
         let Phase::Pending { at_ns } = self.services[i].phase else {
-            return Ok(());
+            return;
         };
         let dependencies_up = self.services[i].spec.after.iter().all(|name| {
             self.services
@@ -280,7 +295,7 @@ impl<T: Transport> Supervisor<T> {
                 .any(|s| &s.spec.name == name && s.heartbeat.is_some())
         });
         if now < at_ns || !dependencies_up {
-            return Ok(());
+            return;
         }
         let service = &mut self.services[i];
         match spawn(&service.spec, &service.binary, &self.vehicle) {
@@ -289,6 +304,7 @@ impl<T: Transport> Supervisor<T> {
                 service.phase = Phase::Running {
                     child,
                     started_ns: now,
+                    hung: false,
                 };
                 service.starts += 1;
                 let kind = if service.starts == 1 {
@@ -297,25 +313,19 @@ impl<T: Transport> Supervisor<T> {
                     EventKind::Restarted
                 };
                 tracing::info!(service = %service.spec.name, pid, "started");
-                self.event(i, kind, pid, 0, "")
+                self.event(i, kind, pid, 0, "");
             }
             Err(e) => {
-                let detail = format!("cannot start {}: {e}", service.binary.display());
-                tracing::error!(service = %service.spec.name, %detail);
-                self.event(i, EventKind::Exited, 0, -1, &detail)?;
-                self.on_exit(i, Exit::Code(-1), 0, now, 0)
+                let why = format!("cannot start {}: {e}", service.binary.display());
+                tracing::error!(service = %service.spec.name, %why);
+                self.on_exit(i, Exit::Code(-1), 0, now, 0, &why);
             }
         }
     }
 
-    fn event(
-        &mut self,
-        i: usize,
-        kind: EventKind,
-        pid: u32,
-        exit_code: i32,
-        detail: &str,
-    ) -> Result<(), RunError> {
+    /// Telemetry is best effort: a failed publish is logged, and supervision goes on, since
+    /// stopping the supervisor would stop every service with it.
+    fn event(&mut self, i: usize, kind: EventKind, pid: u32, exit_code: i32, detail: &str) {
         let now = self.node.now_ns();
         let event = ServiceEvent {
             service: Name::truncated(&self.services[i].spec.name),
@@ -325,14 +335,16 @@ impl<T: Transport> Supervisor<T> {
             detail: FixedStr::truncated(detail),
             ..Default::default()
         };
-        self.events.publish(now, event)?;
+        log_failure("service event", self.events.publish(now, event));
         if let Some(ground) = &mut self.ground {
-            ground.events.publish(now, event)?;
+            log_failure(
+                "service event over Zenoh",
+                ground.events.publish(now, event),
+            );
         }
-        Ok(())
     }
 
-    fn publish_health(&mut self, now: u64) -> Result<(), RunError> {
+    fn publish_health(&mut self, now: u64) {
         let (services, _) = trackdrop_messages::BoundedVec::from_iter_truncating(
             self.services.iter().map(|s| s.health(now)),
         );
@@ -340,53 +352,69 @@ impl<T: Transport> Supervisor<T> {
             services,
             ..Default::default()
         };
-        self.health.publish(now, health)?;
+        log_failure("health table", self.health.publish(now, health));
         if let Some(ground) = &mut self.ground {
-            ground.health.publish(now, health)?;
+            log_failure(
+                "health table over Zenoh",
+                ground.health.publish(now, health),
+            );
         }
-        Ok(())
     }
 
-    /// SIGTERM to every running service, SIGKILL to those still there after the grace time.
-    fn shutdown(&mut self) {
-        let _ = self.node.set_state(ServiceState::Stopping);
-        for service in &self.services {
-            if let Some(pid) = service.pid() {
-                signal(pid, libc::SIGTERM);
-            }
-        }
-        let deadline = std::time::Instant::now() + self.stop_grace;
-        loop {
-            let mut running = 0;
-            for service in &mut self.services {
-                if let Phase::Running { child, .. } = &mut service.phase {
-                    match child.try_wait() {
-                        Ok(Some(status)) => {
-                            service.last_exit_code = exit_of(status).as_code();
-                            service.phase = Phase::Down { gave_up: false };
-                        }
-                        _ => running += 1,
-                    }
-                }
-            }
-            if running == 0 {
-                break;
-            }
-            if std::time::Instant::now() >= deadline {
-                for service in &mut self.services {
-                    if let Phase::Running { child, .. } = &mut service.phase {
-                        tracing::warn!(service = %service.spec.name, "did not stop in time, killing");
-                        let _ = child.kill();
-                        let _ = child.wait();
+    /// Reaps every service that has exited; returns how many still run.
+    fn reap_all(&mut self) -> usize {
+        let mut running = 0;
+        for service in &mut self.services {
+            if let Phase::Running { child, .. } = &mut service.phase {
+                match child.try_wait() {
+                    Ok(Some(status)) => {
+                        service.last_exit_code = exit_of(status).as_code();
                         service.phase = Phase::Down { gave_up: false };
                     }
+                    _ => running += 1,
                 }
-                break;
+            }
+        }
+        running
+    }
+
+    /// Waits up to `grace` for every service to exit.
+    fn reap_within(&mut self, grace: Duration) -> usize {
+        let deadline = std::time::Instant::now() + grace;
+        loop {
+            let running = self.reap_all();
+            if running == 0 || std::time::Instant::now() >= deadline {
+                return running;
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+    }
+
+    /// SIGTERM to every running service (all at once: each stops on its own), SIGKILL to those
+    /// still there after the grace time. A process that does not even die of SIGKILL within
+    /// another grace time (stuck in the kernel) is left to the kernel rather than blocking here.
+    fn shutdown(&mut self) {
+        let _ = self.node.set_state(ServiceState::Stopping);
+        for pid in self.services.iter().filter_map(Supervised::pid) {
+            signal(pid, libc::SIGTERM);
+        }
+        if self.reap_within(self.stop_grace) > 0 {
+            for service in &self.services {
+                if let Some(pid) = service.pid() {
+                    tracing::warn!(service = %service.spec.name, pid, "did not stop in time, killing");
+                    signal(pid, libc::SIGKILL);
+                }
+            }
+            let stuck = self.reap_within(self.stop_grace);
+            if stuck > 0 {
+                tracing::error!(
+                    stuck,
+                    "services did not die of SIGKILL; leaving them to the kernel"
+                );
+            }
+        }
         let now = self.node.now_ns();
-        let _ = self.publish_health(now);
+        self.publish_health(now);
         tracing::info!("all services stopped");
     }
 }
@@ -445,6 +473,12 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
                 _ => EXIT_FAILURE,
             })
         }
+    }
+}
+
+fn log_failure(what: &str, result: Result<(), trackdrop_bus::SendError>) {
+    if let Err(e) = result {
+        tracing::warn!(error = %e, "cannot publish the {what}");
     }
 }
 

@@ -26,6 +26,8 @@ pub struct StatusArgs {
 }
 
 pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
+    let timeout = Duration::try_from_secs_f64(args.timeout_s)
+        .with_context(|| format!("--timeout-s {}", args.timeout_s))?;
     let settings = ZenohSettings {
         mode: "client".into(),
         listen: vec![],
@@ -42,7 +44,6 @@ pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
         &args.vehicle,
     );
     let mut health = bus.subscriber(topics::HEALTH)?;
-    let timeout = Duration::from_secs_f64(args.timeout_s);
     loop {
         let start = Instant::now();
         let Some(table) = recv_timeout(&bus, &mut health, timeout)? else {

@@ -65,6 +65,16 @@ pub const FRAME_WIDTH: u32 = 640;
 pub const FRAME_HEIGHT: u32 = 480;
 
 impl Plan {
+    fn validate(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 100_000.0,
+            "--rate-hz {} must be in (0, 100000]",
+            self.rate_hz
+        );
+        anyhow::ensure!(self.messages > 0, "--messages must be at least 1");
+        Ok(())
+    }
+
     pub fn is_latency_sample(&self, seq: u64) -> bool {
         (self.warmup..self.warmup + self.messages).contains(&seq)
     }
@@ -122,6 +132,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             } else {
                 transports
             };
+            plan.validate()?;
             let modes = if receive.is_empty() {
                 vec![Receive::Event, Receive::Poll]
             } else {

@@ -179,6 +179,24 @@ fn read_exact(stream: &mut UnixStream, buffer: &mut [u8]) -> anyhow::Result<bool
     Ok(true)
 }
 
+/// `accept` with a deadline, so that a sender that died before connecting cannot hang us.
+fn accept_within(listener: &UnixListener, timeout: Duration) -> anyhow::Result<UnixStream> {
+    listener.set_nonblocking(true)?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        match listener.accept() {
+            Ok((stream, _)) => {
+                stream.set_nonblocking(false)?;
+                return Ok(stream);
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(e) => return Err(e).context("no sender connected"),
+        }
+    }
+}
+
 fn over_unix_socket(
     path: &str,
     payload: Payload,
@@ -188,7 +206,7 @@ fn over_unix_socket(
     let _ = std::fs::remove_file(path);
     let listener = UnixListener::bind(path).with_context(|| format!("cannot bind {path}"))?;
     ready()?;
-    let (mut stream, _) = listener.accept()?;
+    let mut stream = accept_within(&listener, IDLE)?;
     let _ = std::fs::remove_file(path);
     stream.set_nonblocking(mode == Receive::Poll)?;
     let mut buffer = Vec::new();

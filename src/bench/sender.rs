@@ -143,7 +143,8 @@ pub fn send(
 }
 
 fn drive(sender: &mut dyn Send, plan: Plan) -> anyhow::Result<u64> {
-    let period = Duration::from_secs_f64(1.0 / plan.rate_hz);
+    let period = Duration::try_from_secs_f64(1.0 / plan.rate_hz)
+        .with_context(|| format!("--rate-hz {} must be a positive rate", plan.rate_hz))?;
     let mut next = Instant::now();
     for seq in 0..plan.warmup + plan.messages {
         std::thread::sleep(next.saturating_duration_since(Instant::now()));

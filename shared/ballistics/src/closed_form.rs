@@ -101,6 +101,26 @@ mod tests {
     }
 
     #[test]
+    fn the_position_is_continuous_where_the_series_hands_over_to_the_exponential() {
+        // Either side of k t = 1e-4 the two branches must agree with the exact expression
+        // (evaluated in wide precision by expanding it one term further than the series).
+        let env = Environment::new(Drag::Linear { k_per_s: 0.5 }, Vector3::zeros());
+        let s0 = start(Vector3::new(5.0, 0.0, 0.0));
+        for t in [0.99999e-4 / 0.5, 1.00001e-4 / 0.5] {
+            let s = state_at(&env, &s0, t).unwrap();
+            let x = 0.5 * t;
+            let exact_fall =
+                env.gravity_m_s2 * t * t * (0.5 - x / 6.0 + x * x / 24.0 - x * x * x / 120.0);
+            assert!(
+                (s.position_ned_m.z - (-20.0 + exact_fall)).abs() < 1e-13,
+                "{t}"
+            );
+            let exact_run = 5.0 * t * (1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0);
+            assert!((s.position_ned_m.x - exact_run).abs() < 1e-13, "{t}");
+        }
+    }
+
+    #[test]
     fn a_long_fall_reaches_terminal_velocity_with_the_wind() {
         let wind = Vector3::new(3.0, -1.0, 0.0);
         let env = Environment::new(Drag::Linear { k_per_s: 0.8 }, wind);

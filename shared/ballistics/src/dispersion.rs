@@ -65,13 +65,13 @@ pub enum DispersionError {
     TooFewSamples(usize),
 }
 
-/// Square root of a covariance for sampling: Cholesky, after adding a tiny jitter so that a
-/// semi-definite matrix (a zero row, say) passes.
+/// Square root of a covariance for sampling: Cholesky, after adding a jitter relative to its
+/// size so that a semi-definite matrix (a zero row, perfectly correlated axes) passes.
 fn sqrt_cov(cov: &Matrix3<f64>, what: &'static str) -> Result<Matrix3<f64>, DispersionError> {
     if cov.iter().any(|v| !v.is_finite()) {
         return Err(DispersionError::Covariance(what));
     }
-    let jittered = cov + Matrix3::identity() * 1e-18;
+    let jittered = cov + Matrix3::identity() * (1e-12 * cov.trace().abs()).max(1e-30);
     jittered
         .cholesky()
         .map(|c| c.l())
@@ -214,6 +214,17 @@ mod tests {
         let run = |seed| dispersion(&env, &problem(), 2.0, &uncertainty, 200, seed).unwrap();
         assert_eq!(run(3), run(3));
         assert_ne!(run(3), run(4));
+    }
+
+    #[test]
+    fn perfectly_correlated_axes_are_a_valid_covariance() {
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let cov = Matrix3::new(0.04, 0.04, 0.0, 0.04, 0.04, 0.0, 0.0, 0.0, 0.0);
+        let uncertainty = Uncertainty {
+            target_position_cov_m2: cov,
+            ..Default::default()
+        };
+        assert!(dispersion(&env, &problem(), 1.0, &uncertainty, 100, 0).is_ok());
     }
 
     #[test]

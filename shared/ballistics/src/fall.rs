@@ -72,12 +72,12 @@ fn closed_form_impact(
     let below = |t: f64| state(t).position_ned_m.z - ground_down_m;
     // Bracket: the height falls monotonically once the vertical velocity is downward, and the
     // payload is above ground at t = 0; double the bracket until it is below.
-    let mut hi = 0.5;
+    let mut hi: f64 = 0.5;
     while below(hi) < 0.0 {
-        hi *= 2.0;
-        if hi > MAX_FALL_S {
+        if hi >= MAX_FALL_S {
             return Err(FallError::TooLong);
         }
+        hi = (hi * 2.0).min(MAX_FALL_S);
     }
     let mut lo = 0.0;
     let mut t = hi;
@@ -155,6 +155,20 @@ mod tests {
         let numeric = rk4_until_ground(&env, &start, 0.0, 0.001, 60.0).unwrap();
         assert!((closed.fall_time_s - numeric.time_s).abs() < 1e-9);
         assert!((closed.position_ned_m - numeric.state.position_ned_m).norm() < 1e-8);
+    }
+
+    #[test]
+    fn falls_up_to_the_limit_are_solved_and_longer_ones_refused() {
+        // Vacuum: 100 s of fall is 0.5 g 100^2 of height.
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let h = 0.5 * env.gravity_m_s2 * 100.0 * 100.0;
+        let hit = impact(&env, &release(h, 0.0, 0.0), 0.0).unwrap();
+        assert!((hit.fall_time_s - 100.0).abs() < 1e-6);
+        let too_long = 0.5 * env.gravity_m_s2 * 130.0 * 130.0;
+        assert_eq!(
+            impact(&env, &release(too_long, 0.0, 0.0), 0.0),
+            Err(FallError::TooLong)
+        );
     }
 
     #[test]

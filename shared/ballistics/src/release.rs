@@ -210,14 +210,19 @@ mod tests {
     }
 
     #[test]
-    fn a_moving_target_is_led_by_its_velocity_times_the_time_to_impact() {
+    fn a_moving_target_is_led_as_the_closed_form_says() {
+        // Vacuum, UAV at 5 m/s, target 40 m ahead at 2 m/s, latency 0.1 s: the payload lands at
+        // 5 (c + 0.1) + 5 t_f and the target is at 40 + 2 (c + 0.1 + t_f), so
+        // c = (39.7 - 3 t_f) / 3.
         let env = Environment::new(Drag::None, Vector3::zeros());
+        let fall = (2.0 * 20.0 / env.gravity_m_s2).sqrt();
         let solution = solve(&env, &problem(40.0, 2.0, 0.1)).unwrap();
-        let hit_time = solution.command_in_s + 0.1 + solution.impact.fall_time_s;
-        assert!((solution.target_at_impact_ned_m.x - (40.0 + 2.0 * hit_time)).abs() < 1e-9);
         assert!(
-            (solution.impact.position_ned_m.x - solution.target_at_impact_ned_m.x).abs() < 1e-6
+            (solution.command_in_s - (39.7 - 3.0 * fall) / 3.0).abs() < 1e-6,
+            "{}",
+            solution.command_in_s
         );
+        assert!(solution.miss_m < 1e-6);
     }
 
     #[test]

@@ -19,6 +19,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
@@ -121,15 +122,6 @@ impl IpcBus {
                 .max_listeners(MAX_SUBSCRIBERS)
                 .max_nodes(MAX_NODES)
                 .open_or_create()
-                .map_err(|e| {
-                    let retry = matches!(
-                        e,
-                        iceoryx2::service::builder::event::EventOpenOrCreateError::EventOpenError(
-                            iceoryx2::service::builder::event::EventOpenError::ServiceInCorruptedState
-                        )
-                    );
-                    (retry, e.to_string())
-                })
         })?;
         Ok(EventService(service))
     }
@@ -160,37 +152,55 @@ fn port_error(key: &str, e: impl core::fmt::Display) -> OpenError {
     }
 }
 
-/// Runs `open`, retrying while it fails with an error marked as transient.
-fn retry_open<T>(
+/// An error opening a service that may go away if we try again: another process is cleaning
+/// the service up after a dead node, or creating and removing it at that moment.
+trait Transient: core::fmt::Display {
+    fn is_transient(&self) -> bool;
+}
+
+impl Transient for PublishSubscribeOpenOrCreateError {
+    fn is_transient(&self) -> bool {
+        matches!(
+            self,
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::ServiceInCorruptedState
+            ) | PublishSubscribeOpenOrCreateError::SystemInFlux
+        )
+    }
+}
+
+impl Transient for EventOpenOrCreateError {
+    fn is_transient(&self) -> bool {
+        matches!(
+            self,
+            EventOpenOrCreateError::EventOpenError(EventOpenError::ServiceInCorruptedState)
+                | EventOpenOrCreateError::SystemInFlux
+        )
+    }
+}
+
+/// Runs `open`, retrying while it fails with a transient error.
+fn retry_open<T, E: Transient>(
     key: &str,
-    mut open: impl FnMut() -> Result<T, (bool, String)>,
+    mut open: impl FnMut() -> Result<T, E>,
 ) -> Result<T, OpenError> {
     let mut attempt = 1;
     loop {
         match open() {
             Ok(service) => return Ok(service),
-            Err((true, reason)) if attempt < OPEN_ATTEMPTS => {
-                tracing::debug!(topic = key, attempt, %reason, "service busy, retrying");
+            Err(e) if e.is_transient() && attempt < OPEN_ATTEMPTS => {
+                tracing::debug!(topic = key, attempt, reason = %e, "service busy, retrying");
                 attempt += 1;
                 std::thread::sleep(OPEN_RETRY_PAUSE);
             }
-            Err((_, reason)) => {
+            Err(e) => {
                 return Err(OpenError::Service {
                     topic: key.to_owned(),
-                    reason,
+                    reason: e.to_string(),
                 })
             }
         }
     }
-}
-
-fn pubsub_retryable(e: &PublishSubscribeOpenOrCreateError) -> bool {
-    matches!(
-        e,
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            PublishSubscribeOpenError::ServiceInCorruptedState
-        ) | PublishSubscribeOpenOrCreateError::SystemInFlux
-    )
 }
 
 pub struct IpcPublisher<M: Message> {
@@ -466,7 +476,6 @@ impl IpcBus {
                 .subscriber_max_buffer_size(MESSAGE_BUFFER)
                 .enable_safe_overflow(true)
                 .open_or_create()
-                .map_err(|e| (pubsub_retryable(&e), e.to_string()))
         })
     }
 
@@ -489,7 +498,6 @@ impl IpcBus {
                 .subscriber_max_buffer_size(FRAME_BUFFER)
                 .enable_safe_overflow(true)
                 .open_or_create()
-                .map_err(|e| (pubsub_retryable(&e), e.to_string()))
         })
     }
 }

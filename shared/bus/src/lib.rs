@@ -51,8 +51,9 @@ pub trait Transport {
     fn frame_subscriber(&self, topic: FrameTopic) -> Result<Self::FrameSubscriber, OpenError>;
 
     /// Blocks until one of the subscribers behind `wakers` may have data, or `timeout` passes.
-    /// Returns early on a signal too, so that a stop request is seen promptly. A wake-up is a
-    /// hint: receive with `try_recv` until it returns `None`.
+    /// iceoryx2 may also return early on a signal ([`Wake::Interrupted`]); loops check their
+    /// stop flag at least every timeout either way. A wake-up is a hint: receive with
+    /// `try_recv` until it returns `None`.
     fn wait_any(&self, wakers: &[&Self::Waker], timeout: Duration) -> Result<Wake, WaitError>;
 }
 
@@ -82,7 +83,8 @@ pub trait FramePublisher {
     /// Loans a buffer of `header.payload_len()` bytes, lets `fill` write every byte of it in
     /// place and sends it. On iceoryx2 the buffer is the shared memory the subscriber reads.
     /// `fill` may finish the header too (a camera knows the exposure time only once the
-    /// driver hands over the buffer), but not change the payload length.
+    /// driver hands over the buffer), but not change the payload length. Bytes `fill` leaves
+    /// alone hold whatever the buffer held: an older frame on iceoryx2, zeros elsewhere.
     fn publish_with(
         &mut self,
         header: FrameHeader,

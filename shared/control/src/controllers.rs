@@ -43,6 +43,10 @@ pub trait Controller {
 /// Eq 27 and 29: `sat(x) = min(1, x)` scales a vector down to a maximum norm, keeping its
 /// direction.
 fn saturate(v: Vector2<f64>, max_norm: f64) -> Vector2<f64> {
+    // A NaN from a corrupt input must not reach the motors: hold instead.
+    if !v.iter().all(|x| x.is_finite()) {
+        return Vector2::zeros();
+    }
     let norm = v.norm();
     if norm > max_norm && norm > 0.0 {
         v * (max_norm / norm)
@@ -272,6 +276,23 @@ mod tests {
             .norm();
         // The yaw needed to move sideways at tilt 1e-4 is ~1/(L tan tilt): huge undamped.
         assert!(undamped > 100.0 * damped, "{undamped} vs {damped}");
+    }
+
+    #[test]
+    fn a_non_finite_input_commands_no_motion() {
+        let angles = GimbalAngles {
+            yaw_rad: 0.2,
+            tilt_rad: 0.4,
+        };
+        let bad = input(angles, Vector2::new(f64::NAN, 1.0), Vector2::zeros());
+        assert_eq!(controller().command(&PLANE, &bad), Rates::default());
+        let mut pd = PdAngle {
+            kp_per_s: 1.0,
+            kd: 0.1,
+            max_rate_rad_s: 0.5,
+            previous_error: None,
+        };
+        assert_eq!(pd.command(&PLANE, &bad), Rates::default());
     }
 
     #[test]

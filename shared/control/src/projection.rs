@@ -19,15 +19,20 @@ pub struct BasePose {
 
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ProjectionError {
-    /// The target is level with or above the base: its line of sight never meets the plane.
-    #[error(
-        "the target is not below the gimbal base (line of sight {down_m:.2} m down in base axes)"
-    )]
-    NotBelow { down_m: f64 },
+    /// The target is not far enough below the base plane: its line of sight meets the tracking
+    /// plane too far out to steer by, or never.
+    #[error("the target is {depression_deg:.2} deg below the gimbal base's plane, less than {MIN_DEPRESSION_DEG} deg")]
+    NotBelow { depression_deg: f64 },
+    #[error("non-finite pose or track")]
+    NotFinite,
 }
 
 /// P_target and V_target on `plane` for a target at `target_position_ned_m` moving at
 /// `target_velocity_ned_m_s`, seen from `base`.
+/// A tilt of 85 degrees from nadir puts the plane point at 11 L; beyond that it is not a
+/// useful steering target.
+pub const MIN_DEPRESSION_DEG: f64 = 5.0;
+
 pub fn project(
     plane: &TrackingPlane,
     base: &BasePose,
@@ -38,10 +43,16 @@ pub fn project(
     // A vector fixed in the world seen from a rotating frame changes by -omega x d.
     let los_rate_in_base = base.base_from_ned * (target_velocity_ned_m_s - base.velocity_ned_m_s)
         - base.rates_in_base_rad_s.cross(&los_in_base);
-    if los_in_base.z <= 1e-6 {
-        return Err(ProjectionError::NotBelow {
-            down_m: los_in_base.z,
-        });
+    if !(los_in_base
+        .iter()
+        .chain(los_rate_in_base.iter())
+        .all(|v| v.is_finite()))
+    {
+        return Err(ProjectionError::NotFinite);
+    }
+    let depression_deg = (los_in_base.z / los_in_base.norm()).asin().to_degrees();
+    if depression_deg.is_nan() || depression_deg < MIN_DEPRESSION_DEG {
+        return Err(ProjectionError::NotBelow { depression_deg });
     }
     let l = plane.distance_m;
     let (d, dz) = (los_in_base.xy(), los_in_base.z);

@@ -102,7 +102,7 @@ fn matrix(doc: &Value, keys: &[&str]) -> Result<Option<Vec<f64>>, ParseError> {
         value.get("rows").and_then(Value::as_u64),
         value.get("cols").and_then(Value::as_u64),
     ) {
-        if (rows * cols) as usize != numbers.len() {
+        if rows.checked_mul(cols) != Some(numbers.len() as u64) {
             return Err(ParseError::Content(format!(
                 "`{key}` is {rows}x{cols} but holds {} numbers",
                 numbers.len()
@@ -134,17 +134,55 @@ fn parse(text: &str, image_size: Option<(u32, u32)>) -> Result<CameraModel, Pars
         (Some(w), Some(h)) => Some((w as u32, h as u32)),
         _ => None,
     };
-    let (width_px, height_px) = image_size.or(size_in_file).ok_or_else(|| {
-        ParseError::Content("no image_width/image_height: give the image size".into())
-    })?;
-    CameraModel {
-        width_px,
-        height_px,
+    let calibrated = CameraModel {
+        width_px: 0,
+        height_px: 0,
         fx_px: k[0],
         fy_px: k[4],
         cx_px: k[2],
         cy_px: k[5],
         distortion,
+    };
+    let sized = |(width_px, height_px): (u32, u32)| {
+        CameraModel {
+            width_px,
+            height_px,
+            ..calibrated
+        }
+        .validated()
+        .map_err(ParseError::Camera)
+    };
+    match (size_in_file, image_size) {
+        (Some(size), None) | (None, Some(size)) => sized(size),
+        (Some(from), Some(to)) => rescale(calibrated, from, to),
+        (None, None) => Err(ParseError::Content(
+            "no image_width/image_height: give the image size".into(),
+        )),
+    }
+}
+
+/// The same lens at another resolution of the same sensor (a 640x480 calibration used on a
+/// 1280x960 stream): intrinsics scale with the image, pixel centres staying at integers. A
+/// different aspect ratio means a crop, which no scaling can describe.
+fn rescale(
+    camera: CameraModel,
+    (w0, h0): (u32, u32),
+    (w1, h1): (u32, u32),
+) -> Result<CameraModel, ParseError> {
+    let (sx, sy) = (f64::from(w1) / f64::from(w0), f64::from(h1) / f64::from(h0));
+    if (sx - sy).abs() > 1e-9 {
+        return Err(ParseError::Content(format!(
+            "calibrated at {w0}x{h0}, used at {w1}x{h1}: another aspect ratio is a crop, calibrate at that size"
+        )));
+    }
+    CameraModel {
+        width_px: w1,
+        height_px: h1,
+        fx_px: camera.fx_px * sx,
+        fy_px: camera.fy_px * sy,
+        cx_px: (camera.cx_px + 0.5) * sx - 0.5,
+        cy_px: (camera.cy_px + 0.5) * sy - 0.5,
+        ..camera
     }
     .validated()
     .map_err(ParseError::Camera)
@@ -197,6 +235,18 @@ avg_reprojection_error: 0.21
         assert_eq!(
             (camera.width_px, camera.fx_px, camera.distortion.k2),
             (1280, 900.0, -0.05)
+        );
+    }
+
+    #[test]
+    fn another_resolution_of_the_same_sensor_scales_the_intrinsics_and_a_crop_is_refused() {
+        let doubled = parse(OPENCV_YAML, Some((1280, 960))).unwrap();
+        assert_eq!((doubled.fx_px, doubled.fy_px), (1040.0, 1030.0));
+        assert_eq!((doubled.cx_px, doubled.cy_px), (645.5, 472.5));
+        let err = parse(OPENCV_YAML, Some((1280, 720))).unwrap_err();
+        assert!(
+            matches!(&err, ParseError::Content(m) if m.contains("crop")),
+            "{err:?}"
         );
     }
 

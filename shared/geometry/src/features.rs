@@ -13,7 +13,8 @@ pub struct Features {
     pub ground_speed_m_s: f64,
 }
 
-/// `body_rates_rad_s` are (p, q, r) about the body FRD axes; q is the pitch rate. The line of
+/// `body_rates_rad_s` are (p, q, r) about the body FRD axes; the pitch-rate feature is |q|, as
+/// the model predicts an error magnitude from rate magnitudes (like the gimbal's). The line of
 /// sight's elevation is the angle of the ray from the target up to the camera above the ground
 /// plane, i.e. the ray's depression below the horizon.
 pub fn platform_features(
@@ -24,7 +25,7 @@ pub fn platform_features(
     velocity_ned_m_s: &Vector3<f64>,
 ) -> Features {
     Features {
-        pitch_rate_rad_s: body_rates_rad_s.y,
+        pitch_rate_rad_s: body_rates_rad_s.y.abs(),
         gimbal_rate_rad_s: gimbal_rates_rad_s.0.hypot(gimbal_rates_rad_s.1),
         height_m,
         los_elevation_rad: ray_in_ned.z.clamp(-1.0, 1.0).asin(),

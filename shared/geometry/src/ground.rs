@@ -60,7 +60,12 @@ pub enum GroundError {
     NotAbove { above_m: f64 },
     #[error("the line of sight leaves the terrain grid before it meets the ground")]
     OffGrid,
+    #[error("invalid terrain grid: {0}")]
+    BadGrid(String),
 }
+
+/// Below this a ray is as good as horizontal: its intersection distance would be meaningless.
+const MIN_DEPRESSION_RAD: f64 = 1e-3;
 
 impl Ground {
     /// The ground's down coordinate below a point, if known there.
@@ -80,7 +85,8 @@ impl Ground {
         margin_rad: f64,
     ) -> Result<Vector3<f64>, GroundError> {
         let depression = direction.z.clamp(-1.0, 1.0).asin();
-        if depression < margin_rad {
+        // Whatever the configured margin, a ray must point down to meet the ground at all.
+        if depression.is_nan() || depression < margin_rad.max(MIN_DEPRESSION_RAD) {
             return Err(GroundError::NearHorizon {
                 elevation_deg: depression.to_degrees(),
                 margin_deg: margin_rad.to_degrees(),
@@ -100,6 +106,11 @@ impl Ground {
                 step_m,
                 max_range_m,
             } => {
+                if !(*step_m > 0.0 && max_range_m.is_finite()) {
+                    return Err(GroundError::BadGrid(format!(
+                        "step_m {step_m} must be positive and max_range_m finite"
+                    )));
+                }
                 let above = |r: f64| {
                     let p = origin + direction.into_inner() * r;
                     grid.down_at(p.x, p.y).map(|down| down - p.z)
@@ -142,6 +153,15 @@ mod tests {
             .intersect(&Vector3::new(0.0, 0.0, -20.0), &d, 0.05)
             .unwrap();
         assert!((p - Vector3::new(20.0, 0.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn an_upward_ray_is_refused_even_with_a_negative_margin() {
+        let up = Unit::new_normalize(Vector3::new(1.0, 0.0, -0.2));
+        let err = Ground::Flat { down_m: 0.0 }
+            .intersect(&Vector3::new(0.0, 0.0, -20.0), &up, -0.5)
+            .unwrap_err();
+        assert!(matches!(err, GroundError::NearHorizon { .. }));
     }
 
     #[test]

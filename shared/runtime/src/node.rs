@@ -171,3 +171,45 @@ impl<T: Transport> ServiceNode<T> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use trackdrop_bus::in_process::InProcessBus;
+    use trackdrop_bus::Publisher;
+    use trackdrop_messages::Ping;
+
+    use super::*;
+    use crate::ManualClock;
+
+    #[test]
+    fn drain_counts_received_and_rejected_and_beats_carry_the_counts() {
+        let bus = InProcessBus::new();
+        let clock = Arc::new(ManualClock::new(1_000));
+        let node =
+            ServiceNode::new(bus.node("v"), clock.clone(), "v", "unit", StopFlag::new()).unwrap();
+        let peer = bus.node("v");
+        let mut beats = peer.subscriber(topics::HEARTBEAT).unwrap();
+        let mut pings = node.subscriber(topics::PING).unwrap();
+        peer.inject_raw(topics::PING.name(), b"junk".to_vec());
+        peer.publisher(topics::PING)
+            .unwrap()
+            .send(&Ping::default())
+            .unwrap();
+        let mut seen = 0;
+        node.drain(&mut pings, |_| seen += 1).unwrap();
+        assert_eq!(seen, 1);
+        node.keep_alive().unwrap();
+        let beat = beats
+            .try_recv()
+            .unwrap()
+            .expect("a heartbeat is due at start");
+        assert_eq!((beat.counters.received, beat.counters.rejected), (1, 1));
+        assert_eq!(beat.header.source.as_str(), "unit");
+        // Not due again until the period has passed on the service's clock.
+        node.keep_alive().unwrap();
+        assert!(beats.try_recv().unwrap().is_none());
+        clock.advance_ns(DEFAULT_HEARTBEAT_PERIOD.as_nanos() as u64);
+        node.keep_alive().unwrap();
+        assert_eq!(beats.try_recv().unwrap().map(|b| b.header.seq), Some(1));
+    }
+}

@@ -100,7 +100,7 @@ fn the_ticker_and_echo_processes_exchange_pings_and_the_ticker_notices_a_dead_ec
         })
     };
     let echo = spawn("trackdrop-echo", "echo");
-    let _ticker = spawn("trackdrop-ticker", "ticker");
+    let mut ticker = spawn("trackdrop-ticker", "ticker");
     let running = ticker_state(
         &mut heartbeats,
         ServiceState::Running,
@@ -114,12 +114,18 @@ fn the_ticker_and_echo_processes_exchange_pings_and_the_ticker_notices_a_dead_ec
     });
     assert!(answered.is_some(), "the echo answered no pings");
     drop(echo);
-    ticker_state(
+    if ticker_state(
         &mut heartbeats,
         ServiceState::Degraded,
         Duration::from_secs(5),
     )
-    .expect("the ticker did not notice the echo was gone");
+    .is_none()
+    {
+        panic!(
+            "the ticker did not notice the echo was gone (ticker exit status: {:?})",
+            ticker.child.try_wait()
+        );
+    }
     let _echo = spawn("trackdrop-echo", "echo");
     let back = ticker_state(
         &mut heartbeats,

@@ -10,7 +10,7 @@ use std::time::Duration;
 use common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{recv_timeout, Subscriber, Transport};
-use trackdrop_messages::{topics, Heartbeat, Name, Ping};
+use trackdrop_messages::{topics, Heartbeat, Name, Ping, ServiceState};
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 struct Gateway {
@@ -46,11 +46,21 @@ direction = "from_ground"
         ),
     )
     .unwrap();
+    let bus = IpcBus::open(&vehicle, "test-watch").unwrap();
+    let mut beats = bus.subscriber(topics::HEARTBEAT).unwrap();
     let process = Running::spawn(
         Command::new(bin("trackdrop-gateway"))
             .args(["--vehicle", &vehicle, "--name", "gateway", "--config"])
             .arg(&config),
     );
+    // The Zenoh peers connect as clients, which fails at once if nothing listens yet: wait for
+    // the gateway to report itself running, which it does once its session is open.
+    wait_for(Duration::from_secs(10), || {
+        let beat: Heartbeat = recv_timeout(&bus, &mut beats, Duration::from_millis(50)).unwrap()?;
+        (beat.header.source.as_str() == "gateway" && beat.state == ServiceState::Running)
+            .then_some(())
+    })
+    .expect("the gateway never ran");
     Gateway {
         _dir: dir,
         vehicle,

@@ -18,6 +18,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::port::{DegradationAction, DegradationCause, DegradationInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
@@ -225,6 +226,23 @@ impl<M: Message> Publisher<M> for IpcPublisher<M> {
     }
 }
 
+/// A receiver that died mid-operation can leave its connection corrupted. That must not fail
+/// the sender's other deliveries (and with them the sending service): log it and go on; the
+/// dead node's resources go when the next node is created or the supervisor restarts it.
+fn tolerate_broken_receiver(cause: DegradationCause, info: &DegradationInfo) -> DegradationAction {
+    let cause = match cause {
+        DegradationCause::FailedToEstablishConnection => "no connection could be established",
+        DegradationCause::ConnectionCorrupted => "the connection is corrupted",
+    };
+    tracing::warn!(
+        cause,
+        sender = info.sender_port_id,
+        receiver = info.receiver_port_id,
+        "degraded iceoryx2 connection, skipping it"
+    );
+    DegradationAction::Ignore
+}
+
 /// A missed notification delays a subscriber until its next wake-up; it never loses data, so it
 /// is logged, not returned.
 fn notify(notifier: &Notifier<Ipc>, key: &str) {
@@ -341,6 +359,7 @@ impl Transport for IpcBus {
         let service = self.message_service::<M>(&key, &name)?;
         let publisher = service
             .publisher_builder()
+            .set_degradation_handler(tolerate_broken_receiver)
             .create()
             .map_err(|e| port_error(&key, e))?;
         let notifier = self.event_ports(&key, &name)?.notifier(&key)?;
@@ -356,6 +375,7 @@ impl Transport for IpcBus {
         let service = self.message_service::<M>(&key, &name)?;
         let subscriber = service
             .subscriber_builder()
+            .set_degradation_handler(tolerate_broken_receiver)
             .buffer_size(MESSAGE_BUFFER)
             .create()
             .map_err(|e| port_error(&key, e))?;
@@ -376,6 +396,7 @@ impl Transport for IpcBus {
         let service = self.frame_service(&key, &name)?;
         let publisher = service
             .publisher_builder()
+            .set_degradation_handler(tolerate_broken_receiver)
             .initial_max_slice_len(max_frame_bytes)
             // A larger frame than announced reallocates instead of failing.
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
@@ -394,6 +415,7 @@ impl Transport for IpcBus {
         let service = self.frame_service(&key, &name)?;
         let subscriber = service
             .subscriber_builder()
+            .set_degradation_handler(tolerate_broken_receiver)
             .buffer_size(FRAME_BUFFER)
             .create()
             .map_err(|e| port_error(&key, e))?;

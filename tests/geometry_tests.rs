@@ -4,8 +4,7 @@
 
 mod common;
 
-use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use common::*;
 use nalgebra::{Vector2, Vector3};
@@ -13,20 +12,12 @@ use serde_json::{json, Value};
 use trackdrop_geometry::{CameraModel, Distortion};
 
 fn python_check(mode: &str, request: &Value) -> Value {
-    let mut child = Command::new(python())
-        .arg(peer_script("geometry_check.py"))
-        .arg(mode)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(request.to_string().as_bytes())
-        .unwrap();
-    let output = child.wait_with_output().unwrap();
+    let output = output_with_stdin(
+        Command::new(python())
+            .arg(peer_script("geometry_check.py"))
+            .arg(mode),
+        request.to_string().as_bytes(),
+    );
     assert!(output.status.success(), "the Python check failed");
     serde_json::from_slice(&output.stdout).unwrap()
 }
@@ -101,19 +92,10 @@ fn geolocate_answers_each_line_and_its_wgs84_matches_pymap3d() {
     lines.push(json!({ "pixel": [1.0, 2.0] }));
     let input: String =
         lines.iter().map(|l| format!("{l}\n")).collect::<String>() + "{broken json\n";
-    let mut child = Command::new(bin("trackdrop"))
-        .arg("geolocate")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let output = child.wait_with_output().unwrap();
+    let output = output_with_stdin(
+        Command::new(bin("trackdrop")).arg("geolocate"),
+        input.as_bytes(),
+    );
     assert!(output.status.success());
     let records: Vec<Value> = String::from_utf8(output.stdout)
         .unwrap()

@@ -130,6 +130,18 @@ pub fn wait_for<T>(timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> O
     }
 }
 
+/// Runs `command` with `input` on its standard input and returns what it printed.
+pub fn output_with_stdin(command: &mut Command, input: &[u8]) -> std::process::Output {
+    use std::io::Write;
+    let mut child = command
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
+    child.stdin.take().expect("piped").write_all(input).unwrap();
+    child.wait_with_output().unwrap()
+}
+
 /// The Python of the virtual environment that `scripts/setup.sh` makes, with the test peers
 /// from PyPI (eclipse-zenoh, pymavlink, ...).
 pub fn python() -> PathBuf {

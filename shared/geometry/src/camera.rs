@@ -180,12 +180,13 @@ impl CameraModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use proptest::prelude::*;
 
     use super::*;
 
-    fn distorted_camera() -> CameraModel {
+    /// A strongly distorted 640x480 camera, shared by the geometry tests.
+    pub(crate) fn distorted_camera() -> CameraModel {
         CameraModel {
             width_px: 640,
             height_px: 480,

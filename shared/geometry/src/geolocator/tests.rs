@@ -2,7 +2,6 @@ use proptest::prelude::*;
 
 use super::*;
 use crate::frames::ned_from_body_euler;
-use crate::Distortion;
 
 fn level_pose(height: f64, heading: f64, joints: GimbalJoints) -> Pose {
     Pose {
@@ -123,15 +122,7 @@ fn a_non_finite_pose_is_an_error_not_a_point() {
 
 fn distorted() -> Geolocator {
     Geolocator {
-        camera: CameraModel {
-            width_px: 640,
-            height_px: 480,
-            fx_px: 520.0,
-            fy_px: 515.0,
-            cx_px: 322.5,
-            cy_px: 236.0,
-            distortion: Distortion::from_opencv(&[-0.28, 0.09, 0.001, -0.0005, -0.012]).unwrap(),
-        },
+        camera: crate::camera::tests::distorted_camera(),
         mount: Mount {
             body_from_base: UnitQuaternion::from_euler_angles(0.01, -0.02, 0.03),
             lever_arm_in_body_m: Vector3::new(0.2, 0.0, 0.1),

@@ -1,0 +1,31 @@
+//! Target fusion (paper 3.2): the data-driven error model (eqs 15-19), the adaptive-covariance
+//! Kalman filter DAC-KF (eqs 13-14, 20-22) and its constant-covariance baseline, and the
+//! candidate tracker of Algorithm 1.
+//!
+//! | paper | here |
+//! |---|---|
+//! | eqs 10-12, the Kalman filter | [`filter::PositionFilter`] |
+//! | eqs 13-14, velocity input from past states over t_max | [`filter::VelocityInput`] |
+//! | eqs 15-16, estimated observation error | [`error_model::ErrorModel::estimate`] |
+//! | eq 19, least-squares fit | [`error_model::ErrorModel::fit`] |
+//! | eq 20, adaptive R'_k and Q'_k | [`filter::AdaptiveNoise::covariances`] |
+//! | eqs 21-22, DAC-KF | [`filter::PositionFilter`] with [`filter::Noise::Adaptive`] |
+//! | Algorithm 1, candidates within D_max | [`tracker::Tracker`] |
+//!
+//! Pure: time comes in with each observation, nothing reads a clock or does I/O.
+
+pub mod error_model;
+pub mod filter;
+pub mod tracker;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// One geolocated observation, as the geolocator publishes it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Exposure time of the frame, ns on the stack's clock.
+    pub stamp_ns: u64,
+    pub point_ned_m: Vector3<f64>,
+    pub features: error_model::Features,
+}

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod eval;
+mod fusion_cli;
 mod geolocate;
 mod status;
 
@@ -40,6 +41,37 @@ enum Command {
         /// Read from this file instead of stdin.
         input: Option<std::path::PathBuf>,
     },
+    /// Fit the observation error model (paper eqs 15-19) to observations with ground truth.
+    FitErrorModel {
+        /// JSON lines: `features` and `error_m`, or `point_ned_m` and `truth_ned_m`.
+        #[arg(long)]
+        input: std::path::PathBuf,
+        /// Where to write the model (JSON), for `fuse --model` and the fusion service.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Use eq 16 as printed instead of eq 15 made linear.
+        #[arg(long)]
+        eq16: bool,
+    },
+    /// Run a filter and the Algorithm 1 tracker over recorded observations (JSON lines).
+    Fuse {
+        #[arg(long, value_enum, default_value = "dac-kf")]
+        filter: fusion_cli::FilterKind,
+        #[arg(long)]
+        input: std::path::PathBuf,
+        /// Output JSON lines (default: stdout).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// The error model for dac-kf.
+        #[arg(long)]
+        model: Option<std::path::PathBuf>,
+        /// The KF baseline's constant R, m^2 per axis.
+        #[arg(long, default_value_t = 0.25)]
+        measurement_m2: f64,
+        /// The KF baseline's constant Q, m^2 per axis and step.
+        #[arg(long, default_value_t = 0.05)]
+        process_m2: f64,
+    },
     /// Evaluations of the pure cores against the paper's scenarios.
     Eval {
         #[command(subcommand)]
@@ -63,6 +95,29 @@ fn main() -> ExitCode {
             report(status::run(&args))
         }
         Command::Geolocate { input } => report(geolocate::run(input)),
+        Command::FitErrorModel { input, out, eq16 } => {
+            let form = if eq16 {
+                trackdrop_fusion::error_model::ModelForm::Eq16
+            } else {
+                trackdrop_fusion::error_model::ModelForm::Eq15
+            };
+            report(fusion_cli::fit(&input, &out, form))
+        }
+        Command::Fuse {
+            filter,
+            input,
+            out,
+            model,
+            measurement_m2,
+            process_m2,
+        } => report(fusion_cli::fuse(
+            &input,
+            out,
+            filter,
+            model,
+            measurement_m2,
+            process_m2,
+        )),
         Command::Eval { eval } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(eval::run(eval))

@@ -1,0 +1,145 @@
+//! `trackdrop fit-error-model` and `trackdrop fuse`: the fusion core on users' own logs, as JSON
+//! lines (docs/fusion.md).
+
+use std::io::{BufRead, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use nalgebra::Vector3;
+use serde::Deserialize;
+use serde_json::json;
+use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
+use trackdrop_fusion::filter::{AdaptiveNoise, Noise};
+use trackdrop_fusion::tracker::{Outcome, Tracker, TrackerConfig};
+use trackdrop_fusion::Observation;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FilterKind {
+    /// The paper's data-driven adaptive-covariance KF (needs --model).
+    DacKf,
+    /// The constant-covariance KF baseline of Tab. 3.
+    Kf,
+}
+
+#[derive(Deserialize)]
+struct Line {
+    #[serde(default)]
+    stamp_ns: Option<u64>,
+    point_ned_m: Option<[f64; 3]>,
+    features: Features,
+    /// For fitting: the true position of the target at that time, or directly the error.
+    #[serde(default)]
+    truth_ned_m: Option<[f64; 3]>,
+    #[serde(default)]
+    error_m: Option<f64>,
+}
+
+fn lines(path: &Path) -> anyhow::Result<impl Iterator<Item = (usize, anyhow::Result<Line>)>> {
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    Ok(std::io::BufReader::new(file)
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()))
+        .map(|(i, l)| {
+            (
+                i + 1,
+                l.map_err(anyhow::Error::from)
+                    .and_then(|l| Ok(serde_json::from_str::<Line>(&l)?)),
+            )
+        }))
+}
+
+pub fn fit(input: &Path, out: &Path, form: ModelForm) -> anyhow::Result<()> {
+    let mut samples = Vec::new();
+    for (number, line) in lines(input)? {
+        let line = line.with_context(|| format!("{}:{number}", input.display()))?;
+        let error = match (line.error_m, line.point_ned_m, line.truth_ned_m) {
+            (Some(e), _, _) => e,
+            (None, Some(p), Some(t)) => (Vector3::from(p) - Vector3::from(t)).xy().norm(),
+            _ => anyhow::bail!(
+                "{}:{number}: give `error_m`, or `point_ned_m` and `truth_ned_m`",
+                input.display()
+            ),
+        };
+        samples.push((line.features, error));
+    }
+    let (model, quality) = ErrorModel::fit(form, &samples)?;
+    std::fs::write(out, serde_json::to_string_pretty(&model)? + "\n")
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    let [a1, a2, a4, a5] = model.coefficients;
+    println!(
+        "error model ({form:?}) from {} samples, written to {}",
+        quality.samples,
+        out.display()
+    );
+    println!("  A'1 = {a1:.6}  A'2 = {a2:.6}  A4 = {a4:.6}  A5 = {a5:.6}");
+    println!(
+        "  R^2 = {:.4}, mean relative deviation |E^ - E| / E = {:.2}% (the paper reports 9.47%)",
+        quality.r_squared,
+        quality.mean_relative_deviation * 100.0
+    );
+    Ok(())
+}
+
+pub fn fuse(
+    input: &Path,
+    out: Option<PathBuf>,
+    filter: FilterKind,
+    model: Option<PathBuf>,
+    measurement_m2: f64,
+    process_m2: f64,
+) -> anyhow::Result<()> {
+    let noise = match (filter, model) {
+        (FilterKind::DacKf, Some(path)) => {
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            let model: ErrorModel = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not an error model", path.display()))?;
+            Noise::Adaptive {
+                model,
+                adaptation: AdaptiveNoise::default(),
+            }
+        }
+        (FilterKind::DacKf, None) => {
+            anyhow::bail!("--filter dac-kf needs --model (from `trackdrop fit-error-model`)")
+        }
+        (FilterKind::Kf, _) => Noise::Constant {
+            measurement_m2,
+            process_m2,
+        },
+    };
+    let mut tracker = Tracker::new(TrackerConfig::default(), noise);
+    let mut writer: Box<dyn Write> = match &out {
+        Some(path) => Box::new(BufWriter::new(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot write {}", path.display()))?,
+        )),
+        None => Box::new(BufWriter::new(std::io::stdout().lock())),
+    };
+    for (number, line) in lines(input)? {
+        let record = line.and_then(|line| {
+            let stamp_ns = line.stamp_ns.context("missing `stamp_ns`")?;
+            let point = line.point_ned_m.context("missing `point_ned_m`")?;
+            let observation = Observation { stamp_ns, point_ned_m: Vector3::from(point), features: line.features };
+            let outcome = tracker.observe(&observation);
+            tracker.maintain(stamp_ns);
+            let primary = tracker.primary(stamp_ns).map(|t| {
+                let (p, v) = (t.filter.position(), t.filter.velocity());
+                json!({ "track": t.id, "position_ned_m": [p.x, p.y, p.z], "velocity_ned_m_s": [v.x, v.y, v.z], "hits": t.hits })
+            });
+            let outcome = match outcome {
+                Outcome::Fused { track, nis } => json!({ "fused": track, "nis": nis }),
+                Outcome::Started { track } => json!({ "started": track }),
+                Outcome::Rejected(why) => json!({ "rejected": format!("{why:?}") }),
+            };
+            Ok(json!({ "stamp_ns": stamp_ns, "outcome": outcome, "primary": primary }))
+        });
+        let mut record = record.unwrap_or_else(|e| json!({ "error": format!("{e:#}") }));
+        record["line"] = json!(number);
+        writeln!(writer, "{record}")?;
+    }
+    writer.flush()?;
+    eprintln!("{:?}", tracker.counters());
+    Ok(())
+}

@@ -1,0 +1,131 @@
+//! `trackdrop fit-error-model` and `trackdrop fuse` as a user runs them on a log.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde_json::{json, Value};
+
+fn features(rng: &mut ChaCha8Rng) -> Value {
+    json!({
+        "pitch_rate_rad_s": rng.gen_range(0.0..0.3),
+        "gimbal_rate_rad_s": rng.gen_range(0.0..0.5),
+        "height_m": 80.0,
+        "los_elevation_rad": rng.gen_range(0.6..1.5),
+        "ground_speed_m_s": rng.gen_range(0.0..5.0),
+    })
+}
+
+#[test]
+fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    // Errors that follow eq 15 with known coefficients, 3% noise.
+    let truth = [0.02, 0.01, 0.03, 0.2];
+    let training: String = (0..1500)
+        .map(|_| {
+            let f = features(&mut rng);
+            let per_tan = 1.0 / f["los_elevation_rad"].as_f64().unwrap().tan();
+            let h = f["height_m"].as_f64().unwrap();
+            let e = truth[0] * f["pitch_rate_rad_s"].as_f64().unwrap() * h * per_tan
+                + truth[1] * f["gimbal_rate_rad_s"].as_f64().unwrap() * h * per_tan
+                + truth[2] * f["ground_speed_m_s"].as_f64().unwrap()
+                + truth[3];
+            format!(
+                "{}\n",
+                json!({ "features": f, "error_m": e * rng.gen_range(0.97..1.03) })
+            )
+        })
+        .collect();
+    let (data, model) = (
+        dir.path().join("train.jsonl"),
+        dir.path().join("model.json"),
+    );
+    std::fs::write(&data, training).unwrap();
+    let fit = Command::new(bin("trackdrop"))
+        .args(["fit-error-model", "--input"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(
+        fit.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fit.stderr)
+    );
+    assert!(String::from_utf8_lossy(&fit.stdout).contains("mean relative deviation"));
+    let fitted: Value = serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    for (got, want) in fitted["coefficients"].as_array().unwrap().iter().zip(truth) {
+        assert!(
+            (got.as_f64().unwrap() - want).abs() < 0.03 * want + 1e-3,
+            "{fitted}"
+        );
+    }
+
+    // A target at 1 m/s seen at 10 Hz with 0.5 m noise per axis.
+    let noise = Normal::new(0.0, 0.5).unwrap();
+    let mut raw_error = 0.0;
+    let log: String = (0..300)
+        .map(|k| {
+            let t = k as f64 * 0.1;
+            let (x, y) = (t, 5.0 + 0.2 * t);
+            let (ox, oy) = (x + noise.sample(&mut rng), y + noise.sample(&mut rng));
+            raw_error += ((ox - x).powi(2) + (oy - y).powi(2)).sqrt();
+            format!("{}\n", json!({ "stamp_ns": (t * 1e9) as u64, "point_ned_m": [ox, oy, 0.0], "features": features(&mut rng) }))
+        })
+        .collect();
+    let observations = dir.path().join("obs.jsonl");
+    std::fs::write(&observations, log).unwrap();
+    let fused = Command::new(bin("trackdrop"))
+        .args(["fuse", "--filter", "dac-kf", "--model"])
+        .arg(&model)
+        .arg("--input")
+        .arg(&observations)
+        .output()
+        .unwrap();
+    assert!(
+        fused.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fused.stderr)
+    );
+    let records: Vec<Value> = String::from_utf8(fused.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(records.len(), 300);
+    let settled: Vec<f64> = records[100..]
+        .iter()
+        .map(|r| {
+            let t = r["stamp_ns"].as_f64().unwrap() * 1e-9;
+            let p = &r["primary"]["position_ned_m"];
+            ((p[0].as_f64().unwrap() - t).powi(2)
+                + (p[1].as_f64().unwrap() - 5.0 - 0.2 * t).powi(2))
+            .sqrt()
+        })
+        .collect();
+    let fused_mean = settled.iter().sum::<f64>() / settled.len() as f64;
+    let raw_mean = raw_error / 300.0;
+        // A sanity bound that fusion helps with eq 20's default constants; the Tab. 3 figures (with
+    // tuned constants, on simulator data) are the fusion evaluation's job.
+    assert!(fused_mean < 0.7 * raw_mean, "fused {fused_mean:.3} m vs raw {raw_mean:.3} m");
+}
+
+#[test]
+fn dac_kf_without_a_model_is_refused_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("obs.jsonl");
+    std::fs::write(&input, "").unwrap();
+    let output = Command::new(bin("trackdrop"))
+        .args(["fuse", "--input"])
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("fit-error-model"));
+}

@@ -8,10 +8,11 @@ use anyhow::Context;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use serde_json::json;
+use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
 use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
-use trackdrop_fusion::filter::{AdaptiveNoise, Noise};
+use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Outcome, Tracker, TrackerConfig};
-use trackdrop_fusion::Observation;
+use trackdrop_fusion::{FilterSpec, Observation, TargetFilter};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FilterKind {
@@ -19,6 +20,12 @@ pub enum FilterKind {
     DacKf,
     /// The constant-covariance KF baseline of Tab. 3.
     Kf,
+    /// [17]: R from the observation's range and view angle.
+    ImprovedKf,
+    /// [9]: constant velocity, line-of-sight measurement (needs `camera_ned_m` per line).
+    Ekf,
+    /// [16]: unscented, with Sage-Husa measurement-noise adaptation.
+    Aukf,
 }
 
 #[derive(Deserialize)]
@@ -28,6 +35,8 @@ struct Line {
     point_ned_m: Option<[f64; 3]>,
     features: Features,
     /// For fitting: the true position of the target at that time, or directly the error.
+    #[serde(default)]
+    camera_ned_m: Option<[f64; 3]>,
     #[serde(default)]
     truth_ned_m: Option<[f64; 3]>,
     #[serde(default)]
@@ -90,13 +99,13 @@ pub fn fuse(
     measurement_m2: f64,
     process_m2: f64,
 ) -> anyhow::Result<()> {
-    let noise = match (filter, model) {
+    let spec = match (filter, model) {
         (FilterKind::DacKf, Some(path)) => {
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
             let model: ErrorModel = serde_json::from_str(&text)
                 .with_context(|| format!("{} is not an error model", path.display()))?;
-            Noise::Adaptive {
+            FilterSpec::DacKf {
                 model,
                 adaptation: AdaptiveNoise::default(),
             }
@@ -104,12 +113,22 @@ pub fn fuse(
         (FilterKind::DacKf, None) => {
             anyhow::bail!("--filter dac-kf needs --model (from `trackdrop fit-error-model`)")
         }
-        (FilterKind::Kf, _) => Noise::Constant {
+        (FilterKind::Kf, _) => FilterSpec::Kf {
             measurement_m2,
             process_m2,
         },
+        (FilterKind::ImprovedKf, _) => FilterSpec::ImprovedKf {
+            sigma_at_reference_m: measurement_m2.sqrt(),
+            reference_range_m: 100.0,
+            process_m2,
+        },
+        (FilterKind::Ekf, _) => FilterSpec::Ekf(EkfConfig::default()),
+        (FilterKind::Aukf, _) => FilterSpec::Aukf(AukfConfig {
+            initial_measurement_m2: measurement_m2,
+            ..Default::default()
+        }),
     };
-    let mut tracker = Tracker::new(TrackerConfig::default(), noise);
+    let mut tracker = Tracker::new(TrackerConfig::default(), spec);
     let mut writer: Box<dyn Write> = match &out {
         Some(path) => Box::new(BufWriter::new(
             std::fs::File::create(path)
@@ -121,7 +140,12 @@ pub fn fuse(
         let record = line.and_then(|line| {
             let stamp_ns = line.stamp_ns.context("missing `stamp_ns`")?;
             let point = line.point_ned_m.context("missing `point_ned_m`")?;
-            let observation = Observation { stamp_ns, point_ned_m: Vector3::from(point), features: line.features };
+            let observation = Observation {
+                stamp_ns,
+                point_ned_m: Vector3::from(point),
+                camera_ned_m: line.camera_ned_m.map(Vector3::from),
+                features: line.features,
+            };
             let outcome = tracker.observe(&observation);
             tracker.maintain(stamp_ns);
             let primary = tracker.primary(stamp_ns).map(|t| {

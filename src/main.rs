@@ -65,10 +65,11 @@ enum Command {
         /// The error model for dac-kf.
         #[arg(long)]
         model: Option<std::path::PathBuf>,
-        /// The KF baseline's constant R, m^2 per axis.
+        /// R of the KF (m^2 per axis); also the AUKF's initial R and, as its square root, the
+        /// Improved-KF's sigma at 100 m.
         #[arg(long, default_value_t = 0.25)]
         measurement_m2: f64,
-        /// The KF baseline's constant Q, m^2 per axis and step.
+        /// Q of the KF and the Improved-KF, m^2 per axis and step.
         #[arg(long, default_value_t = 0.05)]
         process_m2: f64,
     },

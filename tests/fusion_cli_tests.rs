@@ -76,44 +76,58 @@ fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
             let (x, y) = (t, 5.0 + 0.2 * t);
             let (ox, oy) = (x + noise.sample(&mut rng), y + noise.sample(&mut rng));
             raw_error += ((ox - x).powi(2) + (oy - y).powi(2)).sqrt();
-            format!("{}\n", json!({ "stamp_ns": (t * 1e9) as u64, "point_ned_m": [ox, oy, 0.0], "features": features(&mut rng) }))
+            format!("{}\n", json!({ "stamp_ns": (t * 1e9) as u64, "point_ned_m": [ox, oy, 0.0], "camera_ned_m": [t - 30.0, 0.0, -80.0], "features": features(&mut rng) }))
         })
         .collect();
     let observations = dir.path().join("obs.jsonl");
     std::fs::write(&observations, log).unwrap();
-    let fused = Command::new(bin("trackdrop"))
-        .args(["fuse", "--filter", "dac-kf", "--model"])
-        .arg(&model)
-        .arg("--input")
-        .arg(&observations)
-        .output()
-        .unwrap();
-    assert!(
-        fused.status.success(),
-        "{}",
-        String::from_utf8_lossy(&fused.stderr)
-    );
-    let records: Vec<Value> = String::from_utf8(fused.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    assert_eq!(records.len(), 300);
-    let settled: Vec<f64> = records[100..]
-        .iter()
-        .map(|r| {
-            let t = r["stamp_ns"].as_f64().unwrap() * 1e-9;
-            let p = &r["primary"]["position_ned_m"];
-            ((p[0].as_f64().unwrap() - t).powi(2)
-                + (p[1].as_f64().unwrap() - 5.0 - 0.2 * t).powi(2))
-            .sqrt()
-        })
-        .collect();
-    let fused_mean = settled.iter().sum::<f64>() / settled.len() as f64;
     let raw_mean = raw_error / 300.0;
-        // A sanity bound that fusion helps with eq 20's default constants; the Tab. 3 figures (with
+    let mean_error = |filter: &str| -> f64 {
+        let mut command = Command::new(bin("trackdrop"));
+        command
+            .args(["fuse", "--filter", filter, "--input"])
+            .arg(&observations);
+        if filter == "dac-kf" {
+            command.arg("--model").arg(&model);
+        }
+        let fused = command.output().unwrap();
+        assert!(
+            fused.status.success(),
+            "{filter}: {}",
+            String::from_utf8_lossy(&fused.stderr)
+        );
+        let records: Vec<Value> = String::from_utf8(fused.stdout)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(records.len(), 300, "{filter}: one record per line");
+        let settled: Vec<f64> = records[100..]
+            .iter()
+            .map(|r| {
+                let t = r["stamp_ns"].as_f64().unwrap() * 1e-9;
+                let p = &r["primary"]["position_ned_m"];
+                ((p[0].as_f64().unwrap() - t).powi(2)
+                    + (p[1].as_f64().unwrap() - 5.0 - 0.2 * t).powi(2))
+                .sqrt()
+            })
+            .collect();
+        settled.iter().sum::<f64>() / settled.len() as f64
+    };
+    // A sanity bound that fusion helps with eq 20's default constants; the Tab. 3 figures (with
     // tuned constants, on simulator data) are the fusion evaluation's job.
-    assert!(fused_mean < 0.7 * raw_mean, "fused {fused_mean:.3} m vs raw {raw_mean:.3} m");
+    let dac = mean_error("dac-kf");
+    assert!(
+        dac < 0.7 * raw_mean,
+        "DAC-KF {dac:.3} m vs raw {raw_mean:.3} m"
+    );
+    for filter in ["kf", "improved-kf", "ekf", "aukf"] {
+        let fused = mean_error(filter);
+        assert!(
+            fused < raw_mean,
+            "{filter} {fused:.3} m vs raw {raw_mean:.3} m"
+        );
+    }
 }
 
 #[test]

@@ -12,7 +12,7 @@ import time
 
 import zenoh
 
-VERSION = 1
+VERSION = 2
 
 
 def fnv1a32(text):

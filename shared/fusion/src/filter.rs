@@ -67,6 +67,15 @@ pub enum Noise {
         model: ErrorModel,
         adaptation: AdaptiveNoise,
     },
+    /// The Improved-KF of the paper's [17]: R grows with the observation distance and with
+    /// the grazing of the line of sight. The ground error of an angular error delta is
+    /// `delta * range / sin(alpha)`, with `range = h / sin(alpha)`, so
+    /// `sigma = sigma_ref (range / range_ref) / sin(alpha)`.
+    RangeScaled {
+        sigma_at_reference_m: f64,
+        reference_range_m: f64,
+        process_m2: f64,
+    },
 }
 
 impl Noise {
@@ -79,6 +88,16 @@ impl Noise {
             } => (*measurement_m2, *process_m2),
             Noise::Adaptive { model, adaptation } => {
                 adaptation.covariances(model.estimate(features))
+            }
+            Noise::RangeScaled {
+                sigma_at_reference_m,
+                reference_range_m,
+                process_m2,
+            } => {
+                let sin = features.los_elevation_rad.sin();
+                let range = features.height_m / sin;
+                let sigma = sigma_at_reference_m * (range / reference_range_m) / sin;
+                (sigma * sigma, *process_m2)
             }
         }
     }
@@ -126,6 +145,9 @@ pub enum StepError {
     OutOfOrder { stamp_ns: u64, last_ns: u64 },
     #[error("observation is not finite")]
     NotFinite,
+    /// A filter that measures bearings got an observation without the camera's position.
+    #[error("observation without the camera position, which this filter needs")]
+    NoCamera,
     /// Farther from the prediction than the innovation gate allows: dropped, not fused.
     #[error("observation outside the innovation gate (NIS {nis:.1} > {gate:.1})")]
     OutsideGate { nis: f64, gate: f64 },

@@ -14,9 +14,13 @@
 //!
 //! Pure: time comes in with each observation, nothing reads a clock or does I/O.
 
+pub mod baselines;
 pub mod error_model;
 pub mod filter;
+mod kind;
 pub mod tracker;
+
+pub use kind::{AnyFilter, FilterSpec, TargetFilter};
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -27,5 +31,8 @@ pub struct Observation {
     /// Exposure time of the frame, ns on the stack's clock.
     pub stamp_ns: u64,
     pub point_ned_m: Vector3<f64>,
+    /// Where the camera was; filters that measure bearings (the EKF baseline) need it.
+    #[serde(default)]
+    pub camera_ned_m: Option<Vector3<f64>>,
     pub features: error_model::Features,
 }

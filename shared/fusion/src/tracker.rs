@@ -6,8 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::filter::{Noise, PositionFilter, StepError};
+use crate::filter::StepError;
 use crate::Observation;
+use crate::{AnyFilter, FilterSpec, TargetFilter};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -48,7 +49,7 @@ pub enum Status {
 #[derive(Debug, Clone)]
 pub struct Track {
     pub id: u32,
-    pub filter: PositionFilter,
+    pub filter: AnyFilter,
     pub hits: u32,
     pub first_seen_ns: u64,
     confirmed: bool,
@@ -78,6 +79,8 @@ pub enum Rejection {
     OutsideGate,
     /// A new candidate, but every slot holds a confirmed track.
     NoCapacity,
+    /// The filter cannot use it (the EKF without the camera position).
+    Unusable,
 }
 
 /// Counts of what the tracker did, for heartbeats and the evaluation.
@@ -90,21 +93,22 @@ pub struct TrackerCounters {
     pub stale: u64,
     pub outside_gate: u64,
     pub no_capacity: u64,
+    pub unusable: u64,
 }
 
 pub struct Tracker {
     config: TrackerConfig,
-    noise: Noise,
+    spec: FilterSpec,
     tracks: Vec<Track>,
     next_id: u32,
     counters: TrackerCounters,
 }
 
 impl Tracker {
-    pub fn new(config: TrackerConfig, noise: Noise) -> Self {
+    pub fn new(config: TrackerConfig, spec: FilterSpec) -> Self {
         Self {
             config,
-            noise,
+            spec,
             tracks: Vec::new(),
             next_id: 1,
             counters: TrackerCounters::default(),
@@ -176,6 +180,7 @@ impl Tracker {
                     Err(StepError::OutOfOrder { .. }) => self.reject(Rejection::Stale),
                     Err(StepError::OutsideGate { .. }) => self.reject(Rejection::OutsideGate),
                     Err(StepError::NotFinite) => self.reject(Rejection::NotFinite),
+                    Err(StepError::NoCamera) => self.reject(Rejection::Unusable),
                 }
             }
             None => self.start(observation),
@@ -200,13 +205,17 @@ impl Tracker {
                 None => return self.reject(Rejection::NoCapacity),
             }
         }
+        let filter = match self.spec.start(observation) {
+            Ok(filter) => filter,
+            Err(_) => return self.reject(Rejection::Unusable),
+        };
         let id = self.next_id;
         self.next_id = self.next_id.wrapping_add(1).max(1);
         let mut recent_hits_ns = std::collections::VecDeque::new();
         recent_hits_ns.push_back(observation.stamp_ns);
         self.tracks.push(Track {
             id,
-            filter: PositionFilter::new(self.noise, observation),
+            filter,
             hits: 1,
             first_seen_ns: observation.stamp_ns,
             confirmed: self.config.confirm_hits <= 1,
@@ -222,6 +231,7 @@ impl Tracker {
             Rejection::Stale => &mut self.counters.stale,
             Rejection::OutsideGate => &mut self.counters.outside_gate,
             Rejection::NoCapacity => &mut self.counters.no_capacity,
+            Rejection::Unusable => &mut self.counters.unusable,
         };
         *counter += 1;
         Outcome::Rejected(why)
@@ -256,6 +266,7 @@ mod tests {
         Observation {
             stamp_ns: (t_s * 1e9) as u64,
             point_ned_m: Vector3::new(x, y, 0.0),
+            camera_ned_m: None,
             features: Features::default(),
         }
     }
@@ -263,7 +274,7 @@ mod tests {
     fn tracker() -> Tracker {
         Tracker::new(
             TrackerConfig::default(),
-            Noise::Constant {
+            FilterSpec::Kf {
                 measurement_m2: 0.25,
                 process_m2: 0.05,
             },
@@ -359,7 +370,7 @@ mod tests {
                 max_tracks: 2,
                 ..Default::default()
             },
-            Noise::Constant {
+            FilterSpec::Kf {
                 measurement_m2: 0.25,
                 process_m2: 0.05,
             },

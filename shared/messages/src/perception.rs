@@ -53,6 +53,9 @@ pub struct Observation {
     pub header: Header,
     pub frame_seq: u64,
     pub point_ned_m: [f64; 3],
+    /// Where the camera was: the line of sight runs from here to the point (filters with a
+    /// bearing measurement, such as the EKF baseline, need it).
+    pub camera_ned_m: [f64; 3],
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub altitude_amsl_m: f64,

@@ -9,6 +9,7 @@ fn observation(t_s: f64, point: Vector3<f64>) -> Observation {
     Observation {
         stamp_ns: (t_s * 1e9) as u64,
         point_ned_m: point,
+        camera_ned_m: None,
         features: Features {
             los_elevation_rad: 1.0,
             height_m: 80.0,
@@ -130,6 +131,29 @@ fn an_outlier_is_gated_out_and_changes_nothing() {
         (filter.position(), filter.covariance(), filter.last_ns()),
         before
     );
+}
+
+#[test]
+fn the_improved_kf_noise_grows_with_range_and_grazing() {
+    let noise = Noise::RangeScaled {
+        sigma_at_reference_m: 0.3,
+        reference_range_m: 100.0,
+        process_m2: 0.05,
+    };
+    // Straight down from 100 m: the reference case.
+    let nadir = Features {
+        height_m: 100.0,
+        los_elevation_rad: std::f64::consts::FRAC_PI_2,
+        ..Default::default()
+    };
+    assert!((noise.covariances(&nadir).0 - 0.09).abs() < 1e-12);
+    // 30 degrees above the ground from 100 m: range 200 m, and 1/sin(30 deg) = 2 more.
+    let oblique = Features {
+        height_m: 100.0,
+        los_elevation_rad: 30f64.to_radians(),
+        ..Default::default()
+    };
+    assert!((noise.covariances(&oblique).0 - (0.3 * 2.0 * 2.0f64).powi(2)).abs() < 1e-9);
 }
 
 #[test]

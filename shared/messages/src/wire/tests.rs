@@ -148,7 +148,7 @@ fn ping_encoding_is_pinned() {
     assert_eq!(
         hex(&encode(&ping).unwrap()),
         concat!(
-            "0100",             // schema version 1
+            "0200",             // schema version 2
             "cdc1daae",         // FNV-1a of "trackdrop::Ping" (0xaedac1cd)
             "0000",             // reserved
             "07ca9a3b00000000", // stamp_ns
@@ -168,7 +168,7 @@ fn tracks_encoding_is_pinned() {
 }
 
 const GOLDEN_TRACKS: &str = concat!(
-    "010059076d1f0000", // envelope: version 1, FNV-1a of "trackdrop::Tracks"
+    "020059076d1f0000", // envelope: version 2, FNV-1a of "trackdrop::Tracks"
     "07ca9a3b000000002a000000000000000600000000000000667573696f6e", // header
     "0700000001", // primary_id 7, has_primary
     "0100000000000000", // 1 track

@@ -43,20 +43,86 @@ struct Line {
     error_m: Option<f64>,
 }
 
-fn lines(path: &Path) -> anyhow::Result<impl Iterator<Item = (usize, anyhow::Result<Line>)>> {
+/// One row of a CSV log: the same fields as a JSON line, flattened (`n,e,d` for the point,
+/// `camera_n,...` and `truth_n,...` where present).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CsvRow {
+    stamp_ns: Option<u64>,
+    n: Option<f64>,
+    e: Option<f64>,
+    d: Option<f64>,
+    camera_n: Option<f64>,
+    camera_e: Option<f64>,
+    camera_d: Option<f64>,
+    truth_n: Option<f64>,
+    truth_e: Option<f64>,
+    truth_d: Option<f64>,
+    error_m: Option<f64>,
+    pitch_rate_rad_s: f64,
+    gimbal_rate_rad_s: f64,
+    height_m: f64,
+    los_elevation_rad: f64,
+    ground_speed_m_s: f64,
+}
+
+fn triple(n: Option<f64>, e: Option<f64>, d: Option<f64>) -> Option<[f64; 3]> {
+    Some([n?, e?, d?])
+}
+
+impl From<CsvRow> for Line {
+    fn from(r: CsvRow) -> Self {
+        Line {
+            stamp_ns: r.stamp_ns,
+            point_ned_m: triple(r.n, r.e, r.d),
+            camera_ned_m: triple(r.camera_n, r.camera_e, r.camera_d),
+            truth_ned_m: triple(r.truth_n, r.truth_e, r.truth_d),
+            error_m: r.error_m,
+            features: Features {
+                pitch_rate_rad_s: r.pitch_rate_rad_s,
+                gimbal_rate_rad_s: r.gimbal_rate_rad_s,
+                height_m: r.height_m,
+                los_elevation_rad: r.los_elevation_rad,
+                ground_speed_m_s: r.ground_speed_m_s,
+            },
+        }
+    }
+}
+
+type Numbered = (usize, anyhow::Result<Line>);
+
+/// The records of a log, JSON lines or (by the `.csv` extension) CSV with a header row, each
+/// with its line number; a bad record is an error for that record only.
+fn lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    Ok(std::io::BufReader::new(file)
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()))
-        .map(|(i, l)| {
-            (
-                i + 1,
-                l.map_err(anyhow::Error::from)
-                    .and_then(|l| Ok(serde_json::from_str::<Line>(&l)?)),
-            )
-        }))
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+    {
+        let reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(file);
+        return Ok(Box::new(
+            reader
+                .into_deserialize::<CsvRow>()
+                .enumerate()
+                .map(|(i, row)| (i + 2, row.map(Line::from).map_err(anyhow::Error::from))),
+        ));
+    }
+    Ok(Box::new(
+        std::io::BufReader::new(file)
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()))
+            .map(|(i, l)| {
+                (
+                    i + 1,
+                    l.map_err(anyhow::Error::from)
+                        .and_then(|l| Ok(serde_json::from_str::<Line>(&l)?)),
+                )
+            }),
+    ))
 }
 
 pub fn fit(input: &Path, out: &Path, form: ModelForm) -> anyhow::Result<()> {
@@ -128,6 +194,7 @@ pub fn fuse(
             ..Default::default()
         }),
     };
+    let spec_name = spec.name();
     let mut tracker = Tracker::new(TrackerConfig::default(), spec);
     let mut writer: Box<dyn Write> = match &out {
         Some(path) => Box::new(BufWriter::new(
@@ -164,6 +231,20 @@ pub fn fuse(
         writeln!(writer, "{record}")?;
     }
     writer.flush()?;
-    eprintln!("{:?}", tracker.counters());
+    let c = tracker.counters();
+    eprintln!(
+        "{}: fused {}, started {}, deleted {}, reinitialised {}; rejected: not finite {}, stale {}, outside gate {}, no capacity {}, unusable {}; mean NIS {}",
+        spec_name,
+        c.fused,
+        c.started,
+        c.deleted,
+        c.reinitialised,
+        c.not_finite,
+        c.stale,
+        c.outside_gate,
+        c.no_capacity,
+        c.unusable,
+        c.mean_nis().map_or("-".to_owned(), |m| format!("{m:.2}"))
+    );
     Ok(())
 }

@@ -143,3 +143,79 @@ fn dac_kf_without_a_model_is_refused_with_the_fix() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("fit-error-model"));
 }
+
+#[test]
+fn a_csv_log_fits_the_same_model_as_json_lines_and_a_bad_row_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut json_lines = String::new();
+    let mut csv = String::from(
+        "pitch_rate_rad_s,gimbal_rate_rad_s,height_m,los_elevation_rad,ground_speed_m_s,error_m\n",
+    );
+    for _ in 0..200 {
+        let f = features(&mut rng);
+        let e = 0.3
+            + 0.1 * f["ground_speed_m_s"].as_f64().unwrap()
+            + 0.05 * f["gimbal_rate_rad_s"].as_f64().unwrap() * 80.0
+            + rng.gen_range(0.0..0.05);
+        json_lines += &format!("{}\n", json!({ "features": f, "error_m": e }));
+        csv += &format!(
+            "{},{},{},{},{},{e}\n",
+            f["pitch_rate_rad_s"],
+            f["gimbal_rate_rad_s"],
+            f["height_m"],
+            f["los_elevation_rad"],
+            f["ground_speed_m_s"]
+        );
+    }
+    let fit = |name: &str, text: &str| {
+        let (input, out) = (
+            dir.path().join(name),
+            dir.path().join(format!("{name}.model")),
+        );
+        std::fs::write(&input, text).unwrap();
+        let output = Command::new(bin("trackdrop"))
+            .args(["fit-error-model", "--input"])
+            .arg(&input)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        (output, std::fs::read_to_string(&out).unwrap_or_default())
+    };
+    let (from_json, json_model) = fit("log.jsonl", &json_lines);
+    let (from_csv, csv_model) = fit("log.csv", &csv);
+    assert!(
+        from_json.status.success() && from_csv.status.success(),
+        "{}",
+        String::from_utf8_lossy(&from_csv.stderr)
+    );
+    // serde_json's default float parsing may round the last bit differently from CSV's.
+    let coefficients = |text: &str| -> Vec<f64> {
+        let model: Value = serde_json::from_str(text).unwrap();
+        model["coefficients"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    for (a, b) in coefficients(&json_model)
+        .iter()
+        .zip(coefficients(&csv_model))
+    {
+        assert!(
+            (a - b).abs() < 1e-12 * (1.0 + a.abs()),
+            "{json_model} vs {csv_model}"
+        );
+    }
+
+    let broken = csv.replacen("\n0.", "\nnot-a-number,", 2);
+    let (output, _) = fit("broken.csv", &broken);
+    assert!(!output.status.success());
+    assert!(
+        String::from_utf8_lossy(&output.stderr).contains("broken.csv:"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}

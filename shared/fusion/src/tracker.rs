@@ -54,6 +54,8 @@ pub struct Track {
     pub first_seen_ns: u64,
     confirmed: bool,
     recent_hits_ns: std::collections::VecDeque<u64>,
+    /// Observations in a row that fell outside the gate although they were this track's nearest.
+    gated_in_a_row: u32,
 }
 
 impl Track {
@@ -84,7 +86,7 @@ pub enum Rejection {
 }
 
 /// Counts of what the tracker did, for heartbeats and the evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrackerCounters {
     pub fused: u64,
     pub started: u64,
@@ -93,7 +95,21 @@ pub struct TrackerCounters {
     pub stale: u64,
     pub outside_gate: u64,
     pub no_capacity: u64,
+    /// Tracks whose filter was restarted after it gated out its own target too often.
+    pub reinitialised: u64,
+    /// Sum of the fused observations' NIS: `nis_sum / fused` near the measurement dimension
+    /// means the filter's covariances match its errors.
+    pub nis_sum: f64,
     pub unusable: u64,
+}
+
+/// Consecutive gate failures after which a track's filter is restarted.
+pub const REINITIALISE_AFTER_GATED: u32 = 5;
+
+impl TrackerCounters {
+    pub fn mean_nis(&self) -> Option<f64> {
+        (self.fused > 0).then(|| self.nis_sum / self.fused as f64)
+    }
 }
 
 pub struct Tracker {
@@ -158,6 +174,7 @@ impl Tracker {
                 let track = &mut self.tracks[i];
                 match track.filter.step(observation) {
                     Ok(update) => {
+                        track.gated_in_a_row = 0;
                         track.hits += 1;
                         track.recent_hits_ns.push_back(observation.stamp_ns);
                         let window_ns = (self.config.confirm_window_s * 1e9) as u64;
@@ -172,13 +189,26 @@ impl Tracker {
                             track.confirmed = true;
                         }
                         self.counters.fused += 1;
+                        self.counters.nis_sum += update.nis;
                         Outcome::Fused {
                             track: track.id,
                             nis: update.nis,
                         }
                     }
                     Err(StepError::OutOfOrder { .. }) => self.reject(Rejection::Stale),
-                    Err(StepError::OutsideGate { .. }) => self.reject(Rejection::OutsideGate),
+                    Err(StepError::OutsideGate { .. }) => {
+                        track.gated_in_a_row += 1;
+                        // A filter that has drifted off its target (or become overconfident)
+                        // would gate out every observation of it forever: start it afresh.
+                        if track.gated_in_a_row >= REINITIALISE_AFTER_GATED {
+                            if let Ok(filter) = self.spec.start(observation) {
+                                track.filter = filter;
+                                track.gated_in_a_row = 0;
+                                self.counters.reinitialised += 1;
+                            }
+                        }
+                        self.reject(Rejection::OutsideGate)
+                    }
                     Err(StepError::NotFinite) => self.reject(Rejection::NotFinite),
                     Err(StepError::NoCamera) => self.reject(Rejection::Unusable),
                 }
@@ -220,6 +250,7 @@ impl Tracker {
             first_seen_ns: observation.stamp_ns,
             confirmed: self.config.confirm_hits <= 1,
             recent_hits_ns,
+            gated_in_a_row: 0,
         });
         self.counters.started += 1;
         Outcome::Started { track: id }
@@ -345,6 +376,53 @@ mod tests {
         t.maintain(3_100_000_000);
         assert!(t.tracks().is_empty());
         assert_eq!(t.counters().deleted, 1);
+    }
+
+    #[test]
+    fn a_track_that_gates_out_its_own_target_is_restarted() {
+        let mut t = tracker();
+        for k in 0..20 {
+            t.observe(&at(k as f64 * 0.1, 0.0, 0.0));
+        }
+        // The target jumps 3 m (inside D_max, far outside the settled filter's gate).
+        for k in 20..20 + REINITIALISE_AFTER_GATED {
+            assert_eq!(
+                t.observe(&at(k as f64 * 0.1, 3.0, 0.0)),
+                Outcome::Rejected(Rejection::OutsideGate)
+            );
+        }
+        assert_eq!(t.counters().reinitialised, 1);
+        assert!(matches!(
+            t.observe(&at(3.0, 3.0, 0.0)),
+            Outcome::Fused { track: 1, .. }
+        ));
+        assert!((t.tracks()[0].filter.position().x - 3.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn the_mean_nis_of_a_consistent_filter_is_near_the_measurement_dimension() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let noise = Normal::new(0.0, 0.5).unwrap();
+        // Static target, the AUKF's R fixed at the true noise: E[NIS] is the measurement's 2 dof.
+        // (The position filters are not consistent in this sense: eq 13's velocity input adds
+        // prediction noise that no Q models; docs/fusion.md has the figure.)
+        let spec = FilterSpec::Aukf(crate::baselines::AukfConfig {
+            initial_measurement_m2: 0.25,
+            acceleration_psd: 1e-6,
+            forgetting: None,
+        });
+        let mut t = Tracker::new(TrackerConfig::default(), spec);
+        for k in 0..4000 {
+            t.observe(&at(
+                k as f64 * 0.1,
+                noise.sample(&mut rng),
+                noise.sample(&mut rng),
+            ));
+        }
+        let mean = t.counters().mean_nis().unwrap();
+        assert!((mean - 2.0).abs() < 0.15, "{mean}");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `trackdrop eval ...`: the evaluations whose figures docs/results.md reports.
 
 mod ballistics;
+mod fusion;
 mod gimbal;
 mod plot;
 
@@ -10,6 +11,12 @@ use std::path::PathBuf;
 pub enum EvalCommand {
     /// Time of fall, drift, closed form vs RK4, and the miss caused by each error source.
     Ballistics {
+        /// Print the tables as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's 5.1 fusion protocol on simulated observations: error model fit and Tab. 3.
+    Fusion {
         /// Print the tables as JSON.
         #[arg(long)]
         json: bool,
@@ -30,5 +37,6 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
     match command {
         EvalCommand::Ballistics { json } => ballistics::run(json),
         EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
+        EvalCommand::Fusion { json } => fusion::run(json),
     }
 }

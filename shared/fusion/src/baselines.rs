@@ -29,6 +29,40 @@ fn constant_velocity(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     (f, m)
 }
 
+/// A ground target on the constant-velocity model: what both baselines estimate.
+#[derive(Debug, Clone)]
+pub struct CvTrack {
+    /// `[n, e, v_n, v_e]`.
+    pub state: Vector4<f64>,
+    pub covariance: Matrix4<f64>,
+    /// The down coordinate of the ground where it was last seen.
+    pub ground_down_m: f64,
+    pub last_ns: u64,
+}
+
+impl CvTrack {
+    fn start(first: &Observation, position_var_m2: f64) -> Self {
+        Self {
+            state: Vector4::new(first.point_ned_m.x, first.point_ned_m.y, 0.0, 0.0),
+            covariance: Matrix4::from_diagonal(&Vector4::new(
+                position_var_m2,
+                position_var_m2,
+                4.0,
+                4.0,
+            )),
+            ground_down_m: first.point_ned_m.z,
+            last_ns: first.stamp_ns,
+        }
+    }
+
+    fn commit(&mut self, state: Vector4<f64>, covariance: Matrix4<f64>, observation: &Observation) {
+        self.state = state;
+        self.covariance = covariance;
+        self.ground_down_m = observation.point_ned_m.z;
+        self.last_ns = observation.stamp_ns;
+    }
+}
+
 fn elapsed_s(observation: &Observation, last_ns: u64) -> Result<f64, StepError> {
     if !observation.point_ned_m.iter().all(|v| v.is_finite()) {
         return Err(StepError::NotFinite);
@@ -66,10 +100,7 @@ impl Default for EkfConfig {
 #[derive(Debug, Clone)]
 pub struct Ekf {
     config: EkfConfig,
-    state: Vector4<f64>,
-    covariance: Matrix4<f64>,
-    ground_down_m: f64,
-    last_ns: u64,
+    track: CvTrack,
 }
 
 /// Chi-square 99.9% for the 2 degrees of freedom a unit vector has.
@@ -82,10 +113,7 @@ impl Ekf {
         let position_var = (config.los_sigma_rad * range * 3.0).powi(2);
         Ok(Self {
             config,
-            state: Vector4::new(first.point_ned_m.x, first.point_ned_m.y, 0.0, 0.0),
-            covariance: Matrix4::from_diagonal(&Vector4::new(position_var, position_var, 4.0, 4.0)),
-            ground_down_m: first.point_ned_m.z,
-            last_ns: first.stamp_ns,
+            track: CvTrack::start(first, position_var),
         })
     }
 
@@ -94,7 +122,7 @@ impl Ekf {
         position: &Vector4<f64>,
         camera: &Vector3<f64>,
     ) -> (Vector3<f64>, Matrix3x4<f64>) {
-        let delta = Vector3::new(position.x, position.y, self.ground_down_m) - camera;
+        let delta = Vector3::new(position.x, position.y, self.track.ground_down_m) - camera;
         let range = delta.norm();
         let u = delta / range;
         // d u / d p = (I - u u^T) / |d|, for the north and east columns of the state.
@@ -106,12 +134,12 @@ impl Ekf {
     }
 
     pub fn step(&mut self, observation: &Observation) -> Result<Update, StepError> {
-        let dt = elapsed_s(observation, self.last_ns)?;
+        let dt = elapsed_s(observation, self.track.last_ns)?;
         let camera = observation.camera_ned_m.ok_or(StepError::NoCamera)?;
         let measured = (observation.point_ned_m - camera).normalize();
         let (f, q) = constant_velocity(dt, self.config.acceleration_psd);
-        let predicted = f * self.state;
-        let predicted_cov = f * self.covariance * f.transpose() + q;
+        let predicted = f * self.track.state;
+        let predicted_cov = f * self.track.covariance * f.transpose() + q;
         let (expected, h) = self.line_of_sight(&predicted, &camera);
         let r = Matrix3::identity() * self.config.los_sigma_rad.powi(2);
         let innovation = measured - expected;
@@ -128,24 +156,18 @@ impl Ekf {
             });
         }
         let gain: SMatrix<f64, 4, 3> = predicted_cov * h.transpose() * s_inverse;
-        self.state = predicted + gain * innovation;
         let keep = Matrix4::identity() - gain * h;
-        self.covariance = keep * predicted_cov * keep.transpose() + gain * r * gain.transpose();
-        self.ground_down_m = observation.point_ned_m.z;
-        self.last_ns = observation.stamp_ns;
+        let covariance = keep * predicted_cov * keep.transpose() + gain * r * gain.transpose();
+        self.track
+            .commit(predicted + gain * innovation, covariance, observation);
         Ok(Update {
             nis,
             gain: gain[(0, 0)],
         })
     }
 
-    pub fn state(&self) -> (Vector4<f64>, Matrix4<f64>, f64, u64) {
-        (
-            self.state,
-            self.covariance,
-            self.ground_down_m,
-            self.last_ns,
-        )
+    pub fn track(&self) -> &CvTrack {
+        &self.track
     }
 }
 
@@ -209,11 +231,8 @@ fn sigma_points(
 #[derive(Debug, Clone)]
 pub struct Aukf {
     config: AukfConfig,
-    state: Vector4<f64>,
-    covariance: Matrix4<f64>,
+    track: CvTrack,
     measurement_cov: Matrix2<f64>,
-    ground_down_m: f64,
-    last_ns: u64,
     updates: i32,
 }
 
@@ -226,20 +245,18 @@ impl Aukf {
         let r = config.initial_measurement_m2;
         Self {
             config,
-            state: Vector4::new(first.point_ned_m.x, first.point_ned_m.y, 0.0, 0.0),
-            covariance: Matrix4::from_diagonal(&Vector4::new(r, r, 4.0, 4.0)),
+            track: CvTrack::start(first, r),
             measurement_cov: Matrix2::identity() * r,
-            ground_down_m: first.point_ned_m.z,
-            last_ns: first.stamp_ns,
             updates: 0,
         }
     }
 
     pub fn step(&mut self, observation: &Observation) -> Result<Update, StepError> {
-        let dt = elapsed_s(observation, self.last_ns)?;
+        let dt = elapsed_s(observation, self.track.last_ns)?;
         let w = sigma_weights();
         let (f, q) = constant_velocity(dt, self.config.acceleration_psd);
-        let propagated = sigma_points(&self.state, &self.covariance, w.lambda)?.map(|x| f * x);
+        let propagated =
+            sigma_points(&self.track.state, &self.track.covariance, w.lambda)?.map(|x| f * x);
         let predicted: Vector4<f64> = (0..9).map(|i| propagated[i] * w.mean[i]).sum();
         let mut predicted_cov = q;
         for (point, weight) in propagated.iter().zip(w.cov) {
@@ -267,8 +284,9 @@ impl Aukf {
             });
         }
         let gain = cross * s_inverse;
-        self.state = predicted + gain * innovation;
-        self.covariance = predicted_cov - gain * s * gain.transpose();
+        let covariance = predicted_cov - gain * s * gain.transpose();
+        self.track
+            .commit(predicted + gain * innovation, covariance, observation);
         if let Some(b) = self.config.forgetting {
             // Sage-Husa with fading memory d_k = (1-b)/(1-b^(k+1)). The classic innovation form
             // `y y^T - H P^- H^T` goes negative while P is still large and then locks the filter
@@ -276,29 +294,22 @@ impl Aukf {
             // e after the update, is positive by construction and estimates the same R.
             self.updates += 1;
             let d = (1.0 - b) / (1.0 - b.powi(self.updates + 1));
-            let residual = observation.point_ned_m.xy() - measure(&self.state);
-            let posterior = self.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+            let residual = observation.point_ned_m.xy() - measure(&self.track.state);
+            let posterior = self.track.covariance.fixed_view::<2, 2>(0, 0).into_owned();
             let estimate = residual * residual.transpose() + posterior;
             let mut adapted = self.measurement_cov * (1.0 - d) + estimate * d;
             let floored = adapted.diagonal().map(|v| v.max(MIN_MEASUREMENT_M2));
             adapted.set_diagonal(&floored);
             self.measurement_cov = adapted;
         }
-        self.ground_down_m = observation.point_ned_m.z;
-        self.last_ns = observation.stamp_ns;
         Ok(Update {
             nis,
             gain: gain[(0, 0)],
         })
     }
 
-    pub fn state(&self) -> (Vector4<f64>, Matrix4<f64>, f64, u64) {
-        (
-            self.state,
-            self.covariance,
-            self.ground_down_m,
-            self.last_ns,
-        )
+    pub fn track(&self) -> &CvTrack {
+        &self.track
     }
 
     pub fn measurement_cov(&self) -> Matrix2<f64> {

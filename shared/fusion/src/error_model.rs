@@ -7,15 +7,8 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-/// The platform-state features of one observation (from the geolocator).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Features {
-    pub pitch_rate_rad_s: f64,
-    pub gimbal_rate_rad_s: f64,
-    pub height_m: f64,
-    pub los_elevation_rad: f64,
-    pub ground_speed_m_s: f64,
-}
+/// The platform-state features of one observation, as the geolocator computes them.
+pub use trackdrop_geometry::features::Features;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

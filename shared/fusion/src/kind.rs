@@ -1,9 +1,9 @@
 //! The five filters of Tab. 3 behind one interface, chosen by config.
 
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::{Aukf, AukfConfig, Ekf, EkfConfig};
+use crate::baselines::{Aukf, AukfConfig, CvTrack, Ekf, EkfConfig};
 use crate::error_model::ErrorModel;
 use crate::filter::{AdaptiveNoise, Noise, PositionFilter, StepError, Update};
 use crate::Observation;
@@ -87,34 +87,23 @@ pub enum AnyFilter {
     Aukf(Aukf),
 }
 
-/// The constant-velocity filters' state seen as a target: `[n, e, v_n, v_e]` on the ground.
-struct CvView {
-    state: Vector4<f64>,
-    covariance: Matrix4<f64>,
-    down_m: f64,
-    last_ns: u64,
+impl AnyFilter {
+    /// The constant-velocity filters' track; `None` for the position filters.
+    fn cv(&self) -> Option<&CvTrack> {
+        match self {
+            AnyFilter::Position(_) => None,
+            AnyFilter::Ekf(f) => Some(f.track()),
+            AnyFilter::Aukf(f) => Some(f.track()),
+        }
+    }
 }
 
-impl CvView {
-    fn of(filter: &AnyFilter) -> Option<Self> {
-        let (state, covariance, down_m, last_ns) = match filter {
-            AnyFilter::Position(_) => return None,
-            AnyFilter::Ekf(f) => f.state(),
-            AnyFilter::Aukf(f) => f.state(),
-        };
-        Some(Self {
-            state,
-            covariance,
-            down_m,
-            last_ns,
-        })
-    }
-
+impl CvTrack {
     fn position_at(&self, dt: f64) -> Vector3<f64> {
         Vector3::new(
             self.state[0] + self.state[2] * dt,
             self.state[1] + self.state[3] * dt,
-            self.down_m,
+            self.ground_down_m,
         )
     }
 }
@@ -129,7 +118,7 @@ impl TargetFilter for AnyFilter {
     }
 
     fn predicted_at(&self, stamp_ns: u64) -> Vector3<f64> {
-        match (self, CvView::of(self)) {
+        match (self, self.cv()) {
             (AnyFilter::Position(f), _) => f.predicted_at(stamp_ns),
             (_, Some(cv)) => cv.position_at(stamp_ns.saturating_sub(cv.last_ns) as f64 * 1e-9),
             _ => unreachable!("every other filter has a constant-velocity state"),
@@ -141,7 +130,7 @@ impl TargetFilter for AnyFilter {
     }
 
     fn velocity(&self) -> Vector3<f64> {
-        match (self, CvView::of(self)) {
+        match (self, self.cv()) {
             (AnyFilter::Position(f), _) => f.velocity(),
             (_, Some(cv)) => Vector3::new(cv.state[2], cv.state[3], 0.0),
             _ => unreachable!("every other filter has a constant-velocity state"),
@@ -149,7 +138,7 @@ impl TargetFilter for AnyFilter {
     }
 
     fn position_covariance(&self) -> Matrix3<f64> {
-        match (self, CvView::of(self)) {
+        match (self, self.cv()) {
             (AnyFilter::Position(f), _) => f.covariance(),
             (_, Some(cv)) => {
                 let mut p = Matrix3::zeros();
@@ -162,7 +151,7 @@ impl TargetFilter for AnyFilter {
     }
 
     fn last_ns(&self) -> u64 {
-        match (self, CvView::of(self)) {
+        match (self, self.cv()) {
             (AnyFilter::Position(f), _) => f.last_ns(),
             (_, Some(cv)) => cv.last_ns,
             _ => unreachable!("every other filter has a constant-velocity state"),

@@ -4,7 +4,7 @@
 use nalgebra::{Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Features {
     pub pitch_rate_rad_s: f64,
     pub gimbal_rate_rad_s: f64,

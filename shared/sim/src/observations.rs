@@ -11,7 +11,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-use trackdrop_fusion::error_model::Features;
 use trackdrop_fusion::Observation;
 use trackdrop_geometry::frames::ned_from_body_euler;
 use trackdrop_geometry::ground::Ground;
@@ -188,19 +187,12 @@ impl ObservationSim {
             let Ok(fix) = self.geolocator.locate(pixel, &measured) else {
                 continue;
             };
-            let f = fix.features;
             out.push(Simulated {
                 observation: Observation {
                     stamp_ns: (t * 1e9) as u64,
                     point_ned_m: fix.point_ned_m,
                     camera_ned_m: Some(fix.camera_position_ned_m),
-                    features: Features {
-                        pitch_rate_rad_s: f.pitch_rate_rad_s,
-                        gimbal_rate_rad_s: f.gimbal_rate_rad_s,
-                        height_m: f.height_m,
-                        los_elevation_rad: f.los_elevation_rad,
-                        ground_speed_m_s: f.ground_speed_m_s,
-                    },
+                    features: fix.features,
                 },
                 truth_ned_m: truth,
                 truth_velocity_ned_m_s: truth_velocity,
@@ -257,7 +249,7 @@ mod tests {
         };
         let observations =
             ObservationSim::new(Sensors::default(), 2).run(&platform(), &target, 10.0, 20.0);
-        let max = |f: fn(&Features) -> f64| {
+        let max = |f: fn(&trackdrop_geometry::features::Features) -> f64| {
             observations
                 .iter()
                 .map(|o| f(&o.observation.features))

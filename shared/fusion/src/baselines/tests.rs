@@ -37,7 +37,7 @@ fn the_ukf_equals_the_kf_on_a_linear_model() {
         ukf.step(&observation(t, z.x, z.y, None)).unwrap();
         linear_cv_step(&mut x, &mut p, z, 0.1, 0.4, 0.3);
     }
-    let (state, covariance, _, _) = ukf.state();
+    let (state, covariance) = (ukf.track().state, ukf.track().covariance);
     assert!((state - x).norm() < 1e-9, "{state} vs {x}");
     assert!((covariance - p).norm() < 1e-9);
 }
@@ -92,7 +92,7 @@ fn the_ekf_tracks_a_moving_target_from_lines_of_sight() {
             Some(camera(t)),
         ));
     }
-    let (state, _, _, _) = ekf.state();
+    let state = ekf.track().state;
     let (n, e) = target(29.9);
     assert!((state.xy() - Vector2::new(n, e)).norm() < 0.3, "{state}");
     assert!(

@@ -6,7 +6,7 @@ use trackdrop_control::scenario::{
     metrics, run as simulate, Line, Metrics, PaperCurve, PlaneTrajectory, RunSettings, Sample,
 };
 use trackdrop_control::{
-    ControllerKind, DampedJacobian, GimbalAngles, PdAngle, ServoModel, TrackingPlane,
+    ControllerKind, DampedJacobian, GimbalJoints, PdAngle, ServoModel, TrackingPlane,
 };
 
 use super::plot::{line_chart, Series};
@@ -93,7 +93,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         dt_s: DT_S,
         duration_s: DURATION_S,
         substeps: 10,
-        initial: GimbalAngles::default(),
+        initial: GimbalJoints::default(),
         seed: 1,
     };
     let mut rows = Vec::new();

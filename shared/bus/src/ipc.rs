@@ -47,18 +47,10 @@ const FRAME_BUFFER: usize = 2;
 const OPEN_ATTEMPTS: u32 = 20;
 const OPEN_RETRY_PAUSE: Duration = Duration::from_millis(25);
 
-/// What opening the bus cleaned up after dead processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Cleanup {
-    pub dead_nodes_removed: u64,
-    pub dead_nodes_failed: u64,
-}
-
 /// One process's node on the shared-memory bus.
 pub struct IpcBus {
     node: Node<Ipc>,
     vehicle: String,
-    cleanup: Cleanup,
 }
 
 fn quiet_iceoryx_logs() {
@@ -82,27 +74,18 @@ impl IpcBus {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| connect(format!("cannot create iceoryx2 node: {e}")))?;
-        let state = node.try_cleanup_dead_nodes();
-        let cleanup = Cleanup {
-            dead_nodes_removed: state.cleanups,
-            dead_nodes_failed: state.failed_cleanups,
-        };
-        if cleanup != Cleanup::default() {
+        let cleanup = node.try_cleanup_dead_nodes();
+        if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
             tracing::info!(
-                removed = cleanup.dead_nodes_removed,
-                failed = cleanup.dead_nodes_failed,
+                removed = cleanup.cleanups,
+                failed = cleanup.failed_cleanups,
                 "cleaned up after dead iceoryx2 nodes"
             );
         }
         Ok(Self {
             node,
             vehicle: vehicle.to_owned(),
-            cleanup,
         })
-    }
-
-    pub fn cleanup(&self) -> Cleanup {
-        self.cleanup
     }
 
     fn service_name(&self, topic: &str) -> Result<(String, ServiceName), OpenError> {

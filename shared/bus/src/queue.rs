@@ -3,7 +3,6 @@
 
 use std::collections::VecDeque;
 use std::marker::PhantomData;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use trackdrop_messages::{wire, FrameHeader, Message};
@@ -18,7 +17,6 @@ pub(crate) const INBOX_CAPACITY: usize = 64;
 /// Encoded payloads waiting for one subscriber.
 pub(crate) struct Inbox {
     queue: Mutex<VecDeque<Vec<u8>>>,
-    overflowed: AtomicU64,
     signal: Arc<Signal>,
 }
 
@@ -26,7 +24,6 @@ impl Inbox {
     pub(crate) fn new(signal: Arc<Signal>) -> Arc<Self> {
         Arc::new(Self {
             queue: Mutex::new(VecDeque::new()),
-            overflowed: AtomicU64::new(0),
             signal,
         })
     }
@@ -36,7 +33,6 @@ impl Inbox {
             let mut queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
             if queue.len() == INBOX_CAPACITY {
                 queue.pop_front();
-                self.overflowed.fetch_add(1, Ordering::Relaxed);
             }
             queue.push_back(payload);
         }
@@ -70,11 +66,6 @@ impl<M, K> QueueSubscriber<M, K> {
             _keepalive: keepalive,
             _message: PhantomData,
         }
-    }
-
-    /// Messages dropped because this subscriber fell more than the inbox capacity behind.
-    pub fn overflowed(&self) -> u64 {
-        self.inbox.overflowed.load(Ordering::Relaxed)
     }
 }
 

@@ -1,7 +1,9 @@
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::{GimbalAngles, TrackingPlane};
+use trackdrop_geometry::frames::wrap_pi;
+
+use crate::{GimbalJoints, TrackingPlane};
 
 /// Joint rate command (yaw, tilt), rad/s.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -27,7 +29,7 @@ impl Rates {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingInput {
     /// Measured joint angles.
-    pub angles: GimbalAngles,
+    pub angles: GimbalJoints,
     /// Where the line of sight to the target meets the tracking plane (P_target).
     pub target_point_m: Vector2<f64>,
     /// The target's velocity seen on the plane (V_target).
@@ -128,11 +130,6 @@ pub struct PdAngle {
     pub previous_error: Option<(f64, f64)>,
 }
 
-fn wrap_pi(angle: f64) -> f64 {
-    let wrapped = (angle + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
-    wrapped - std::f64::consts::PI
-}
-
 impl Controller for PdAngle {
     fn command(&mut self, plane: &TrackingPlane, input: &TrackingInput) -> Rates {
         let wanted = plane.angles_of(input.target_point_m, input.angles.yaw_rad);
@@ -188,7 +185,7 @@ mod tests {
         }
     }
 
-    fn input(angles: GimbalAngles, target: Vector2<f64>, velocity: Vector2<f64>) -> TrackingInput {
+    fn input(angles: GimbalJoints, target: Vector2<f64>, velocity: Vector2<f64>) -> TrackingInput {
         TrackingInput {
             angles,
             target_point_m: target,
@@ -199,7 +196,7 @@ mod tests {
 
     #[test]
     fn far_from_the_singularity_the_command_moves_the_point_at_the_desired_velocity() {
-        let angles = GimbalAngles {
+        let angles = GimbalJoints {
             yaw_rad: 0.3,
             tilt_rad: 0.6,
         };
@@ -225,7 +222,7 @@ mod tests {
 
     #[test]
     fn the_desired_velocity_is_saturated_at_v_max_keeping_its_direction() {
-        let angles = GimbalAngles {
+        let angles = GimbalJoints {
             yaw_rad: 0.0,
             tilt_rad: 0.5,
         };
@@ -238,7 +235,7 @@ mod tests {
 
     #[test]
     fn rates_never_exceed_the_limit_even_at_the_singularity() {
-        let at_nadir = GimbalAngles {
+        let at_nadir = GimbalJoints {
             yaw_rad: 0.0,
             tilt_rad: 0.0,
         };
@@ -253,7 +250,7 @@ mod tests {
 
     #[test]
     fn damping_bounds_the_gain_near_nadir_where_the_pseudo_inverse_explodes() {
-        let near = GimbalAngles {
+        let near = GimbalJoints {
             yaw_rad: 0.0,
             tilt_rad: 1e-4,
         };
@@ -280,7 +277,7 @@ mod tests {
 
     #[test]
     fn a_non_finite_input_commands_no_motion() {
-        let angles = GimbalAngles {
+        let angles = GimbalJoints {
             yaw_rad: 0.2,
             tilt_rad: 0.4,
         };
@@ -303,11 +300,11 @@ mod tests {
             max_rate_rad_s: 10.0,
             previous_error: None,
         };
-        let angles = GimbalAngles {
+        let angles = GimbalJoints {
             yaw_rad: 3.0,
             tilt_rad: 0.5,
         };
-        let target = PLANE.point(GimbalAngles {
+        let target = PLANE.point(GimbalJoints {
             yaw_rad: -3.0,
             tilt_rad: 0.5,
         });

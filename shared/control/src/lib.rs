@@ -23,5 +23,5 @@ pub mod scenario;
 mod servo;
 
 pub use controllers::{Controller, ControllerKind, DampedJacobian, PdAngle, Rates, TrackingInput};
-pub use plane::{GimbalAngles, TrackingPlane};
+pub use plane::{GimbalJoints, TrackingPlane};
 pub use servo::{ServoModel, ServoState};

@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::{Controller, GimbalAngles, ServoModel, ServoState, TrackingInput, TrackingPlane};
+use crate::{Controller, GimbalJoints, ServoModel, ServoState, TrackingInput, TrackingPlane};
 
 /// A target moving on the plane: position and velocity at time t.
 pub trait PlaneTrajectory {
@@ -56,7 +56,7 @@ pub struct RunSettings {
     pub duration_s: f64,
     /// The servo is integrated this many times per control step.
     pub substeps: u32,
-    pub initial: GimbalAngles,
+    pub initial: GimbalJoints,
     pub seed: u64,
 }
 
@@ -178,7 +178,7 @@ mod tests {
             dt_s: 0.05,
             duration_s: 20.0,
             substeps: 10,
-            initial: GimbalAngles::default(),
+            initial: GimbalJoints::default(),
             seed: 1,
         }
     }

@@ -5,7 +5,9 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::{GimbalAngles, Rates};
+use trackdrop_geometry::frames::wrap_pi;
+
+use crate::{GimbalJoints, Rates};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -37,7 +39,7 @@ impl Default for ServoModel {
 
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ServoState {
-    pub angles: GimbalAngles,
+    pub angles: GimbalJoints,
     pub rates: Rates,
 }
 
@@ -58,9 +60,8 @@ impl ServoModel {
             tilt_rate = 0.0;
         }
         ServoState {
-            angles: GimbalAngles {
-                yaw_rad: (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI,
+            angles: GimbalJoints {
+                yaw_rad: wrap_pi(yaw),
                 tilt_rad: tilt,
             },
             rates: Rates {
@@ -71,7 +72,7 @@ impl ServoModel {
     }
 
     /// The angles as the encoders report them.
-    pub fn measure(&self, state: &ServoState, rng: &mut impl Rng) -> GimbalAngles {
+    pub fn measure(&self, state: &ServoState, rng: &mut impl Rng) -> GimbalJoints {
         let mut read = |angle: f64| {
             let z: f64 = StandardNormal.sample(rng);
             let noisy = angle + self.feedback_noise_rad * z;
@@ -81,7 +82,7 @@ impl ServoModel {
                 noisy
             }
         };
-        GimbalAngles {
+        GimbalJoints {
             yaw_rad: read(state.angles.yaw_rad),
             tilt_rad: read(state.angles.tilt_rad),
         }
@@ -142,7 +143,7 @@ mod tests {
             ..Default::default()
         };
         let state = ServoState {
-            angles: GimbalAngles {
+            angles: GimbalJoints {
                 yaw_rad: 0.123,
                 tilt_rad: 0.4567,
             },

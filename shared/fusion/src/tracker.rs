@@ -58,12 +58,6 @@ pub struct Track {
     gated_in_a_row: u32,
 }
 
-impl Track {
-    pub fn is_confirmed(&self) -> bool {
-        self.confirmed
-    }
-}
-
 /// What happened to one observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {

@@ -12,6 +12,11 @@ pub struct GimbalJoints {
     pub tilt_rad: f64,
 }
 
+/// An angle brought into [-pi, pi).
+pub fn wrap_pi(angle_rad: f64) -> f64 {
+    (angle_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// The camera at yaw 0, tilt 0: optical axis (z) along the base's down axis, image right (x)
 /// along the base's right axis, image down (y) toward the tail.
 fn base_from_cam_at_rest() -> Rotation3<f64> {

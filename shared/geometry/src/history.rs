@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 
 use nalgebra::UnitQuaternion;
 
+use crate::frames::wrap_pi;
 use crate::GimbalJoints;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -33,10 +34,6 @@ impl Interpolate for UnitQuaternion<f64> {
         self.try_slerp(other, fraction, 1e-12)
             .unwrap_or_else(|| self.nlerp(other, fraction))
     }
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl Interpolate for GimbalJoints {
@@ -75,10 +72,6 @@ impl<T: Interpolate> History<T> {
         }
         self.samples.push_back((at_ns, value));
         Ok(())
-    }
-
-    pub fn latest(&self) -> Option<(u64, T)> {
-        self.samples.back().copied()
     }
 
     /// The value at `at_ns`, interpolated between the samples around it.

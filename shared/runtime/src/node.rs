@@ -64,10 +64,6 @@ impl<T: Transport> ServiceNode<T> {
         self.clock.now_ns()
     }
 
-    pub fn clock(&self) -> &Arc<dyn Clock> {
-        &self.clock
-    }
-
     pub fn name(&self) -> Name {
         self.name
     }
@@ -112,10 +108,6 @@ impl<T: Transport> ServiceNode<T> {
             self.beat(&mut heart)?;
         }
         Ok(())
-    }
-
-    pub fn state(&self) -> ServiceState {
-        self.heart.borrow().state
     }
 
     /// Sends a heartbeat when one is due; call it on every loop iteration.

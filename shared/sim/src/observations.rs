@@ -6,13 +6,13 @@
 //! with speed), the barometer has a bias (error growing as the line of sight flattens), and the
 //! detector has pixel noise.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use trackdrop_fusion::Observation;
-use trackdrop_geometry::frames::ned_from_body_euler;
+use trackdrop_geometry::frames::{ned_from_body_euler, wrap_pi};
 use trackdrop_geometry::ground::Ground;
 use trackdrop_geometry::{CameraModel, Geolocator, GimbalJoints, Mount, Pose};
 
@@ -72,48 +72,59 @@ pub struct Simulated {
     pub error_m: f64,
 }
 
-/// The pose at time `t`, with the gimbal pointing at `target` plus its scan.
-fn pose_at(platform: &Platform, t: f64, target: &Vector3<f64>) -> Pose {
-    let direction = Vector3::new(platform.heading_rad.cos(), platform.heading_rad.sin(), 0.0);
-    let position = platform.start_ned_m
-        + direction * (platform.speed_m_s * t)
-        + Vector3::new(0.0, 0.0, -platform.height_m);
-    let wp = std::f64::consts::TAU * platform.pitch_frequency_hz;
-    let pitch = platform.pitch_amplitude_rad * (wp * t).sin();
-    let ned_from_body = ned_from_body_euler(0.0, pitch, platform.heading_rad);
-    let joints = |t: f64| {
-        let pitch = platform.pitch_amplitude_rad * (wp * t).sin();
-        let position = platform.start_ned_m
-            + direction * (platform.speed_m_s * t)
-            + Vector3::new(0.0, 0.0, -platform.height_m);
-        let los =
-            ned_from_body_euler(0.0, pitch, platform.heading_rad).inverse() * (target - position);
-        let ws = std::f64::consts::TAU * platform.scan_frequency_hz;
-        let scan = platform.scan_amplitude_rad;
+impl Platform {
+    fn direction(&self) -> Vector3<f64> {
+        Vector3::new(self.heading_rad.cos(), self.heading_rad.sin(), 0.0)
+    }
+
+    fn position_at(&self, t: f64) -> Vector3<f64> {
+        self.start_ned_m
+            + self.direction() * (self.speed_m_s * t)
+            + Vector3::new(0.0, 0.0, -self.height_m)
+    }
+
+    fn pitch_rate_hz(&self) -> f64 {
+        std::f64::consts::TAU * self.pitch_frequency_hz
+    }
+
+    fn attitude_at(&self, t: f64) -> UnitQuaternion<f64> {
+        ned_from_body_euler(
+            0.0,
+            self.pitch_amplitude_rad * (self.pitch_rate_hz() * t).sin(),
+            self.heading_rad,
+        )
+    }
+
+    /// The joints that point the camera at `target`, plus the scan.
+    fn joints_at(&self, t: f64, target: &Vector3<f64>) -> GimbalJoints {
+        let los = self.attitude_at(t).inverse() * (target - self.position_at(t));
+        let ws = std::f64::consts::TAU * self.scan_frequency_hz;
         GimbalJoints {
-            yaw_rad: los.y.atan2(los.x) + scan * (ws * t).sin(),
-            tilt_rad: los.xy().norm().atan2(los.z) + scan * (ws * t).cos(),
+            yaw_rad: los.y.atan2(los.x) + self.scan_amplitude_rad * (ws * t).sin(),
+            tilt_rad: los.xy().norm().atan2(los.z) + self.scan_amplitude_rad * (ws * t).cos(),
         }
-    };
-    let (now, h) = (joints(t), 1e-4);
-    let (before, after) = (joints(t - h), joints(t + h));
-    let wrap = |a: f64| {
-        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-    };
-    Pose {
-        position_ned_m: position,
-        ned_from_body,
-        velocity_ned_m_s: direction * platform.speed_m_s,
-        body_rates_rad_s: Vector3::new(
-            0.0,
-            platform.pitch_amplitude_rad * wp * (wp * t).cos(),
-            0.0,
-        ),
-        joints: now,
-        joint_rates_rad_s: (
-            wrap(after.yaw_rad - before.yaw_rad) / (2.0 * h),
-            (after.tilt_rad - before.tilt_rad) / (2.0 * h),
-        ),
+    }
+
+    /// The pose at time `t`, with the gimbal pointing at `target` plus its scan.
+    fn pose_at(&self, t: f64, target: &Vector3<f64>) -> Pose {
+        let h = 1e-4;
+        let (before, after) = (self.joints_at(t - h, target), self.joints_at(t + h, target));
+        let wp = self.pitch_rate_hz();
+        Pose {
+            position_ned_m: self.position_at(t),
+            ned_from_body: self.attitude_at(t),
+            velocity_ned_m_s: self.direction() * self.speed_m_s,
+            body_rates_rad_s: Vector3::new(
+                0.0,
+                self.pitch_amplitude_rad * wp * (wp * t).cos(),
+                0.0,
+            ),
+            joints: self.joints_at(t, target),
+            joint_rates_rad_s: (
+                wrap_pi(after.yaw_rad - before.yaw_rad) / (2.0 * h),
+                (after.tilt_rad - before.tilt_rad) / (2.0 * h),
+            ),
+        }
     }
 }
 
@@ -159,7 +170,7 @@ impl ObservationSim {
             // Detections do not come on a perfect clock either.
             let t = (k as f64 + 0.2 * self.rng.gen_range(-1.0..1.0)) / rate_hz + 1.0;
             let (truth, truth_velocity) = target.at(t);
-            let true_pose = pose_at(platform, t, &truth);
+            let true_pose = platform.pose_at(t, &truth);
             let Ok(pixel) = self.geolocator.pixel_of(&truth, &true_pose) else {
                 continue;
             };
@@ -169,8 +180,8 @@ impl ObservationSim {
                     self.normal(self.sensors.pixel_sigma_px),
                 );
             let skew = self.normal(self.sensors.timing_sigma_s);
-            let mut measured = pose_at(platform, t + skew, &target.at(t + skew).0);
-            let late = pose_at(platform, t - self.sensors.gps_latency_s, &truth);
+            let mut measured = platform.pose_at(t + skew, &target.at(t + skew).0);
+            let late = platform.pose_at(t - self.sensors.gps_latency_s, &truth);
             measured.position_ned_m = late.position_ned_m
                 + Vector3::new(
                     self.normal(self.sensors.gps_sigma_m),

@@ -20,6 +20,16 @@ fn features(rng: &mut ChaCha8Rng) -> Value {
     })
 }
 
+fn fit_error_model(input: &std::path::Path, out: &std::path::Path) -> std::process::Output {
+    Command::new(bin("trackdrop"))
+        .args(["fit-error-model", "--input"])
+        .arg(input)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
     let dir = tempfile::tempdir().unwrap();
@@ -46,13 +56,7 @@ fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
         dir.path().join("model.json"),
     );
     std::fs::write(&data, training).unwrap();
-    let fit = Command::new(bin("trackdrop"))
-        .args(["fit-error-model", "--input"])
-        .arg(&data)
-        .arg("--out")
-        .arg(&model)
-        .output()
-        .unwrap();
+    let fit = fit_error_model(&data, &model);
     assert!(
         fit.status.success(),
         "{}",
@@ -174,13 +178,7 @@ fn a_csv_log_fits_the_same_model_as_json_lines_and_a_bad_row_is_named() {
             dir.path().join(format!("{name}.model")),
         );
         std::fs::write(&input, text).unwrap();
-        let output = Command::new(bin("trackdrop"))
-            .args(["fit-error-model", "--input"])
-            .arg(&input)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
+        let output = fit_error_model(&input, &out);
         (output, std::fs::read_to_string(&out).unwrap_or_default())
     };
     let (from_json, json_model) = fit("log.jsonl", &json_lines);

@@ -1,7 +1,17 @@
-//! The simulator's library part. So far: scripted target motion and the measurement-level
-//! observation simulator, which produces geolocated observations with known true errors, fast
-//! and deterministically, for the fusion evaluation (the rendering camera and the MAVLink
-//! autopilot are the simulator issue's other parts).
+//! The simulator's library part: a world of a multirotor, a yaw-pitch gimbal, a scripted ground
+//! target, wind and a payload, with the sensors that report on it ([`world`]); the autopilot's
+//! behaviour without its protocol ([`autopilot`]); scenario files and a fast in-process runner
+//! ([`scenario`]); and the measurement-level observation simulator that feeds the fusion
+//! evaluation without rendering ([`observations`]). The camera renderer (OpenCV) is the
+//! `trackdrop-render` crate, the MAVLink face is the `trackdrop-sim` service.
 
+pub mod autopilot;
 pub mod observations;
+pub mod payload;
+pub mod scenario;
+pub mod script;
+pub mod sensors;
 pub mod target;
+pub mod vehicle;
+pub mod wind;
+pub mod world;

@@ -1,4 +1,5 @@
-//! Ground targets with scripted motion, in closed form so that truth is exact at any time.
+//! Ground targets with scripted motion, in closed form so that truth is exact at any time, and
+//! with the size and colour the camera renders them in.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -34,7 +35,84 @@ pub enum TargetMotion {
     },
 }
 
+/// A box on the ground as the camera sees it: its footprint and its colour.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Appearance {
+    /// Length along its heading, width across.
+    #[serde(default = "Appearance::car_size")]
+    pub size_m: [f64; 2],
+    /// 8-bit blue, green, red.
+    pub colour_bgr: [u8; 3],
+}
+
+impl Appearance {
+    fn car_size() -> [f64; 2] {
+        [1.5, 1.0]
+    }
+
+    /// The footprint's corners at `centre_ned_m`, its length along `heading_rad`.
+    pub fn corners_ned_m(
+        &self,
+        centre_ned_m: &Vector3<f64>,
+        heading_rad: f64,
+    ) -> [Vector3<f64>; 4] {
+        let along =
+            Vector3::new(heading_rad.cos(), heading_rad.sin(), 0.0) * (0.5 * self.size_m[0]);
+        let across =
+            Vector3::new(-heading_rad.sin(), heading_rad.cos(), 0.0) * (0.5 * self.size_m[1]);
+        [
+            centre_ned_m + along + across,
+            centre_ned_m + along - across,
+            centre_ned_m - along - across,
+            centre_ned_m - along + across,
+        ]
+    }
+}
+
+/// The target: how it moves and what it looks like.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    pub motion: TargetMotion,
+    pub appearance: Appearance,
+}
+
+/// Something else on the ground that a detector might take for the target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Distractor {
+    pub at_ned_m: Vector3<f64>,
+    #[serde(default)]
+    pub heading_rad: f64,
+    pub appearance: Appearance,
+}
+
 impl TargetMotion {
+    /// Where it points at `t`: along its velocity, or its last one when it stands.
+    pub fn heading_at(&self, t: f64) -> f64 {
+        let (_, v) = self.at(t);
+        if v.xy().norm() > 1e-6 {
+            return v.y.atan2(v.x);
+        }
+        match *self {
+            TargetMotion::ConstantVelocity {
+                velocity_ned_m_s: v,
+                ..
+            }
+            | TargetMotion::Weaving {
+                velocity_ned_m_s: v,
+                ..
+            } => v.y.atan2(v.x),
+            TargetMotion::Accelerating {
+                acceleration_ned_m_s2: a,
+                ..
+            } => a.y.atan2(a.x),
+            TargetMotion::Turning { .. } => std::f64::consts::FRAC_PI_2,
+            TargetMotion::Stopped { .. } => 0.0,
+        }
+    }
+
     /// Position and velocity at `t` seconds.
     pub fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
         match *self {

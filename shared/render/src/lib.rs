@@ -1,1 +1,350 @@
-//! placeholder
+//! The simulator's camera: renders what a gimbal camera over flat ground would see, with
+//! OpenCV, so that the real detector has pixels to work on.
+//!
+//! The ground is a textured plane, so the whole ground image is one homography of the texture
+//! (`warp_perspective`); the sky above the horizon is painted over; targets and distractors are
+//! coloured footprints projected with the same pinhole the geolocator inverts; lens distortion
+//! is one `remap` of the ideal image; motion blur is a line kernel as long as the image moves
+//! during the exposure; sensor noise comes from a per-frame seeded OpenCV RNG, so the same scene
+//! and seed give the same bytes.
+
+mod blur;
+mod texture;
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
+use opencv::core::{self, Mat, Point, Scalar, Size, Vector, CV_16SC3, CV_32FC2, CV_8UC3};
+use opencv::imgproc;
+use opencv::prelude::*;
+use trackdrop_geometry::ground::Ground;
+use trackdrop_geometry::{CameraModel, Geolocator, GimbalJoints, Mount, Pose};
+
+pub use texture::GroundTexture;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    #[error(
+        "the camera is not above the ground (down {camera_down_m} m, ground {ground_down_m} m)"
+    )]
+    BelowGround {
+        camera_down_m: f64,
+        ground_down_m: f64,
+    },
+    #[error("the pose is not finite")]
+    NonFinitePose,
+}
+
+/// A coloured footprint on the ground: a target or a distractor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Patch {
+    pub corners_ned_m: [Vector3<f64>; 4],
+    pub colour_bgr: [u8; 3],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    pub exposure_s: f64,
+    /// One-sigma sensor noise in grey levels.
+    pub noise_sigma: f64,
+    /// Seeds the texture and, with the frame index, each frame's noise.
+    pub seed: u64,
+}
+
+const SKY_BGR: [u8; 3] = [235, 206, 160];
+
+pub struct Renderer {
+    geolocator: Geolocator,
+    ground_down_m: f64,
+    texture: GroundTexture,
+    settings: RenderSettings,
+    /// For each output pixel, the ideal-pinhole pixel it shows (distorted cameras only).
+    distortion_map: Option<Mat>,
+    ideal: Mat,
+    blurred: Mat,
+    noise: Mat,
+}
+
+fn scalar(bgr: [u8; 3]) -> Scalar {
+    Scalar::new(f64::from(bgr[0]), f64::from(bgr[1]), f64::from(bgr[2]), 0.0)
+}
+
+impl Renderer {
+    pub fn new(
+        camera: CameraModel,
+        mount: Mount,
+        ground_down_m: f64,
+        settings: RenderSettings,
+    ) -> Result<Self, RenderError> {
+        let distortion_map = if camera.distortion == Default::default() {
+            None
+        } else {
+            Some(distortion_map(&camera)?)
+        };
+        Ok(Self {
+            geolocator: Geolocator {
+                camera,
+                mount,
+                ground: Ground::Flat {
+                    down_m: ground_down_m,
+                },
+                horizon_margin_rad: 0.0,
+            },
+            ground_down_m,
+            texture: GroundTexture::generate(settings.seed)?,
+            settings,
+            distortion_map,
+            ideal: Mat::default(),
+            blurred: Mat::default(),
+            noise: Mat::default(),
+        })
+    }
+
+    pub fn camera(&self) -> &CameraModel {
+        &self.geolocator.camera
+    }
+
+    /// The ideal pinhole's intrinsics (the camera's without its distortion).
+    fn k(&self) -> Matrix3<f64> {
+        let c = &self.geolocator.camera;
+        Matrix3::new(c.fx_px, 0.0, c.cx_px, 0.0, c.fy_px, c.cy_px, 0.0, 0.0, 1.0)
+    }
+
+    /// Where the ideal pinhole sees `point_ned_m`: `K cam_from_ned (point - camera)`.
+    fn ideal_pixel(&self, pose: &Pose, point_ned_m: &Vector3<f64>) -> Option<Vector2<f64>> {
+        let cam_from_ned = self.geolocator.ned_from_cam(pose).inverse();
+        let in_cam = cam_from_ned * (point_ned_m - self.geolocator.camera_position_ned_m(pose));
+        (in_cam.z > 1e-6).then(|| {
+            let h = self.k() * in_cam;
+            Vector2::new(h.x / h.z, h.y / h.z)
+        })
+    }
+
+    /// Renders the scene seen from `pose` into a BGR8 image of the camera's size; the returned
+    /// image is valid until the next call.
+    pub fn render(
+        &mut self,
+        pose: &Pose,
+        patches: &[Patch],
+        frame_index: u64,
+    ) -> Result<&Mat, RenderError> {
+        let finite = pose.position_ned_m.iter().all(|v| v.is_finite())
+            && pose.ned_from_body.coords.iter().all(|v| v.is_finite())
+            && pose.joints.yaw_rad.is_finite()
+            && pose.joints.tilt_rad.is_finite();
+        if !finite {
+            return Err(RenderError::NonFinitePose);
+        }
+        let camera = self.geolocator.camera_position_ned_m(pose);
+        if camera.z >= self.ground_down_m {
+            return Err(RenderError::BelowGround {
+                camera_down_m: camera.z,
+                ground_down_m: self.ground_down_m,
+            });
+        }
+        let size = Size::new(
+            self.geolocator.camera.width_px as i32,
+            self.geolocator.camera.height_px as i32,
+        );
+        self.draw_ground(pose, size)?;
+        self.draw_sky(pose, size)?;
+        for patch in patches {
+            self.draw_patch(pose, patch)?;
+        }
+        let blur_px = self.image_motion_px(pose);
+        blur::apply(&self.ideal, &mut self.blurred, blur_px)?;
+        if let Some(map) = &self.distortion_map {
+            imgproc::remap(
+                &self.blurred,
+                &mut self.ideal,
+                map,
+                &core::no_array(),
+                imgproc::INTER_LINEAR,
+                core::BORDER_REPLICATE,
+                Scalar::default(),
+            )?;
+            std::mem::swap(&mut self.ideal, &mut self.blurred);
+        }
+        self.add_noise(frame_index)?;
+        Ok(&self.blurred)
+    }
+
+    fn draw_ground(&mut self, pose: &Pose, size: Size) -> Result<(), RenderError> {
+        let cam_from_ned = self.geolocator.ned_from_cam(pose).inverse();
+        let camera = self.geolocator.camera_position_ned_m(pose);
+        let m = cam_from_ned.matrix();
+        // A ground point (n, e, d0) is at cam_from_ned ((n, e, d0) - camera) in the camera.
+        let offset = m * (Vector3::new(0.0, 0.0, self.ground_down_m) - camera);
+        let ground_to_cam =
+            Matrix3::from_columns(&[m.column(0).into(), m.column(1).into(), offset]);
+        let texture_to_image = self.k() * ground_to_cam * self.texture.ground_from_texture();
+        let h = Mat::from_slice_2d(&[
+            texture_to_image.row(0).iter().copied().collect::<Vec<_>>(),
+            texture_to_image.row(1).iter().copied().collect::<Vec<_>>(),
+            texture_to_image.row(2).iter().copied().collect::<Vec<_>>(),
+        ])?;
+        imgproc::warp_perspective(
+            self.texture.image(),
+            &mut self.ideal,
+            &h,
+            size,
+            imgproc::INTER_LINEAR,
+            core::BORDER_CONSTANT,
+            scalar(GroundTexture::BEYOND_BGR),
+        )?;
+        Ok(())
+    }
+
+    /// Paints the half plane of pixels whose rays do not come down to the ground.
+    fn draw_sky(&mut self, pose: &Pose, size: Size) -> Result<(), RenderError> {
+        let ned_from_cam = self.geolocator.ned_from_cam(pose);
+        let k_inv = self.k().try_inverse().expect("a pinhole's K is invertible");
+        // The ground is seen where a pixel's ray points down; within about a degree of the
+        // horizon the texture is too far away to mean anything, so the sky starts there.
+        let down = |u: f64, v: f64| {
+            let ray = ned_from_cam.matrix() * k_inv * Vector3::new(u, v, 1.0);
+            ray.z - 0.02 * ray.norm()
+        };
+        let (w, h) = (f64::from(size.width), f64::from(size.height));
+        let corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)];
+        let mut sky = Vector::<Point>::new();
+        for i in 0..4 {
+            let (a, b) = (corners[i], corners[(i + 1) % 4]);
+            let (da, db) = (down(a.0, a.1), down(b.0, b.1));
+            if da <= 0.0 {
+                sky.push(Point::new(a.0 as i32, a.1 as i32));
+            }
+            if (da <= 0.0) != (db <= 0.0) {
+                let s = da / (da - db);
+                sky.push(Point::new(
+                    (a.0 + s * (b.0 - a.0)).round() as i32,
+                    (a.1 + s * (b.1 - a.1)).round() as i32,
+                ));
+            }
+        }
+        if sky.len() >= 3 {
+            imgproc::fill_convex_poly(&mut self.ideal, &sky, scalar(SKY_BGR), imgproc::LINE_8, 0)?;
+        }
+        Ok(())
+    }
+
+    fn draw_patch(&mut self, pose: &Pose, patch: &Patch) -> Result<(), RenderError> {
+        // Sub-pixel vertices: OpenCV takes them in fixed point with this many fraction bits.
+        const SHIFT: i32 = 4;
+        let mut polygon = Vector::<Point>::new();
+        for corner in &patch.corners_ned_m {
+            let Some(p) = self.ideal_pixel(pose, corner) else {
+                return Ok(());
+            };
+            if p.abs().max() > 1e5 {
+                return Ok(());
+            }
+            // OpenCV's fixed-point fill puts pixel centres at integers, as our camera model.
+            let scale = f64::from(1 << SHIFT);
+            polygon.push(Point::new(
+                (p.x * scale).round() as i32,
+                (p.y * scale).round() as i32,
+            ));
+        }
+        imgproc::fill_convex_poly(
+            &mut self.ideal,
+            &polygon,
+            scalar(patch.colour_bgr),
+            imgproc::LINE_AA,
+            SHIFT,
+        )?;
+        Ok(())
+    }
+
+    /// How far the image centre moves during the exposure, from the pose's rates. One kernel
+    /// for the whole image: a spin about the optical axis, which smears the corners but not
+    /// the centre, is not modelled.
+    fn image_motion_px(&self, pose: &Pose) -> Vector2<f64> {
+        let t = self.settings.exposure_s;
+        let earlier = Pose {
+            position_ned_m: pose.position_ned_m - pose.velocity_ned_m_s * t,
+            ned_from_body: pose.ned_from_body
+                * UnitQuaternion::from_scaled_axis(-pose.body_rates_rad_s * t),
+            joints: GimbalJoints {
+                yaw_rad: pose.joints.yaw_rad - pose.joint_rates_rad_s.0 * t,
+                tilt_rad: pose.joints.tilt_rad - pose.joint_rates_rad_s.1 * t,
+            },
+            ..*pose
+        };
+        let c = &self.geolocator.camera;
+        let centre = Vector2::new(c.cx_px, c.cy_px);
+        // A point on the optical axis, on the ground or 100 m out.
+        let axis = self.geolocator.ned_from_cam(pose) * Vector3::z();
+        let camera = self.geolocator.camera_position_ned_m(pose);
+        let range = if axis.z > 1e-3 {
+            ((self.ground_down_m - camera.z) / axis.z).min(1e4)
+        } else {
+            100.0
+        };
+        self.ideal_pixel(&earlier, &(camera + axis * range))
+            .map_or(Vector2::zeros(), |p| p - centre)
+    }
+
+    fn add_noise(&mut self, frame_index: u64) -> Result<(), RenderError> {
+        if self.settings.noise_sigma <= 0.0 {
+            return Ok(());
+        }
+        let size = self.blurred.size()?;
+        if self.noise.size()? != size {
+            self.noise = Mat::new_size_with_default(size, CV_16SC3, Scalar::default())?;
+        }
+        let mut rng = core::RNG::new(frame_seed(self.settings.seed, frame_index))?;
+        let sigma = self.settings.noise_sigma;
+        rng.fill(
+            &mut self.noise,
+            core::RNG_NORMAL,
+            &Scalar::all(0.0),
+            &Scalar::all(sigma),
+            false,
+        )?;
+        let mut noisy = Mat::default();
+        core::add(
+            &self.blurred,
+            &self.noise,
+            &mut noisy,
+            &core::no_array(),
+            CV_8UC3,
+        )?;
+        self.blurred = noisy;
+        Ok(())
+    }
+}
+
+/// One RNG state per frame, mixed from the run seed (splitmix64), never 0 (OpenCV would
+/// replace it).
+fn frame_seed(seed: u64, frame_index: u64) -> u64 {
+    let mut z = seed ^ frame_index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)).max(1)
+}
+
+/// For every pixel of the distorted image, the ideal-pinhole pixel that lands there.
+fn distortion_map(camera: &CameraModel) -> Result<Mat, RenderError> {
+    let (w, h) = (camera.width_px as i32, camera.height_px as i32);
+    let mut map = Mat::new_rows_cols_with_default(h, w, CV_32FC2, Scalar::default())?;
+    for v in 0..h {
+        for u in 0..w {
+            let ideal = camera
+                .ray_in_cam(Vector2::new(f64::from(u), f64::from(v)))
+                .map(|ray| {
+                    Vector2::new(
+                        camera.fx_px * ray.x / ray.z + camera.cx_px,
+                        camera.fy_px * ray.y / ray.z + camera.cy_px,
+                    )
+                })
+                .unwrap_or(Vector2::new(-1.0, -1.0));
+            *map.at_2d_mut::<core::Vec2f>(v, u)? =
+                core::Vec2f::from([ideal.x as f32, ideal.y as f32]);
+        }
+    }
+    Ok(map)
+}
+
+#[cfg(test)]
+mod tests;

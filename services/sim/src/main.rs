@@ -1,1 +1,7 @@
-fn main() {}
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    trackdrop_runtime::ipc_service_main("sim", |node, config| {
+        trackdrop_sim_service::run(node, &config).map(drop)
+    })
+}

@@ -20,6 +20,7 @@ mod perception;
 mod state;
 mod topic;
 mod tracks;
+mod truth;
 pub mod wire;
 
 pub use bounded::BoundedVec;
@@ -42,6 +43,7 @@ pub use topic::{
     topics, visit_topic, FrameTopic, Topic, TopicVisitor, UnknownTopic, MESSAGE_TOPIC_NAMES,
 };
 pub use tracks::{Track, TrackStatus, Tracks, MAX_TRACKS};
+pub use truth::{PayloadPhase, SimTruth};
 
 pub use iceoryx2::prelude::ZeroCopySend;
 

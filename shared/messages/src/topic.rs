@@ -73,6 +73,8 @@ pub mod topics {
     pub const SERVICE_EVENT: Topic<ServiceEvent> = Topic::new("system/service_event");
     pub const PING: Topic<Ping> = Topic::new("diagnostics/ping");
     pub const PONG: Topic<Ping> = Topic::new("diagnostics/pong");
+    /// The simulator's ground truth, for evaluation and tests only.
+    pub const SIM_TRUTH: Topic<SimTruth> = Topic::new("sim/truth");
 }
 
 /// Something done with a topic whose type is only known at run time by its name (the gateway's
@@ -121,6 +123,7 @@ message_topics!(
     SERVICE_EVENT,
     PING,
     PONG,
+    SIM_TRUTH,
 );
 
 #[cfg(test)]

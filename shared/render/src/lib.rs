@@ -9,6 +9,7 @@
 //! and seed give the same bytes.
 
 mod blur;
+mod sim_camera;
 mod texture;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
@@ -18,6 +19,7 @@ use opencv::prelude::*;
 use trackdrop_geometry::ground::Ground;
 use trackdrop_geometry::{CameraModel, Geolocator, GimbalJoints, Mount, Pose};
 
+pub use sim_camera::{SimCamera, SimCameraError};
 pub use texture::GroundTexture;
 
 #[derive(Debug, thiserror::Error)]

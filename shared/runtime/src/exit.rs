@@ -38,6 +38,9 @@ pub enum RunError {
     Receive(#[from] ReceiveError),
     #[error(transparent)]
     Wait(#[from] WaitError),
+    /// A device, port or peer the service needs is not there (a busy port, a missing camera).
+    #[error("{0}")]
+    Unavailable(String),
     #[error("{0}")]
     Failed(String),
 }
@@ -46,7 +49,7 @@ impl RunError {
     pub fn exit_code(&self) -> u8 {
         match self {
             RunError::Config(_) => EXIT_CONFIG,
-            RunError::Open(_) => EXIT_UNAVAILABLE,
+            RunError::Open(_) | RunError::Unavailable(_) => EXIT_UNAVAILABLE,
             _ => EXIT_FAILURE,
         }
     }

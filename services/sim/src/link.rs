@@ -1,0 +1,172 @@
+//! The simulator's MAVLink endpoints, where ArduPilot SITL has them: a TCP server (any number
+//! of clients, each read on its own thread) and a UDP client that sends to a GCS port and takes
+//! commands from whoever answers there. Garbage on the wire is skipped and counted; a client
+//! that goes away is dropped without disturbing the others.
+
+use std::io::{ErrorKind, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::error::MessageReadError;
+use mavlink::{MavHeader, MavlinkReader};
+
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("cannot listen for MAVLink on tcp {address}: {source}")]
+    Listen {
+        address: String,
+        source: std::io::Error,
+    },
+    #[error("cannot open the MAVLink UDP output to {address}: {source}")]
+    Udp {
+        address: String,
+        source: std::io::Error,
+    },
+}
+
+pub struct Incoming {
+    pub header: MavHeader,
+    pub message: MavMessage,
+}
+
+pub struct Links {
+    listener: TcpListener,
+    clients: Vec<TcpStream>,
+    udp: Option<(UdpSocket, SocketAddr)>,
+    inbox: Receiver<Incoming>,
+    inbox_sender: Sender<Incoming>,
+    /// Bytes that were not a valid MAVLink message (bad CRC, unknown id, noise).
+    pub garbage: Arc<AtomicU64>,
+}
+
+impl Links {
+    /// `udp_send` empty: no UDP output.
+    pub fn open(tcp_listen: &str, udp_send: &str) -> Result<Self, LinkError> {
+        let listen_error = |source| LinkError::Listen {
+            address: tcp_listen.into(),
+            source,
+        };
+        let listener = TcpListener::bind(tcp_listen).map_err(listen_error)?;
+        listener.set_nonblocking(true).map_err(listen_error)?;
+        let udp = if udp_send.is_empty() {
+            None
+        } else {
+            let udp_error = |source| LinkError::Udp {
+                address: udp_send.into(),
+                source,
+            };
+            let target = udp_send
+                .to_socket_addrs()
+                .map_err(udp_error)?
+                .next()
+                .ok_or_else(|| udp_error(ErrorKind::NotFound.into()))?;
+            let bind = if target.is_ipv4() {
+                "0.0.0.0:0"
+            } else {
+                "[::]:0"
+            };
+            let socket = UdpSocket::bind(bind).map_err(udp_error)?;
+            socket.set_nonblocking(true).map_err(udp_error)?;
+            Some((socket, target))
+        };
+        let (inbox_sender, inbox) = channel();
+        Ok(Self {
+            listener,
+            clients: Vec::new(),
+            udp,
+            inbox,
+            inbox_sender,
+            garbage: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
+    pub fn tcp_address(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    pub fn clients(&self) -> usize {
+        self.clients.len()
+    }
+
+    /// Accepts new TCP clients and gathers everything received since the last call.
+    pub fn receive(&mut self) -> Vec<Incoming> {
+        while let Ok((stream, peer)) = self.listener.accept() {
+            match self.spawn_reader(&stream) {
+                Ok(()) => {
+                    tracing::info!(%peer, "MAVLink client connected");
+                    self.clients.push(stream);
+                }
+                Err(e) => tracing::warn!(%peer, error = %e, "cannot serve MAVLink client"),
+            }
+        }
+        if let Some((socket, _)) = &self.udp {
+            let mut datagram = [0u8; 65536];
+            while let Ok(n) = socket.recv(&mut datagram) {
+                read_all(&datagram[..n], &self.inbox_sender, &self.garbage);
+            }
+        }
+        self.inbox.try_iter().collect()
+    }
+
+    fn spawn_reader(&self, stream: &TcpStream) -> std::io::Result<()> {
+        stream.set_nonblocking(false)?;
+        stream.set_nodelay(true)?;
+        // A GCS that stops reading must not stall the simulation.
+        stream.set_write_timeout(Some(Duration::from_millis(200)))?;
+        let reader = stream.try_clone()?;
+        let sender = self.inbox_sender.clone();
+        let garbage = self.garbage.clone();
+        std::thread::Builder::new()
+            .name("mavlink-tcp".into())
+            .spawn(move || read_all(reader, &sender, &garbage))?;
+        Ok(())
+    }
+
+    /// Sends one serialized message to every client and to the UDP output.
+    pub fn send(&mut self, bytes: &[u8]) {
+        self.clients
+            .retain_mut(|client| match client.write_all(bytes) {
+                Ok(()) => true,
+                Err(e) => {
+                    tracing::info!(error = %e, "MAVLink client gone");
+                    // Unblocks its reader thread too.
+                    let _ = client.shutdown(std::net::Shutdown::Both);
+                    false
+                }
+            });
+        if let Some((socket, target)) = &self.udp {
+            // Nobody listening on the GCS port is normal (ECONNREFUSED comes back on loopback).
+            let _ = socket.send_to(bytes, target);
+        }
+    }
+}
+
+impl Drop for Links {
+    fn drop(&mut self) {
+        for client in &self.clients {
+            let _ = client.shutdown(std::net::Shutdown::Both);
+        }
+    }
+}
+
+/// Reads messages until the source ends, skipping what does not parse.
+fn read_all(source: impl std::io::Read, sender: &Sender<Incoming>, garbage: &AtomicU64) {
+    let mut reader = MavlinkReader::new(source);
+    loop {
+        match reader.read_any_message::<MavMessage>() {
+            Ok((header, message)) => {
+                if sender.send(Incoming { header, message }).is_err() {
+                    return;
+                }
+            }
+            Err(MessageReadError::Parse(_)) => {
+                garbage.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(MessageReadError::Io(_)) => return,
+        }
+    }
+}

@@ -1,0 +1,583 @@
+//! The simulator's MAVLink face: what an ArduCopter SITL with a servo gimbal and a gripper says
+//! and how it answers, over the simulated world. Pure (messages in, messages out); the sockets
+//! are in `link`.
+//!
+//! Conventions are ArduPilot's: gimbal pitch from the horizon (negative down), in radians in
+//! GIMBAL_MANAGER_SET_PITCHYAW and in degrees in MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, NaN meaning
+//! "leave as is"; the gimbal reports GIMBAL_DEVICE_ATTITUDE_STATUS with its yaw in the vehicle
+//! frame. This gimbal is not stabilised, so the quaternion it reports is its joint angles
+//! relative to the body (roll 0, pitch = tilt - 90 deg, yaw = joint yaw).
+
+use std::collections::BTreeMap;
+
+use mavlink::dialects::ardupilotmega::{
+    GimbalDeviceErrorFlags, GimbalDeviceFlags, GimbalManagerFlags, MavAutopilot, MavCmd, MavFrame,
+    MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask,
+    ATTITUDE_DATA, COMMAND_ACK_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GLOBAL_POSITION_INT_DATA,
+    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA,
+};
+use mavlink::{MavHeader, Message};
+use nalgebra::{UnitQuaternion, Vector3};
+use trackdrop_control::Rates;
+use trackdrop_geometry::frames::wrap_pi;
+use trackdrop_geometry::geodesy::{Home, Wgs84};
+use trackdrop_geometry::GimbalJoints;
+use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget, Refusal};
+use trackdrop_sim::scenario::AutopilotSpec;
+use trackdrop_sim::vehicle::Setpoint;
+use trackdrop_sim::world::World;
+
+/// MAV_COMP_ID_AUTOPILOT1: ArduPilot sends everything, its gimbal's status included, from here.
+pub const AUTOPILOT_COMPONENT: u8 = 1;
+/// The mount instance ArduPilot names in GIMBAL_DEVICE_ATTITUDE_STATUS.
+pub const GIMBAL_DEVICE_ID: u8 = 1;
+/// SERVOn_FUNCTION = gripper on this output, and ArduPilot's GRIP_RELEASE pulse width.
+const GRIPPER_SERVO: u32 = 9;
+const GRIPPER_RELEASE_PWM: f32 = 1100.0;
+
+const HEARTBEAT_ID: u32 = 0;
+/// What can be streamed: the state messages a GCS and the bridge ask for.
+const STREAMED: [u32; 4] = [30, 32, 33, 285];
+
+/// A message to send, from the autopilot component, `delay_s` from now (sensor latency).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outgoing {
+    pub delay_s: f64,
+    pub message: MavMessage,
+}
+
+impl Outgoing {
+    fn now(message: MavMessage) -> Self {
+        Self {
+            delay_s: 0.0,
+            message,
+        }
+    }
+}
+
+/// ArduCopter's custom_mode numbers.
+pub fn custom_mode(mode: FlightMode) -> u32 {
+    match mode {
+        FlightMode::Stabilize => 0,
+        FlightMode::Auto => 3,
+        FlightMode::Guided => 4,
+        FlightMode::Loiter => 5,
+        FlightMode::Land => 9,
+    }
+}
+
+fn mode_from_custom(custom: u32) -> Option<FlightMode> {
+    [
+        FlightMode::Stabilize,
+        FlightMode::Auto,
+        FlightMode::Guided,
+        FlightMode::Loiter,
+        FlightMode::Land,
+    ]
+    .into_iter()
+    .find(|m| custom_mode(*m) == custom)
+}
+
+/// Gimbal pitch from the horizon (MAVLink) to tilt from nadir (trackdrop), and back.
+pub fn tilt_from_pitch(pitch_rad: f64) -> f64 {
+    pitch_rad + std::f64::consts::FRAC_PI_2
+}
+
+pub fn pitch_from_tilt(tilt_rad: f64) -> f64 {
+    tilt_rad - std::f64::consts::FRAC_PI_2
+}
+
+pub struct MavlinkFace {
+    home: Home,
+    /// Message id to period; absent means the default rate, `None` means off.
+    intervals: BTreeMap<u32, Option<f64>>,
+    next_due_s: BTreeMap<u32, f64>,
+    default_period_s: f64,
+    /// Gimbal targets stay as they are for a field given as NaN.
+    gimbal_joints: GimbalJoints,
+    pub counters: FaceCounters,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaceCounters {
+    pub commands: u64,
+    pub refused: u64,
+    pub ignored: u64,
+}
+
+impl MavlinkFace {
+    pub fn new(spec: &AutopilotSpec) -> Self {
+        Self {
+            home: Home(spec.home),
+            intervals: BTreeMap::new(),
+            next_due_s: BTreeMap::new(),
+            default_period_s: 1.0 / spec.default_rate_hz,
+            gimbal_joints: GimbalJoints::default(),
+            counters: FaceCounters::default(),
+        }
+    }
+
+    fn period_s(&self, id: u32) -> Option<f64> {
+        if id == HEARTBEAT_ID {
+            return Some(1.0);
+        }
+        self.intervals
+            .get(&id)
+            .copied()
+            .unwrap_or(Some(self.default_period_s))
+    }
+
+    /// Answers one message from a GCS or companion.
+    #[allow(deprecated)] // SET_MODE is superseded, but pymavlink and GCSs still send it.
+    pub fn handle(
+        &mut self,
+        from: MavHeader,
+        message: &MavMessage,
+        autopilot: &mut Autopilot,
+        world: &mut World,
+        system_id: u8,
+    ) -> Vec<Outgoing> {
+        if message
+            .target_system_id()
+            .is_some_and(|s| s != 0 && s != system_id)
+        {
+            return Vec::new();
+        }
+        match message {
+            MavMessage::COMMAND_LONG(c) => {
+                let params = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                self.command(from, c.command, params, autopilot, world)
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let params = [
+                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                ];
+                self.command(from, c.command, params, autopilot, world)
+            }
+            MavMessage::SET_MODE(m) => match mode_from_custom(m.custom_mode) {
+                Some(mode) => {
+                    autopilot.set_mode(mode, world);
+                    vec![status(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("Mode {mode:?}"),
+                    )]
+                }
+                None => {
+                    self.counters.refused += 1;
+                    vec![status(MavSeverity::MAV_SEVERITY_WARNING, "Unknown mode")]
+                }
+            },
+            MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) => {
+                self.point_gimbal(
+                    [g.pitch, g.yaw, g.pitch_rate, g.yaw_rate].map(f64::from),
+                    g.flags,
+                    autopilot,
+                    world,
+                );
+                Vec::new()
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => {
+                let position = Vector3::new(t.x, t.y, t.z).cast::<f64>();
+                let velocity = Vector3::new(t.vx, t.vy, t.vz).cast::<f64>();
+                let setpoint = local_setpoint(
+                    t.coordinate_frame,
+                    t.type_mask,
+                    position,
+                    velocity,
+                    f64::from(t.yaw),
+                    world,
+                );
+                self.guide(setpoint, autopilot, world)
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => {
+                let setpoint = self.global_setpoint(t, world);
+                self.guide(setpoint, autopilot, world)
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    fn guide(
+        &mut self,
+        setpoint: Option<Setpoint>,
+        autopilot: &mut Autopilot,
+        world: &World,
+    ) -> Vec<Outgoing> {
+        // ArduPilot acknowledges no setpoint; one it cannot use is dropped, as here.
+        match setpoint.map(|s| autopilot.guide(s, world)) {
+            Some(Ok(())) => {}
+            _ => self.counters.ignored += 1,
+        }
+        Vec::new()
+    }
+
+    #[allow(deprecated)] // The *_INT frames are what ArduPilot and pymavlink still send.
+    fn global_setpoint(
+        &self,
+        t: &mavlink::dialects::ardupilotmega::SET_POSITION_TARGET_GLOBAL_INT_DATA,
+        world: &World,
+    ) -> Option<Setpoint> {
+        let home = self.home.0;
+        let altitude_m = match t.coordinate_frame {
+            MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => f64::from(t.alt),
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT => home.altitude_m + f64::from(t.alt),
+            _ => return None,
+        };
+        let point = self.home.to_ned(&Wgs84 {
+            latitude_deg: f64::from(t.lat_int) * 1e-7,
+            longitude_deg: f64::from(t.lon_int) * 1e-7,
+            altitude_m,
+        });
+        let velocity = Vector3::new(t.vx, t.vy, t.vz).cast::<f64>();
+        local_setpoint(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            t.type_mask,
+            point,
+            velocity,
+            f64::from(t.yaw),
+            world,
+        )
+    }
+
+    fn point_gimbal(
+        &mut self,
+        [pitch, yaw, pitch_rate, yaw_rate]: [f64; 4],
+        flags: GimbalManagerFlags,
+        autopilot: &mut Autopilot,
+        world: &World,
+    ) {
+        let truth = world.truth();
+        // Yaw is in the vehicle frame unless the command says earth frame (or yaw lock).
+        let earth = flags.intersects(
+            GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_LOCK
+                | GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME,
+        );
+        if pitch.is_finite() || yaw.is_finite() {
+            if pitch.is_finite() {
+                self.gimbal_joints.tilt_rad = tilt_from_pitch(pitch);
+            }
+            if yaw.is_finite() {
+                self.gimbal_joints.yaw_rad = if earth {
+                    wrap_pi(yaw - truth.vehicle.yaw_rad)
+                } else {
+                    yaw
+                };
+            }
+            autopilot.point_gimbal(GimbalTarget::Angles(self.gimbal_joints));
+        } else if pitch_rate.is_finite() || yaw_rate.is_finite() {
+            self.gimbal_joints = truth.gimbal.angles;
+            autopilot.point_gimbal(GimbalTarget::Rates(Rates {
+                yaw_rad_s: if yaw_rate.is_finite() { yaw_rate } else { 0.0 },
+                tilt_rad_s: if pitch_rate.is_finite() {
+                    pitch_rate
+                } else {
+                    0.0
+                },
+            }));
+        }
+    }
+
+    fn command(
+        &mut self,
+        from: MavHeader,
+        command: MavCmd,
+        p: [f32; 7],
+        autopilot: &mut Autopilot,
+        world: &mut World,
+    ) -> Vec<Outgoing> {
+        self.counters.commands += 1;
+        let mut extra = Vec::new();
+        let result = match command {
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = p[0] as u32;
+                if STREAMED.contains(&id) {
+                    let period = match p[1] {
+                        i if i < 0.0 => None,
+                        0.0 => Some(self.default_period_s),
+                        i => Some(f64::from(i) * 1e-6),
+                    };
+                    self.intervals.insert(id, period);
+                    self.next_due_s.remove(&id);
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else {
+                    MavResult::MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p[0] as u32;
+                match self.message(id, autopilot, world) {
+                    Some(out) => {
+                        extra.push(out);
+                        MavResult::MAV_RESULT_ACCEPTED
+                    }
+                    None => MavResult::MAV_RESULT_DENIED,
+                }
+            }
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                autopilot.arm(p[0] >= 0.5);
+                extra.push(status(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    if p[0] >= 0.5 {
+                        "Arming motors"
+                    } else {
+                        "Disarming motors"
+                    },
+                ));
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => match mode_from_custom(p[1] as u32) {
+                Some(mode) => {
+                    autopilot.set_mode(mode, world);
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
+                None => MavResult::MAV_RESULT_DENIED,
+            },
+            MavCmd::MAV_CMD_NAV_TAKEOFF => refusal(autopilot.takeoff(f64::from(p[6]), world)),
+            MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW => {
+                self.point_gimbal(
+                    [p[0], p[1], p[2], p[3]].map(|d| f64::from(d).to_radians()),
+                    GimbalManagerFlags::from_bits_truncate(p[4] as u32),
+                    autopilot,
+                    world,
+                );
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_GRIPPER if p[1] == 0.0 => self.release(autopilot, world, &mut extra),
+            // Grabbing again in flight does not bring the payload back.
+            MavCmd::MAV_CMD_DO_GRIPPER => MavResult::MAV_RESULT_ACCEPTED,
+            MavCmd::MAV_CMD_DO_SET_SERVO
+                if p[0] as u32 == GRIPPER_SERVO && (p[1] - GRIPPER_RELEASE_PWM).abs() < 100.0 =>
+            {
+                self.release(autopilot, world, &mut extra)
+            }
+            MavCmd::MAV_CMD_DO_SET_SERVO => MavResult::MAV_RESULT_ACCEPTED,
+            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+        };
+        if result != MavResult::MAV_RESULT_ACCEPTED {
+            self.counters.refused += 1;
+        }
+        let mut out = vec![Outgoing::now(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command,
+            result,
+            target_system: from.system_id as u8,
+            target_component: from.component_id,
+            ..Default::default()
+        }))];
+        out.extend(extra);
+        out
+    }
+
+    fn release(
+        &mut self,
+        autopilot: &mut Autopilot,
+        world: &mut World,
+        extra: &mut Vec<Outgoing>,
+    ) -> MavResult {
+        match autopilot.release(world) {
+            Ok(()) => {
+                extra.push(status(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "Gripper load released",
+                ));
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            Err(refusal) => {
+                extra.push(status(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("Gripper: {refusal}"),
+                ));
+                MavResult::MAV_RESULT_DENIED
+            }
+        }
+    }
+
+    /// The streamed messages that are due at the world's time, with their delivery delay.
+    pub fn due(&mut self, autopilot: &Autopilot, world: &mut World) -> Vec<Outgoing> {
+        let now = world.time_s();
+        let mut out = Vec::new();
+        for id in std::iter::once(HEARTBEAT_ID).chain(STREAMED) {
+            let Some(period) = self.period_s(id) else {
+                continue;
+            };
+            let due = *self.next_due_s.entry(id).or_insert(now);
+            if now + 1e-9 >= due {
+                // Catch up from now after a stall rather than bursting.
+                self.next_due_s.insert(id, (due + period).max(now));
+                out.extend(self.message(id, autopilot, world));
+            }
+        }
+        out
+    }
+
+    /// One message by id, as the autopilot would report it now.
+    fn message(&self, id: u32, autopilot: &Autopilot, world: &mut World) -> Option<Outgoing> {
+        match id {
+            HEARTBEAT_ID => Some(Outgoing::now(heartbeat(autopilot))),
+            30 | 32 | 33 => {
+                let (reading, delay_s) = world.read_state();
+                let time_boot_ms = (reading.measured_at_s * 1e3) as u32;
+                let p = reading.position_ned_m;
+                let v = reading.velocity_ned_m_s;
+                let message = match id {
+                    30 => {
+                        let (roll, pitch, yaw) = reading.ned_from_body.euler_angles();
+                        let w = reading.body_rates_rad_s;
+                        MavMessage::ATTITUDE(ATTITUDE_DATA {
+                            time_boot_ms,
+                            roll: roll as f32,
+                            pitch: pitch as f32,
+                            yaw: yaw as f32,
+                            rollspeed: w.x as f32,
+                            pitchspeed: w.y as f32,
+                            yawspeed: w.z as f32,
+                        })
+                    }
+                    32 => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                        time_boot_ms,
+                        x: p.x as f32,
+                        y: p.y as f32,
+                        z: p.z as f32,
+                        vx: v.x as f32,
+                        vy: v.y as f32,
+                        vz: v.z as f32,
+                    }),
+                    _ => {
+                        let wgs = self.home.to_wgs84(&p);
+                        let (_, _, yaw) = reading.ned_from_body.euler_angles();
+                        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                            time_boot_ms,
+                            lat: (wgs.latitude_deg * 1e7).round() as i32,
+                            lon: (wgs.longitude_deg * 1e7).round() as i32,
+                            alt: (wgs.altitude_m * 1e3).round() as i32,
+                            relative_alt: (reading.height_above_ground_m * 1e3).round() as i32,
+                            vx: (v.x * 100.0).round() as i16,
+                            vy: (v.y * 100.0).round() as i16,
+                            vz: (v.z * 100.0).round() as i16,
+                            hdg: (yaw.to_degrees().rem_euclid(360.0) * 100.0).round() as u16,
+                        })
+                    }
+                };
+                Some(Outgoing { delay_s, message })
+            }
+            285 => {
+                let (reading, delay_s) = world.read_gimbal();
+                let j = reading.joints;
+                let q =
+                    UnitQuaternion::from_euler_angles(0.0, pitch_from_tilt(j.tilt_rad), j.yaw_rad);
+                Some(Outgoing {
+                    delay_s,
+                    message: MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(
+                        GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+                            time_boot_ms: (reading.measured_at_s * 1e3) as u32,
+                            q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+                            angular_velocity_x: 0.0,
+                            angular_velocity_y: reading.rates.tilt_rad_s as f32,
+                            angular_velocity_z: reading.rates.yaw_rad_s as f32,
+                            failure_flags: GimbalDeviceErrorFlags::empty(),
+                            flags: GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
+                            target_system: 0,
+                            target_component: 0,
+                            delta_yaw: j.yaw_rad as f32,
+                            delta_yaw_velocity: reading.rates.yaw_rad_s as f32,
+                            gimbal_device_id: GIMBAL_DEVICE_ID,
+                        },
+                    ),
+                })
+            }
+            _ => None,
+        }
+    }
+}
+
+fn refusal(result: Result<(), Refusal>) -> MavResult {
+    match result {
+        Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+        Err(Refusal::OutOfRange) => MavResult::MAV_RESULT_DENIED,
+        Err(_) => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+    }
+}
+
+fn status(severity: MavSeverity, text: &str) -> Outgoing {
+    Outgoing::now(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text.into(),
+        ..Default::default()
+    }))
+}
+
+fn heartbeat(autopilot: &Autopilot) -> MavMessage {
+    let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+    if autopilot.armed() {
+        base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    if matches!(autopilot.mode(), FlightMode::Guided | FlightMode::Auto) {
+        base_mode |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+    }
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: custom_mode(autopilot.mode()),
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode,
+        system_status: if autopilot.armed() {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+/// A SET_POSITION_TARGET in a local frame as a setpoint: position if the mask keeps it, else
+/// velocity; `None` for frames or masks ArduPilot would not act on either.
+#[allow(deprecated)] // MAV_FRAME_BODY_NED is superseded but still what GCSs send.
+fn local_setpoint(
+    frame: MavFrame,
+    mask: PositionTargetTypemask,
+    position: Vector3<f64>,
+    velocity: Vector3<f64>,
+    yaw: f64,
+    world: &World,
+) -> Option<Setpoint> {
+    use PositionTargetTypemask as M;
+    let vehicle = world.vehicle();
+    let yaw_rad =
+        (!mask.contains(M::POSITION_TARGET_TYPEMASK_YAW_IGNORE) && yaw.is_finite()).then_some(yaw);
+    let heading = UnitQuaternion::from_euler_angles(0.0, 0.0, vehicle.yaw_rad);
+    let (position, velocity) = match frame {
+        MavFrame::MAV_FRAME_LOCAL_NED => (position, velocity),
+        MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => (vehicle.position_ned_m + position, velocity),
+        MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED => (
+            vehicle.position_ned_m + heading * position,
+            heading * velocity,
+        ),
+        _ => return None,
+    };
+    let keeps = |bits: M| !mask.intersects(bits);
+    let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+    let position_bits = M::POSITION_TARGET_TYPEMASK_X_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_Z_IGNORE;
+    let velocity_bits = M::POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE;
+    if keeps(position_bits) && finite(&position) {
+        Some(Setpoint::Position {
+            position_ned_m: position,
+            yaw_rad,
+        })
+    } else if keeps(velocity_bits) && finite(&velocity) {
+        Some(Setpoint::Velocity {
+            velocity_ned_m_s: velocity,
+            yaw_rad,
+        })
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,348 @@
+use std::path::Path;
+
+use mavlink::dialects::ardupilotmega::{
+    GimbalManagerFlags, MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask,
+    COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use mavlink::{MavHeader, MavlinkReader};
+use nalgebra::{UnitQuaternion, Vector3};
+use trackdrop_sim::autopilot::{Autopilot, FlightMode};
+use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::world::World;
+
+use super::*;
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+struct Sitl {
+    face: MavlinkFace,
+    autopilot: Autopilot,
+    world: World,
+    scenario: Scenario,
+}
+
+impl Sitl {
+    fn new(edit: impl FnOnce(&mut Scenario)) -> Self {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenarios/drop-20m.toml");
+        let mut scenario = Scenario::load(&path).unwrap();
+        edit(&mut scenario);
+        Self {
+            face: MavlinkFace::new(&scenario.autopilot),
+            autopilot: Autopilot::new(scenario.airborne_at_start()),
+            world: World::new(scenario.world.clone(), scenario.seed),
+            scenario,
+        }
+    }
+
+    /// Sends `message` as bytes on the wire would carry it, and returns the answers.
+    fn send(&mut self, message: MavMessage) -> Vec<MavMessage> {
+        let mut bytes = Vec::new();
+        mavlink::write_v2_msg(&mut bytes, GCS, &message).unwrap();
+        let (header, decoded) = MavlinkReader::new(bytes.as_slice())
+            .read_any_message::<MavMessage>()
+            .unwrap();
+        assert_eq!(header, GCS);
+        self.face
+            .handle(header, &decoded, &mut self.autopilot, &mut self.world, 1)
+            .into_iter()
+            .map(|o| o.message)
+            .collect()
+    }
+
+    fn command(&mut self, command: MavCmd, p: [f32; 7]) -> MavResult {
+        let answers = self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        }));
+        match answers.first() {
+            Some(MavMessage::COMMAND_ACK(ack)) => {
+                assert_eq!(ack.command, command);
+                assert_eq!((ack.target_system, ack.target_component), (255, 190));
+                ack.result
+            }
+            other => panic!("no COMMAND_ACK first but {other:?}"),
+        }
+    }
+
+    /// Flies `seconds`, collecting the telemetry that comes due.
+    fn fly(&mut self, seconds: f64) -> Vec<MavMessage> {
+        let mut out = Vec::new();
+        let steps = (seconds / self.scenario.step_s).round() as usize;
+        for _ in 0..steps {
+            let commands = self.autopilot.commands(
+                &self.world,
+                &self.scenario.mission,
+                &self.scenario.gimbal_script,
+            );
+            self.world.step(self.scenario.step_s, &commands);
+            out.extend(
+                self.face
+                    .due(&self.autopilot, &mut self.world)
+                    .into_iter()
+                    .map(|o| o.message),
+            );
+        }
+        out
+    }
+}
+
+fn count(messages: &[MavMessage], id: u32) -> usize {
+    messages.iter().filter(|m| m.message_id() == id).count()
+}
+
+#[test]
+fn set_message_interval_sets_the_stream_rate() {
+    let mut sitl = Sitl::new(|_| {});
+    let before = sitl.fly(5.0);
+    assert!(
+        (19..=21).contains(&count(&before, 30)),
+        "{}",
+        count(&before, 30)
+    );
+    assert!((5..=6).contains(&count(&before, 0)), "heartbeat at 1 Hz");
+    let result = sitl.command(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [30.0, 20_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+    let after = sitl.fly(5.0);
+    assert!(
+        (249..=251).contains(&count(&after, 30)),
+        "{}",
+        count(&after, 30)
+    );
+    // -1 turns a stream off; an id that is not streamed is refused.
+    sitl.command(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(count(&sitl.fly(2.0), 30), 0);
+    let refused = sitl.command(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [999.0, 1e5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(refused, MavResult::MAV_RESULT_DENIED);
+}
+
+#[test]
+fn the_telemetry_reports_the_world_in_mavlink_units() {
+    let mut sitl = Sitl::new(|s| s.world.sensors = trackdrop_sim::sensors::SensorModel::perfect());
+    let telemetry = sitl.fly(3.0);
+    let truth = sitl.world.truth();
+    let last = |id: u32| {
+        telemetry
+            .iter()
+            .rev()
+            .find(|m| m.message_id() == id)
+            .unwrap()
+            .clone()
+    };
+    let MavMessage::GLOBAL_POSITION_INT(g) = last(33) else {
+        unreachable!()
+    };
+    let MavMessage::LOCAL_POSITION_NED(l) = last(32) else {
+        unreachable!()
+    };
+    let MavMessage::HEARTBEAT(h) = last(0) else {
+        unreachable!()
+    };
+    // 20 m above home, in mm; cm/s; degrees 1e7.
+    assert!((f64::from(g.relative_alt) / 1e3 - 20.0).abs() < 0.5);
+    assert!((f64::from(g.vx) / 100.0 - truth.vehicle.velocity_ned_m_s.x).abs() < 0.2);
+    let home = sitl.scenario.autopilot.home;
+    let north_m = (f64::from(g.lat) * 1e-7 - home.latitude_deg).to_radians() * 6_371_000.0;
+    assert!(
+        (north_m - f64::from(l.x)).abs() < 0.3,
+        "{north_m} vs {}",
+        l.x
+    );
+    assert_eq!(h.custom_mode, custom_mode(FlightMode::Auto));
+    assert!(h
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+}
+
+#[test]
+fn gimbal_pitch_is_from_the_horizon_and_nan_leaves_a_field_alone() {
+    let mut sitl = Sitl::new(|_| {});
+    let set = |pitch: f32, yaw: f32| {
+        MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(GIMBAL_MANAGER_SET_PITCHYAW_DATA {
+            flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+            pitch,
+            yaw,
+            pitch_rate: f32::NAN,
+            yaw_rate: f32::NAN,
+            target_system: 1,
+            target_component: 1,
+            gimbal_device_id: 0,
+        })
+    };
+    sitl.send(set((-45f32).to_radians(), 10f32.to_radians()));
+    sitl.fly(4.0);
+    let angles = sitl.world.truth().gimbal.angles;
+    assert!(
+        (angles.tilt_rad - 45f64.to_radians()).abs() < 0.01,
+        "{angles:?}"
+    );
+    assert!((angles.yaw_rad - 10f64.to_radians()).abs() < 0.01);
+    // Only the yaw changes; the pitch stays at -45.
+    sitl.send(set(f32::NAN, (-20f32).to_radians()));
+    let telemetry = sitl.fly(4.0);
+    let angles = sitl.world.truth().gimbal.angles;
+    assert!((angles.tilt_rad - 45f64.to_radians()).abs() < 0.01);
+    assert!((angles.yaw_rad + 20f64.to_radians()).abs() < 0.01);
+    let Some(MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(status)) =
+        telemetry.iter().rev().find(|m| m.message_id() == 285)
+    else {
+        panic!("no gimbal status")
+    };
+    let [w, x, y, z] = status.q.map(f64::from);
+    let (_, pitch, yaw) =
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)).euler_angles();
+    assert!(
+        (pitch + 45f64.to_radians()).abs() < 0.01,
+        "{}",
+        pitch.to_degrees()
+    );
+    assert!((yaw + 20f64.to_radians()).abs() < 0.01);
+    // The command form takes degrees, and rates when no angle is given.
+    let result = sitl.command(
+        MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+        [f32::NAN, f32::NAN, 5.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+    sitl.fly(2.0);
+    let raised = sitl.world.truth().gimbal.angles.tilt_rad - 45f64.to_radians();
+    assert!(
+        (raised - 10f64.to_radians()).abs() < 0.02,
+        "{}",
+        raised.to_degrees()
+    );
+}
+
+fn velocity(v: [f32; 3]) -> MavMessage {
+    use PositionTargetTypemask as M;
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        vx: v[0],
+        vy: v[1],
+        vz: v[2],
+        type_mask: M::POSITION_TARGET_TYPEMASK_X_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_Z_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn setpoints_are_obeyed_in_guided_only_and_time_out_as_ardupilots() {
+    let mut sitl = Sitl::new(|_| {});
+    sitl.send(velocity([0.0, 3.0, 0.0]));
+    sitl.fly(3.0);
+    assert_eq!(
+        sitl.face.counters.ignored, 1,
+        "AUTO ignores guided setpoints"
+    );
+    assert!(sitl.world.vehicle().velocity_ned_m_s.y.abs() < 0.1);
+    let result = sitl.command(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+    sitl.send(velocity([0.0, 3.0, 0.0]));
+    sitl.fly(2.5);
+    let v = sitl.world.vehicle().velocity_ned_m_s;
+    assert!((v.y - 3.0).abs() < 0.5 && v.x.abs() < 0.5, "{v}");
+    // Not renewed for 3 s: the vehicle stops.
+    sitl.fly(10.0);
+    assert!(sitl.world.vehicle().velocity_ned_m_s.norm() < 0.2);
+}
+
+#[test]
+fn the_gripper_releases_once() {
+    let mut sitl = Sitl::new(|_| {});
+    sitl.fly(1.0);
+    let released = sitl.command(
+        MavCmd::MAV_CMD_DO_GRIPPER,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(released, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(matches!(
+        sitl.world.payload(),
+        trackdrop_sim::payload::Payload::Falling { .. }
+    ));
+    let again = sitl.command(
+        MavCmd::MAV_CMD_DO_SET_SERVO,
+        [9.0, 1100.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(again, MavResult::MAV_RESULT_DENIED);
+    sitl.fly(3.0);
+    assert!(sitl.world.payload().impact().is_some());
+}
+
+#[test]
+fn from_the_ground_it_arms_and_takes_off_in_guided() {
+    let mut sitl = Sitl::new(|s| s.world.start_ned_m = Vector3::zeros());
+    let guided = [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let takeoff = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 10.0];
+    assert_eq!(
+        sitl.command(MavCmd::MAV_CMD_DO_SET_MODE, guided),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        sitl.command(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff),
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        "not armed"
+    );
+    sitl.command(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(
+        sitl.command(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    sitl.fly(20.0);
+    assert!((sitl.world.vehicle().position_ned_m.z + 10.0).abs() < 0.2);
+    assert_eq!(
+        sitl.command(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff),
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        "already airborne"
+    );
+}
+
+#[test]
+fn messages_for_another_system_are_left_alone() {
+    let mut sitl = Sitl::new(|_| {});
+    let answers = sitl.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_DO_GRIPPER,
+        target_system: 7,
+        ..Default::default()
+    }));
+    assert!(answers.is_empty());
+    assert!(matches!(
+        sitl.world.payload(),
+        trackdrop_sim::payload::Payload::Carried
+    ));
+}

@@ -1,0 +1,97 @@
+//! The simulator's camera as a whole: a [`Renderer`] set up from a scenario's camera spec (an
+//! ideal pinhole or a calibration file), the exposure schedule, and the scene taken from the
+//! world at each exposure: the target's footprint at its heading and the distractors.
+
+use opencv::core::Mat;
+use trackdrop_geometry::{calibration, CameraModel};
+use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::world::World;
+
+use crate::{Patch, RenderError, RenderSettings, Renderer};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimCameraError {
+    #[error("camera calibration: {0}")]
+    Calibration(#[from] trackdrop_geometry::calibration::CalibrationError),
+    #[error("camera: {0}")]
+    Camera(#[from] trackdrop_geometry::CameraError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+pub struct SimCamera {
+    renderer: Renderer,
+    period_s: f64,
+    next_exposure_s: f64,
+    frame_index: u64,
+}
+
+impl SimCamera {
+    pub fn new(scenario: &Scenario) -> Result<Self, SimCameraError> {
+        let spec = &scenario.camera;
+        let size = (spec.width_px, spec.height_px);
+        let camera = match &spec.calibration {
+            Some(path) => calibration::load(path, Some(size))?,
+            None => CameraModel::ideal(spec.focal_px, size.0, size.1)?,
+        };
+        let renderer = Renderer::new(
+            camera,
+            scenario.world.mount,
+            scenario.world.ground_down_m,
+            RenderSettings {
+                exposure_s: spec.exposure_s,
+                noise_sigma: spec.noise_sigma,
+                seed: scenario.seed,
+            },
+        )?;
+        Ok(Self {
+            renderer,
+            period_s: 1.0 / spec.rate_hz,
+            next_exposure_s: 0.0,
+            frame_index: 0,
+        })
+    }
+
+    pub fn camera(&self) -> &CameraModel {
+        self.renderer.camera()
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        let c = self.renderer.camera();
+        (c.width_px, c.height_px)
+    }
+
+    /// The index of the exposure due at `t_s`, if one is.
+    pub fn exposure_due(&mut self, t_s: f64) -> Option<u64> {
+        if t_s + 1e-9 < self.next_exposure_s {
+            return None;
+        }
+        self.next_exposure_s += self.period_s;
+        self.frame_index += 1;
+        Some(self.frame_index - 1)
+    }
+
+    /// The world as the camera sees it now.
+    pub fn render(&mut self, world: &World, frame_index: u64) -> Result<Mat, RenderError> {
+        let t = world.time_s();
+        let config = world.config();
+        let target = &config.target;
+        let (centre, _) = target.motion.at(t);
+        let mut patches = vec![Patch {
+            corners_ned_m: target
+                .appearance
+                .corners_ned_m(&centre, target.motion.heading_at(t)),
+            colour_bgr: target.appearance.colour_bgr,
+        }];
+        patches.extend(config.distractors.iter().map(|d| Patch {
+            corners_ned_m: d.appearance.corners_ned_m(&d.at_ned_m, d.heading_rad),
+            colour_bgr: d.appearance.colour_bgr,
+        }));
+        // Distractors first, so the target is drawn over one it crosses.
+        patches.rotate_left(1);
+        Ok(self
+            .renderer
+            .render(&world.true_pose(), &patches, frame_index)?
+            .clone())
+    }
+}

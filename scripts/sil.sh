@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The main job: set up (idempotent), build, and run the stack in the loop against the simulator,
-# watched over Zenoh from a second process. Until the pipeline services land, stand-ins (a
-# ticker and an echo) exchange messages over iceoryx2; this run also SIGKILLs one service to
-# show the supervisor bringing it back.
+# watched over Zenoh from a second process. The simulator service plays the world, camera and
+# autopilot; until the pipeline services land, stand-ins (a ticker and an echo) exchange
+# messages over iceoryx2, this run SIGKILLs one of them to show the supervisor bringing it back,
+# and the drop at the end is the simulator's oracle (release on the true states), not yet the
+# pipeline's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -24,3 +26,5 @@ sleep 2
 wait "$supervisor"
 trap - EXIT
 echo "== stopped cleanly =="
+echo "== the 20 m drop on a target at 2 m/s, in-process, released by the oracle =="
+"$bin/trackdrop" sim --scenario deploy/scenarios/drop-20m.toml --fast

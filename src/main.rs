@@ -8,6 +8,7 @@ mod bench;
 mod eval;
 mod fusion_cli;
 mod geolocate;
+mod sim;
 mod status;
 
 #[derive(Parser)]
@@ -78,6 +79,8 @@ enum Command {
         #[command(subcommand)]
         eval: eval::EvalCommand,
     },
+    /// Play a scenario: in real time as the simulator service, or --fast in-process.
+    Sim(sim::SimArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -122,6 +125,10 @@ fn main() -> ExitCode {
         Command::Eval { eval } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(eval::run(eval))
+        }
+        Command::Sim(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(sim::run(&args))
         }
         Command::Bench { bench } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);

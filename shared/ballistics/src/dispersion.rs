@@ -130,14 +130,23 @@ pub fn dispersion(
             Err(_) => misses.push(problem.ground_down_m - problem.uav_position_ned_m.z),
         }
     }
-    misses.sort_by(f64::total_cmp);
-    let quantile = |q: f64| misses[((q * (samples - 1) as f64).round() as usize).min(samples - 1)];
-    Ok(Dispersion {
-        cep50_m: quantile(0.5),
-        r95_m: quantile(0.95),
-        mean_offset_ned_m: offset_sum / samples as f64,
-        samples,
-    })
+    Ok(Dispersion::from_misses(misses, offset_sum / samples as f64))
+}
+
+impl Dispersion {
+    /// The statistics of radial misses (at least one), and their mean offset.
+    pub fn from_misses(mut misses: Vec<f64>, mean_offset_ned_m: Vector3<f64>) -> Self {
+        misses.sort_by(f64::total_cmp);
+        let samples = misses.len();
+        let quantile =
+            |q: f64| misses[((q * (samples - 1) as f64).round() as usize).min(samples - 1)];
+        Dispersion {
+            cep50_m: quantile(0.5),
+            r95_m: quantile(0.95),
+            mean_offset_ned_m,
+            samples,
+        }
+    }
 }
 
 #[cfg(test)]

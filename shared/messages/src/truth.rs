@@ -1,5 +1,6 @@
 //! Ground truth from the simulator. Only evaluation and tests read it; a pipeline service that
-//! subscribed to it would be cheating, and the deploy checks keep it off the gateway by default.
+//! subscribed to it would be cheating. The gateway's default routes leave it on the vehicle; a
+//! SIL deploy may route it to the ground to show the truth next to the estimate.
 
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};

@@ -220,6 +220,15 @@ pub struct RunRecord {
 /// Plays the scenario's scripts in-process: mission, gimbal script, release script. Stops at
 /// the scenario's duration, or soon after an impact.
 pub fn run_scripted(scenario: &Scenario, record_every_s: f64) -> RunRecord {
+    run_scripted_with(scenario, record_every_s, |_| {})
+}
+
+/// [`run_scripted`], showing the world to `observe` after every step (a camera, a logger).
+pub fn run_scripted_with(
+    scenario: &Scenario,
+    record_every_s: f64,
+    mut observe: impl FnMut(&World),
+) -> RunRecord {
     let mut world = World::new(scenario.world.clone(), scenario.seed);
     let mut autopilot = Autopilot::new(scenario.airborne_at_start());
     let record_every = ((record_every_s / scenario.step_s).round() as u64).max(1);
@@ -248,6 +257,7 @@ pub fn run_scripted(scenario: &Scenario, record_every_s: f64) -> RunRecord {
         let commands = autopilot.commands(&world, &scenario.mission, &scenario.gimbal_script);
         world.step(scenario.step_s, &commands);
         record.steps += 1;
+        observe(&world);
         if let Some(impact) = world.payload().impact() {
             record.impact = Some(*impact);
             record.truth.push(world.truth());

@@ -346,3 +346,41 @@ fn messages_for_another_system_are_left_alone() {
         trackdrop_sim::payload::Payload::Carried
     ));
 }
+
+#[test]
+fn a_global_position_target_is_flown_to_through_the_home_point() {
+    use mavlink::dialects::ardupilotmega::SET_POSITION_TARGET_GLOBAL_INT_DATA;
+    use PositionTargetTypemask as M;
+    let mut sitl = Sitl::new(|s| s.world.sensors = trackdrop_sim::sensors::SensorModel::perfect());
+    sitl.command(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    let home = sitl.scenario.autopilot.home;
+    // 30 m north and 10 m east of home, 25 m above it.
+    let goal = Home(home).to_wgs84(&Vector3::new(30.0, 10.0, -25.0));
+    #[allow(deprecated)]
+    let frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+    sitl.send(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+        SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            lat_int: (goal.latitude_deg * 1e7).round() as i32,
+            lon_int: (goal.longitude_deg * 1e7).round() as i32,
+            alt: 25.0,
+            type_mask: M::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: frame,
+            ..Default::default()
+        },
+    ));
+    sitl.fly(60.0);
+    let p = sitl.world.vehicle().position_ned_m;
+    assert!((p - Vector3::new(30.0, 10.0, -25.0)).norm() < 0.2, "{p}");
+}

@@ -531,6 +531,16 @@ fn heartbeat(autopilot: &Autopilot) -> MavMessage {
     })
 }
 
+/// The type-mask bits that ignore the position, and the velocity.
+pub const POSITION_BITS: PositionTargetTypemask =
+    PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+        .union(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE)
+        .union(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE);
+pub const VELOCITY_BITS: PositionTargetTypemask =
+    PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+        .union(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE)
+        .union(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE);
+
 /// A SET_POSITION_TARGET in a local frame as a setpoint: position if the mask keeps it, else
 /// velocity; `None` for frames or masks ArduPilot would not act on either.
 #[allow(deprecated)] // MAV_FRAME_BODY_NED is superseded but still what GCSs send.
@@ -558,18 +568,12 @@ fn local_setpoint(
     };
     let keeps = |bits: M| !mask.intersects(bits);
     let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
-    let position_bits = M::POSITION_TARGET_TYPEMASK_X_IGNORE
-        | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
-        | M::POSITION_TARGET_TYPEMASK_Z_IGNORE;
-    let velocity_bits = M::POSITION_TARGET_TYPEMASK_VX_IGNORE
-        | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
-        | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE;
-    if keeps(position_bits) && finite(&position) {
+    if keeps(POSITION_BITS) && finite(&position) {
         Some(Setpoint::Position {
             position_ned_m: position,
             yaw_rad,
         })
-    } else if keeps(velocity_bits) && finite(&velocity) {
+    } else if keeps(VELOCITY_BITS) && finite(&velocity) {
         Some(Setpoint::Velocity {
             velocity_ned_m_s: velocity,
             yaw_rad,

@@ -234,20 +234,18 @@ fn gimbal_pitch_is_from_the_horizon_and_nan_leaves_a_field_alone() {
     );
 }
 
+/// A type mask that ignores everything (accelerations, yaw) but `keep`.
+fn ignore_all_but(keep: PositionTargetTypemask) -> PositionTargetTypemask {
+    PositionTargetTypemask::all()
+        .difference(keep | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_FORCE_SET)
+}
+
 fn velocity(v: [f32; 3]) -> MavMessage {
-    use PositionTargetTypemask as M;
     MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
         vx: v[0],
         vy: v[1],
         vz: v[2],
-        type_mask: M::POSITION_TARGET_TYPEMASK_X_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_Z_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
-            | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        type_mask: ignore_all_but(VELOCITY_BITS),
         target_system: 1,
         target_component: 1,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
@@ -350,7 +348,6 @@ fn messages_for_another_system_are_left_alone() {
 #[test]
 fn a_global_position_target_is_flown_to_through_the_home_point() {
     use mavlink::dialects::ardupilotmega::SET_POSITION_TARGET_GLOBAL_INT_DATA;
-    use PositionTargetTypemask as M;
     let mut sitl = Sitl::new(|s| s.world.sensors = trackdrop_sim::sensors::SensorModel::perfect());
     sitl.command(
         MavCmd::MAV_CMD_DO_SET_MODE,
@@ -366,14 +363,7 @@ fn a_global_position_target_is_flown_to_through_the_home_point() {
             lat_int: (goal.latitude_deg * 1e7).round() as i32,
             lon_int: (goal.longitude_deg * 1e7).round() as i32,
             alt: 25.0,
-            type_mask: M::POSITION_TARGET_TYPEMASK_VX_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
-                | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+            type_mask: ignore_all_but(POSITION_BITS),
             target_system: 1,
             target_component: 1,
             coordinate_frame: frame,

@@ -64,6 +64,11 @@ impl<T: Transport> ServiceNode<T> {
         self.clock.now_ns()
     }
 
+    /// The service's clock, for threads that stamp what they receive (a device reader).
+    pub fn clock(&self) -> Arc<dyn Clock> {
+        self.clock.clone()
+    }
+
     pub fn name(&self) -> Name {
         self.name
     }

@@ -1,0 +1,374 @@
+//! The bridge's loop: autopilot state onto the bus, the pipeline's commands onto MAVLink.
+
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, HEARTBEAT_DATA,
+};
+use mavlink::MavHeader;
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{topics, ReleaseCommand, ServiceState};
+use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
+
+use crate::boot_clock::BootClock;
+use crate::convert::{self, GimbalAttitude, ReleaseMethod, StateAssembler, Target};
+use crate::link::{Incoming, Link};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// `tcpout:HOST:PORT`, `udpin:ADDR:PORT`, `udpout:HOST:PORT` or `serial:DEVICE:BAUD`.
+    pub connection: String,
+    pub target_system: u8,
+    pub target_component: u8,
+    /// 0: every gimbal.
+    pub gimbal_device_id: u8,
+    /// Our own ids on the link (MAV_COMP_ID_ONBOARD_COMPUTER by default).
+    pub system_id: u8,
+    pub component_id: u8,
+    /// Rate asked for ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and the gimbal status.
+    pub stream_rate_hz: f64,
+    /// No heartbeat from the autopilot for this long: the link is lost, state goes stale.
+    pub link_timeout_s: f64,
+    pub reconnect_s: f64,
+    pub gimbal_attitude: GimbalAttitude,
+    pub release: ReleaseMethod,
+    pub command_timeout_s: f64,
+    pub command_retries: u32,
+    /// Switch the autopilot to GUIDED when the planner starts sending guidance.
+    pub guided_on_guidance: bool,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            connection: "tcpout:127.0.0.1:5760".into(),
+            target_system: 1,
+            target_component: 1,
+            gimbal_device_id: 0,
+            system_id: 1,
+            component_id: 191,
+            stream_rate_hz: 50.0,
+            link_timeout_s: 2.0,
+            reconnect_s: 0.5,
+            gimbal_attitude: GimbalAttitude::Joints,
+            release: ReleaseMethod::default(),
+            command_timeout_s: 0.5,
+            command_retries: 3,
+            guided_on_guidance: true,
+        }
+    }
+}
+
+impl ServiceConfig for BridgeConfig {
+    fn validate(&self) -> Result<(), String> {
+        let prefixes = [
+            "tcpout:",
+            "tcpin:",
+            "udpin:",
+            "udpout:",
+            "udpbcast:",
+            "serial:",
+        ];
+        if !prefixes.iter().any(|p| self.connection.starts_with(p)) {
+            return Err(format!(
+                "connection = {:?} must start with one of {}",
+                self.connection,
+                prefixes.join(", ")
+            ));
+        }
+        let positive = [
+            ("stream_rate_hz", self.stream_rate_hz),
+            ("link_timeout_s", self.link_timeout_s),
+            ("reconnect_s", self.reconnect_s),
+            ("command_timeout_s", self.command_timeout_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!("{name} = {value} must be a positive number"));
+            }
+        }
+        if self.stream_rate_hz > 400.0 {
+            return Err(format!(
+                "stream_rate_hz = {} is above 400",
+                self.stream_rate_hz
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A command waiting for its COMMAND_ACK.
+struct Pending {
+    command: MavCmd,
+    params: [f32; 7],
+    sent_ns: u64,
+    attempts: u32,
+    what: &'static str,
+}
+
+/// ArduCopter's GUIDED custom mode.
+const GUIDED: u32 = 4;
+/// The streams the geolocator and gimbal need.
+const STREAMS: [u32; 4] = [30, 32, 33, 285];
+
+struct Bridge<'a> {
+    config: &'a BridgeConfig,
+    link: Link,
+    target: Target,
+    sequence: u8,
+    pending: Option<Pending>,
+    last_heartbeat_ns: Option<u64>,
+    streams_requested: bool,
+    mode: Option<u32>,
+    last_guided_request_ns: u64,
+}
+
+impl Bridge<'_> {
+    fn send(&mut self, message: &MavMessage) -> bool {
+        let header = MavHeader {
+            system_id: u32::from(self.config.system_id),
+            component_id: self.config.component_id,
+            sequence: self.sequence,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.link.send(&header, message)
+    }
+
+    fn command(&mut self, command: MavCmd, params: [f32; 7], confirmation: u8) -> bool {
+        let message = convert::command(command, params, self.target, confirmation);
+        self.send(&message)
+    }
+
+    fn start_command(&mut self, command: MavCmd, params: [f32; 7], what: &'static str, now: u64) {
+        if let Some(previous) = &self.pending {
+            tracing::warn!(
+                replaced = previous.what,
+                by = what,
+                "a command was still waiting for its ACK"
+            );
+        }
+        self.command(command, params, 0);
+        self.pending = Some(Pending {
+            command,
+            params,
+            sent_ns: now,
+            attempts: 1,
+            what,
+        });
+    }
+
+    fn retry_pending(&mut self, now: u64) {
+        let timeout = (self.config.command_timeout_s * 1e9) as u64;
+        let Some(p) = &mut self.pending else {
+            return;
+        };
+        if now.saturating_sub(p.sent_ns) < timeout {
+            return;
+        }
+        if p.attempts > self.config.command_retries {
+            tracing::error!(
+                command = p.what,
+                attempts = p.attempts,
+                "no COMMAND_ACK; giving up"
+            );
+            self.pending = None;
+            return;
+        }
+        let (command, params, confirmation) = (p.command, p.params, p.attempts.min(255) as u8);
+        p.attempts += 1;
+        p.sent_ns = now;
+        self.command(command, params, confirmation);
+    }
+
+    fn link_alive(&self, now: u64) -> bool {
+        let timeout = (self.config.link_timeout_s * 1e9) as u64;
+        self.last_heartbeat_ns
+            .is_some_and(|t| now.saturating_sub(t) <= timeout)
+    }
+}
+
+pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Result<(), RunError> {
+    let link = Link::start(
+        config.connection.clone(),
+        Duration::from_secs_f64(config.reconnect_s),
+        node.clock(),
+    )
+    .map_err(|e| RunError::Unavailable(format!("cannot start the MAVLink link: {e}")))?;
+    let mut bridge = Bridge {
+        config,
+        link,
+        target: Target {
+            system: config.target_system,
+            component: config.target_component,
+            gimbal_device_id: config.gimbal_device_id,
+        },
+        sequence: 0,
+        pending: None,
+        last_heartbeat_ns: None,
+        streams_requested: false,
+        mode: None,
+        last_guided_request_ns: 0,
+    };
+    let mut uav_states = node.outbox(topics::UAV_STATE)?;
+    let mut gimbal_states = node.outbox(topics::GIMBAL_STATE)?;
+    let mut rate_commands = node.subscriber(topics::GIMBAL_RATE_COMMAND)?;
+    let mut guidance = node.subscriber(topics::GUIDANCE_SETPOINT)?;
+    let mut releases = node.subscriber(topics::RELEASE_COMMAND)?;
+    let mut boot = BootClock::new(10_000_000_000);
+    let mut assembler = StateAssembler::new(200_000_000);
+    let mut next_heartbeat_ns = 0;
+    node.set_state(ServiceState::Degraded)?;
+
+    while !node.should_stop() {
+        let now = node.now_ns();
+        let counters = node.counters().clone();
+        while let Ok(Incoming {
+            header,
+            message,
+            arrival_ns,
+        }) = bridge.link.inbox.try_recv()
+        {
+            if header.system_id != u32::from(config.target_system) {
+                continue;
+            }
+            counters.received();
+            match &message {
+                MavMessage::HEARTBEAT(h) if header.component_id == config.target_component => {
+                    bridge.last_heartbeat_ns = Some(arrival_ns);
+                    bridge.mode = Some(h.custom_mode);
+                    if !bridge.streams_requested {
+                        let interval_us = 1e6 / config.stream_rate_hz;
+                        for id in STREAMS {
+                            bridge.command(
+                                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                                [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+                                0,
+                            );
+                        }
+                        bridge.streams_requested = true;
+                    }
+                }
+                MavMessage::ATTITUDE(a) => {
+                    let stamp = boot.stamp(a.time_boot_ms, arrival_ns);
+                    match assembler.attitude(stamp, a) {
+                        Ok(state) => uav_states.publish(stamp, state)?,
+                        Err(convert::Rejected::NoPosition) => {}
+                        Err(e) => counters.reject(&e),
+                    }
+                }
+                MavMessage::LOCAL_POSITION_NED(p) => {
+                    let stamp = boot.stamp(p.time_boot_ms, arrival_ns);
+                    if let Err(e) = assembler.local_position(stamp, p) {
+                        counters.reject(&e);
+                    }
+                }
+                MavMessage::GLOBAL_POSITION_INT(g) => {
+                    boot.stamp(g.time_boot_ms, arrival_ns);
+                    assembler.global_position(g);
+                }
+                MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) => {
+                    let stamp = boot.stamp(g.time_boot_ms, arrival_ns);
+                    match assembler.gimbal(stamp, g, config.gimbal_attitude) {
+                        Ok(state) => gimbal_states.publish(stamp, state)?,
+                        Err(convert::Rejected::NoAttitude) => {}
+                        Err(e) => counters.reject(&e),
+                    }
+                }
+                MavMessage::COMMAND_ACK(ack) => {
+                    if let Some(p) = bridge.pending.as_ref().filter(|p| p.command == ack.command) {
+                        match ack.result {
+                            MavResult::MAV_RESULT_ACCEPTED => {
+                                tracing::info!(command = p.what, "accepted by the autopilot")
+                            }
+                            result => tracing::error!(
+                                command = p.what,
+                                ?result,
+                                "refused by the autopilot"
+                            ),
+                        }
+                        bridge.pending = None;
+                    }
+                }
+                MavMessage::STATUSTEXT(s) => {
+                    let text = s.text.to_str().unwrap_or("(not UTF-8)");
+                    tracing::info!(severity = ?s.severity, "autopilot: {}", text.trim_end_matches('\0'));
+                }
+                _ => {}
+            }
+        }
+        let alive = bridge.link_alive(now);
+        if !alive {
+            // Ask for the streams again when the link comes back (the autopilot may have
+            // rebooted and forgotten them).
+            bridge.streams_requested = false;
+        }
+        node.set_state(if alive {
+            ServiceState::Running
+        } else {
+            ServiceState::Degraded
+        })?;
+
+        node.drain(&mut rate_commands, |c| {
+            if let Some(m) = convert::gimbal_rates(&c, bridge.target) {
+                if alive {
+                    bridge.send(&m);
+                }
+            } else {
+                counters.reject(&"a gimbal rate command with NaN");
+            }
+        })?;
+        node.drain(&mut guidance, |g| {
+            if !alive {
+                return;
+            }
+            if config.guided_on_guidance
+                && bridge.mode != Some(GUIDED)
+                && now.saturating_sub(bridge.last_guided_request_ns) > 1_000_000_000
+            {
+                let (cmd, params) = convert::set_guided();
+                bridge.start_command(cmd, params, "set GUIDED", now);
+                bridge.last_guided_request_ns = now;
+            }
+            let boot_ms = 0;
+            match convert::guidance(&g, bridge.target, boot_ms) {
+                Some(m) => {
+                    bridge.send(&m);
+                }
+                None => counters.reject(&"a guidance setpoint with NaN"),
+            }
+        })?;
+        let mut release: Option<ReleaseCommand> = None;
+        node.drain(&mut releases, |r| release = Some(r))?;
+        if let Some(r) = release {
+            tracing::warn!(
+                track = r.track_id,
+                plan = r.plan_seq,
+                predicted_miss_m = r.predicted_miss_m,
+                "releasing"
+            );
+            let (cmd, params) = convert::release(config.release);
+            bridge.start_command(cmd, params, "release", now);
+        }
+        bridge.retry_pending(now);
+
+        if now >= next_heartbeat_ns {
+            bridge.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }));
+            next_heartbeat_ns = now + 1_000_000_000;
+        }
+        node.keep_alive()?;
+        node.wait(
+            &[rate_commands.waker(), guidance.waker(), releases.waker()],
+            Duration::from_millis(2),
+        )?;
+    }
+    Ok(())
+}

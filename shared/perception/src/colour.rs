@@ -1,0 +1,163 @@
+//! The default detector: pixels whose hue, saturation and value fall in the configured ranges
+//! (OpenCV's HSV: hue 0-180, so red wraps and takes two ranges), cleaned by a morphological
+//! opening, grouped into connected components, and kept if their area is plausible.
+
+use opencv::core::{self, Mat, Point, Scalar, Size, CV_32S, CV_8UC3};
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::{Blob, DetectError};
+
+/// Inclusive bounds in OpenCV's HSV.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HsvRange {
+    pub low: [u8; 3],
+    pub high: [u8; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ColourDetector {
+    /// A pixel matches if it is in any of the ranges.
+    pub ranges: Vec<HsvRange>,
+    pub min_area_px: f32,
+    pub max_area_px: f32,
+    /// Side of the square opening kernel, odd (an even one shifts the blob); 0 or 1 for none.
+    pub open_px: i32,
+    pub max_blobs: usize,
+}
+
+impl Default for ColourDetector {
+    /// Saturated red, as the simulator's target and a typical marker.
+    fn default() -> Self {
+        Self {
+            ranges: vec![
+                HsvRange {
+                    low: [0, 120, 70],
+                    high: [10, 255, 255],
+                },
+                HsvRange {
+                    low: [170, 120, 70],
+                    high: [180, 255, 255],
+                },
+            ],
+            min_area_px: 6.0,
+            max_area_px: 40_000.0,
+            open_px: 3,
+            max_blobs: 16,
+        }
+    }
+}
+
+fn scalar(v: [u8; 3]) -> Scalar {
+    Scalar::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]), 0.0)
+}
+
+impl ColourDetector {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.ranges.is_empty() {
+            return Err("ranges must not be empty".into());
+        }
+        for r in &self.ranges {
+            if (0..3).any(|i| r.low[i] > r.high[i]) || r.high[0] > 180 {
+                return Err(format!("range {r:?} is empty or its hue is above 180"));
+            }
+        }
+        if self.open_px > 1 && self.open_px % 2 == 0 {
+            return Err(format!("open_px = {} must be odd", self.open_px));
+        }
+        if !(self.min_area_px >= 0.0 && self.max_area_px > self.min_area_px) {
+            return Err("need 0 <= min_area_px < max_area_px".into());
+        }
+        Ok(())
+    }
+
+    /// The blobs of `bgr`, largest first.
+    pub fn detect(
+        &self,
+        bgr: &(impl MatTraitConst + core::ToInputArray),
+    ) -> Result<Vec<Blob>, DetectError> {
+        if bgr.typ() != CV_8UC3 {
+            return Err(DetectError::NotBgr(bgr.typ()));
+        }
+        let mut hsv = Mat::default();
+        imgproc::cvt_color(bgr, &mut hsv, imgproc::COLOR_BGR2HSV, 0)?;
+        let mut mask = Mat::default();
+        let mut part = Mat::default();
+        for (i, r) in self.ranges.iter().enumerate() {
+            core::in_range(&hsv, &scalar(r.low), &scalar(r.high), &mut part)?;
+            if i == 0 {
+                std::mem::swap(&mut mask, &mut part);
+            } else {
+                let mut both = Mat::default();
+                core::bitwise_or(&mask, &part, &mut both, &core::no_array())?;
+                mask = both;
+            }
+        }
+        if self.open_px > 1 {
+            let kernel = imgproc::get_structuring_element(
+                imgproc::MORPH_RECT,
+                Size::new(self.open_px, self.open_px),
+                Point::new(-1, -1),
+            )?;
+            let mut opened = Mat::default();
+            imgproc::morphology_ex(
+                &mask,
+                &mut opened,
+                imgproc::MORPH_OPEN,
+                &kernel,
+                Point::new(-1, -1),
+                1,
+                core::BORDER_CONSTANT,
+                imgproc::morphology_default_border_value()?,
+            )?;
+            mask = opened;
+        }
+        let (mut labels, mut stats, mut centroids) =
+            (Mat::default(), Mat::default(), Mat::default());
+        let count = imgproc::connected_components_with_stats(
+            &mask,
+            &mut labels,
+            &mut stats,
+            &mut centroids,
+            8,
+            CV_32S,
+        )?;
+        let mut blobs = Vec::new();
+        // Label 0 is the background.
+        for label in 1..count {
+            let stat = |field: i32| stats.at_2d::<i32>(label, field).copied();
+            let (x, y, w, h) = (
+                stat(imgproc::CC_STAT_LEFT)?,
+                stat(imgproc::CC_STAT_TOP)?,
+                stat(imgproc::CC_STAT_WIDTH)?,
+                stat(imgproc::CC_STAT_HEIGHT)?,
+            );
+            let area = stat(imgproc::CC_STAT_AREA)? as f32;
+            if area < self.min_area_px || area > self.max_area_px {
+                continue;
+            }
+            let cx = *centroids.at_2d::<f64>(label, 0)? as f32;
+            let cy = *centroids.at_2d::<f64>(label, 1)? as f32;
+            // A solid blob fills much of its box; a ragged one of noise does not.
+            let fill = area / (w * h).max(1) as f32;
+            let size = (area / (4.0 * self.min_area_px.max(1.0))).min(1.0);
+            blobs.push(Blob {
+                // Box edges, not pixel centres: the last pixel covers up to x + w - 0.5.
+                min_px: [x as f32 - 0.5, y as f32 - 0.5],
+                max_px: [(x + w) as f32 - 0.5, (y + h) as f32 - 0.5],
+                centre_px: [cx, cy],
+                area_px: area,
+                confidence: (fill.min(1.0) * size).clamp(0.0, 1.0),
+            });
+        }
+        blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
+        blobs.truncate(self.max_blobs);
+        Ok(blobs)
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,88 @@
+//! The geolocator service: detections, UAV state and gimbal state in; for each detection, the
+//! pose at the frame's capture time and the point on the ground, with the error model's
+//! features, out on `geolocator/observations`.
+
+mod locate;
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{topics, ServiceState};
+use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+
+pub use locate::{CameraConfig, LocateConfig, LocateError, Locator};
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeolocatorConfig {
+    #[serde(flatten)]
+    pub locate: LocateConfig,
+}
+
+impl ServiceConfig for GeolocatorConfig {
+    fn validate(&self) -> Result<(), String> {
+        let l = &self.locate;
+        for (name, v) in [("history_s", l.history_s), ("max_wait_s", l.max_wait_s)] {
+            if !(v.is_finite() && v > 0.0 && v <= 60.0) {
+                return Err(format!("{name} = {v} is outside (0, 60] s"));
+            }
+        }
+        if !(0.0..45.0).contains(&l.horizon_margin_deg) {
+            return Err(format!(
+                "horizon_margin_deg = {} is outside [0, 45)",
+                l.horizon_margin_deg
+            ));
+        }
+        Ok(())
+    }
+}
+
+pub fn run<T: Transport>(
+    node: &mut ServiceNode<T>,
+    config: &GeolocatorConfig,
+) -> Result<(), RunError> {
+    let mut locator = Locator::new(&config.locate).map_err(|e| {
+        RunError::Config(ConfigError::Invalid {
+            path: None,
+            message: e.to_string(),
+        })
+    })?;
+    let mut detections = node.subscriber(topics::DETECTIONS)?;
+    let mut uav = node.subscriber(topics::UAV_STATE)?;
+    let mut gimbal = node.subscriber(topics::GIMBAL_STATE)?;
+    let mut observations = node.outbox(topics::OBSERVATIONS)?;
+    node.set_state(ServiceState::Running)?;
+    while !node.should_stop() {
+        let counters = node.counters().clone();
+        node.drain(&mut uav, |s| {
+            if let Err(e) = locator.add_uav(&s) {
+                counters.reject(&e);
+            }
+        })?;
+        node.drain(&mut gimbal, |g| {
+            if let Err(e) = locator.add_gimbal(&g) {
+                counters.reject(&e);
+            }
+        })?;
+        let now = node.now_ns();
+        node.drain(&mut detections, |d| locator.add_detections(d, now))?;
+        for result in locator.ready(now) {
+            match result {
+                Ok(found) => {
+                    for o in found {
+                        observations.publish(o.header.stamp_ns, o)?;
+                    }
+                }
+                Err(LocateError::Stale) => counters.stale(),
+                Err(e) => counters.reject(&e),
+            }
+        }
+        node.keep_alive()?;
+        node.wait(
+            &[detections.waker(), uav.waker(), gimbal.waker()],
+            Duration::from_millis(20),
+        )?;
+    }
+    Ok(())
+}

@@ -166,16 +166,10 @@ pub fn fuse(
     process_m2: f64,
 ) -> anyhow::Result<()> {
     let spec = match (filter, model) {
-        (FilterKind::DacKf, Some(path)) => {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            let model: ErrorModel = serde_json::from_str(&text)
-                .with_context(|| format!("{} is not an error model", path.display()))?;
-            FilterSpec::DacKf {
-                model,
-                adaptation: AdaptiveNoise::default(),
-            }
-        }
+        (FilterKind::DacKf, Some(path)) => FilterSpec::DacKf {
+            model: ErrorModel::load(&path)?,
+            adaptation: AdaptiveNoise::default(),
+        },
         (FilterKind::DacKf, None) => {
             anyhow::bail!("--filter dac-kf needs --model (from `trackdrop fit-error-model`)")
         }

@@ -71,7 +71,34 @@ pub enum FitError {
     Degenerate { condition: f64, hint: String },
 }
 
+/// A model file (JSON, as `trackdrop fit-error-model` writes it) that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelFileError {
+    #[error("cannot read error model {path}: {source}")]
+    Read {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not an error model: {source}")]
+    Parse {
+        path: std::path::PathBuf,
+        source: serde_json::Error,
+    },
+}
+
 impl ErrorModel {
+    /// Reads a model written by `trackdrop fit-error-model`.
+    pub fn load(path: &std::path::Path) -> Result<Self, ModelFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Read {
+            path: path.into(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|source| ModelFileError::Parse {
+            path: path.into(),
+            source,
+        })
+    }
+
     /// Eq 19: least squares over `(features, true error)` samples, by SVD.
     pub fn fit(
         form: ModelForm,

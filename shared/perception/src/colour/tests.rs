@@ -34,7 +34,7 @@ fn footprint(centre: Vector3<f64>, bgr: [u8; 3]) -> Patch {
 fn the_red_target_is_found_where_it_projects_and_the_distractor_is_not() {
     let camera = CameraModel::ideal(500.0, 640, 480).unwrap();
     let mut renderer = Renderer::new(
-        camera.clone(),
+        camera,
         Mount::default(),
         0.0,
         RenderSettings {

@@ -1,0 +1,93 @@
+//! The gimbal service: at `rate_hz`, the joint rates that keep the camera on the primary
+//! track (paper 4), or a search sweep without one, on `gimbal/rate_command`.
+
+mod pointing;
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{topics, GimbalRateCommand, ServiceState};
+use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
+
+pub use pointing::{Pointing, PointingConfig, WhenLost};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GimbalConfig {
+    /// The paper controls at 20 Hz (0.05 s steps).
+    pub rate_hz: f64,
+    #[serde(flatten)]
+    pub pointing: PointingConfig,
+}
+
+impl Default for GimbalConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 20.0,
+            pointing: PointingConfig::default(),
+        }
+    }
+}
+
+impl ServiceConfig for GimbalConfig {
+    fn validate(&self) -> Result<(), String> {
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 500.0) {
+            return Err(format!("rate_hz = {} is outside (0, 500]", self.rate_hz));
+        }
+        let c = &self.pointing.controller;
+        let positive = [
+            ("controller.kp_per_s", c.kp_per_s),
+            ("controller.max_speed_m_s", c.max_speed_m_s),
+            ("controller.max_rate_rad_s", c.max_rate_rad_s),
+            ("plane_distance_m", self.pointing.plane_distance_m),
+            ("max_age_s", self.pointing.max_age_s),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} must be a positive number"));
+            }
+        }
+        if !(c.damping_m.is_finite() && c.damping_m >= 0.0) {
+            return Err("controller.damping_m must not be negative".into());
+        }
+        Ok(())
+    }
+}
+
+pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Result<(), RunError> {
+    let mut pointing = Pointing::new(config.pointing);
+    let mut tracks_in = node.subscriber(topics::TRACKS)?;
+    let mut uav_in = node.subscriber(topics::UAV_STATE)?;
+    let mut gimbal_in = node.subscriber(topics::GIMBAL_STATE)?;
+    let mut commands = node.outbox(topics::GIMBAL_RATE_COMMAND)?;
+    let (mut tracks, mut uav, mut gimbal) = (None, None, None);
+    let period_ns = (1e9 / config.rate_hz) as u64;
+    let mut next_ns = node.now_ns();
+    node.set_state(ServiceState::Running)?;
+    while !node.should_stop() {
+        node.drain(&mut tracks_in, |t| tracks = Some(t))?;
+        node.drain(&mut uav_in, |u| uav = Some(u))?;
+        node.drain(&mut gimbal_in, |g| gimbal = Some(g))?;
+        let now = node.now_ns();
+        if now >= next_ns {
+            let (mode, rates) =
+                pointing.command(now, tracks.as_ref(), uav.as_ref(), gimbal.as_ref());
+            commands.publish(
+                now,
+                GimbalRateCommand {
+                    mode,
+                    yaw_rate_rad_s: rates.yaw_rad_s,
+                    tilt_rate_rad_s: rates.tilt_rad_s,
+                    ..Default::default()
+                },
+            )?;
+            next_ns = (next_ns + period_ns).max(now + 1);
+        }
+        node.keep_alive()?;
+        let until = Duration::from_nanos(next_ns.saturating_sub(node.now_ns()));
+        // Wake for the tick; inputs are drained then (the latest of each is what counts).
+        node.wait(&[tracks_in.waker()], until)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,287 @@
+//! The operator's say. A release needs an authorization for the track, signed (Ed25519) by a
+//! configured operator key, not expired, and with a nonce above every one that key used
+//! before, so a recorded command cannot be replayed; an abort withdraws everything and is
+//! accepted even unsigned, because stopping must never be harder than starting.
+//!
+//! The signature covers `SIGNED_DOMAIN`, the vehicle id, the action, the track id, the nonce
+//! and the expiry, little-endian: a command for one vehicle is worthless on another.
+
+use std::collections::HashMap;
+
+use ed25519_dalek::{Signature, Verifier, VerifyingKey};
+use serde::{Deserialize, Serialize};
+use trackdrop_messages::{CredentialScheme, OperatorAction, OperatorCommand, RefusalReason};
+
+pub const SIGNED_DOMAIN: &[u8] = b"trackdrop-operator-command-v1";
+
+/// An operator's public key, as configured.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatorKey {
+    pub key_id: u32,
+    /// 32 bytes, hex.
+    pub public_key_hex: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AuthError {
+    #[error("operator key {0}: not 32 bytes of hex, or not a valid Ed25519 key")]
+    BadKey(u32),
+    #[error("unsigned command")]
+    Unsigned,
+    #[error("unknown operator key {0}")]
+    UnknownKey(u32),
+    #[error("bad signature")]
+    BadSignature,
+    #[error("nonce {nonce} is not above {last}: a replay")]
+    Replay { nonce: u64, last: u64 },
+    #[error("already expired")]
+    Expired,
+}
+
+/// The bytes an operator signs.
+pub fn signed_bytes(vehicle: &str, command: &OperatorCommand) -> Vec<u8> {
+    let mut bytes = SIGNED_DOMAIN.to_vec();
+    bytes.extend_from_slice(&(vehicle.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(vehicle.as_bytes());
+    bytes.push(match command.action {
+        OperatorAction::Authorize => 1,
+        OperatorAction::Abort => 2,
+    });
+    bytes.extend_from_slice(&command.target_track_id.to_le_bytes());
+    bytes.extend_from_slice(&command.nonce.to_le_bytes());
+    bytes.extend_from_slice(&command.expires_unix_ms.to_le_bytes());
+    bytes
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Authorization {
+    pub track_id: u32,
+    pub expires_unix_ms: u64,
+    pub nonce: u64,
+}
+
+pub struct Authorizer {
+    vehicle: String,
+    keys: HashMap<u32, VerifyingKey>,
+    last_nonce: HashMap<u32, u64>,
+    current: Option<Authorization>,
+    aborted: bool,
+}
+
+impl Authorizer {
+    pub fn new(vehicle: &str, keys: &[OperatorKey]) -> Result<Self, AuthError> {
+        let mut parsed = HashMap::new();
+        for k in keys {
+            let bytes: [u8; 32] = hex::decode(&k.public_key_hex)
+                .ok()
+                .and_then(|b| b.try_into().ok())
+                .ok_or(AuthError::BadKey(k.key_id))?;
+            let key = VerifyingKey::from_bytes(&bytes).map_err(|_| AuthError::BadKey(k.key_id))?;
+            parsed.insert(k.key_id, key);
+        }
+        Ok(Self {
+            vehicle: vehicle.to_owned(),
+            keys: parsed,
+            last_nonce: HashMap::new(),
+            current: None,
+            aborted: false,
+        })
+    }
+
+    /// Takes a command from the ground; says why it is refused if it is.
+    pub fn apply(&mut self, command: &OperatorCommand, now_unix_ms: u64) -> Result<(), AuthError> {
+        if command.action == OperatorAction::Abort {
+            self.current = None;
+            self.aborted = true;
+            return Ok(());
+        }
+        self.verify(command)?;
+        if command.expires_unix_ms <= now_unix_ms {
+            return Err(AuthError::Expired);
+        }
+        self.current = Some(Authorization {
+            track_id: command.target_track_id,
+            expires_unix_ms: command.expires_unix_ms,
+            nonce: command.nonce,
+        });
+        // A fresh, signed authorization after an abort is the operator deciding again.
+        self.aborted = false;
+        Ok(())
+    }
+
+    fn verify(&mut self, command: &OperatorCommand) -> Result<(), AuthError> {
+        let c = &command.credentials;
+        if c.scheme != CredentialScheme::Ed25519 {
+            return Err(AuthError::Unsigned);
+        }
+        let key = self
+            .keys
+            .get(&c.key_id)
+            .ok_or(AuthError::UnknownKey(c.key_id))?;
+        let bytes: [u8; 64] = c
+            .signature
+            .as_slice()
+            .try_into()
+            .map_err(|_| AuthError::BadSignature)?;
+        key.verify(
+            &signed_bytes(&self.vehicle, command),
+            &Signature::from_bytes(&bytes),
+        )
+        .map_err(|_| AuthError::BadSignature)?;
+        let last = self.last_nonce.get(&c.key_id).copied().unwrap_or(0);
+        if command.nonce <= last {
+            return Err(AuthError::Replay {
+                nonce: command.nonce,
+                last,
+            });
+        }
+        self.last_nonce.insert(c.key_id, command.nonce);
+        Ok(())
+    }
+
+    /// The authorization for `track_id` at `now_unix_ms`, or why there is none.
+    pub fn check(&self, track_id: u32, now_unix_ms: u64) -> Result<Authorization, RefusalReason> {
+        if self.aborted {
+            return Err(RefusalReason::Aborted);
+        }
+        match self.current {
+            None => Err(RefusalReason::NotAuthorized),
+            Some(a) if a.track_id != track_id => Err(RefusalReason::NotAuthorized),
+            Some(a) if a.expires_unix_ms <= now_unix_ms => Err(RefusalReason::AuthorizationExpired),
+            Some(a) => Ok(a),
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use ed25519_dalek::{Signer, SigningKey};
+    use trackdrop_messages::{BoundedVec, Credentials};
+
+    use super::*;
+
+    pub(crate) fn operator() -> (SigningKey, OperatorKey) {
+        let signing = SigningKey::from_bytes(&[7u8; 32]);
+        let key = OperatorKey {
+            key_id: 1,
+            public_key_hex: hex::encode(signing.verifying_key().to_bytes()),
+        };
+        (signing, key)
+    }
+
+    pub(crate) fn signed(
+        signing: &SigningKey,
+        vehicle: &str,
+        track: u32,
+        nonce: u64,
+        expires_unix_ms: u64,
+    ) -> OperatorCommand {
+        let mut command = OperatorCommand {
+            action: OperatorAction::Authorize,
+            target_track_id: track,
+            nonce,
+            expires_unix_ms,
+            ..Default::default()
+        };
+        let signature = signing.sign(&signed_bytes(vehicle, &command));
+        let mut bytes = BoundedVec::default();
+        for b in signature.to_bytes() {
+            bytes.push(b).unwrap();
+        }
+        command.credentials = Credentials {
+            scheme: CredentialScheme::Ed25519,
+            key_id: 1,
+            signature: bytes,
+        };
+        command
+    }
+
+    #[test]
+    fn a_signed_fresh_authorization_for_the_track_is_the_only_way_in() {
+        let (signing, key) = operator();
+        let mut auth = Authorizer::new("uav1", &[key]).unwrap();
+        assert_eq!(auth.check(3, 1_000), Err(RefusalReason::NotAuthorized));
+        auth.apply(&signed(&signing, "uav1", 3, 1, 5_000), 1_000)
+            .unwrap();
+        assert_eq!(auth.check(3, 1_000).unwrap().nonce, 1);
+        assert_eq!(
+            auth.check(4, 1_000),
+            Err(RefusalReason::NotAuthorized),
+            "another track"
+        );
+        assert_eq!(
+            auth.check(3, 5_000),
+            Err(RefusalReason::AuthorizationExpired)
+        );
+    }
+
+    #[test]
+    fn forgeries_replays_and_other_vehicles_commands_are_refused() {
+        let (signing, key) = operator();
+        let mut auth = Authorizer::new("uav1", &[key]).unwrap();
+        let good = signed(&signing, "uav1", 3, 10, 9_000);
+        auth.apply(&good, 0).unwrap();
+        assert_eq!(
+            auth.apply(&good, 0),
+            Err(AuthError::Replay {
+                nonce: 10,
+                last: 10
+            })
+        );
+        let mut tampered = signed(&signing, "uav1", 3, 11, 9_000);
+        tampered.target_track_id = 4;
+        assert_eq!(auth.apply(&tampered, 0), Err(AuthError::BadSignature));
+        assert_eq!(
+            auth.apply(&signed(&signing, "uav2", 3, 12, 9_000), 0),
+            Err(AuthError::BadSignature)
+        );
+        let unsigned = OperatorCommand {
+            nonce: 13,
+            expires_unix_ms: 9_000,
+            ..Default::default()
+        };
+        assert_eq!(auth.apply(&unsigned, 0), Err(AuthError::Unsigned));
+        let other_key = SigningKey::from_bytes(&[9u8; 32]);
+        assert_eq!(
+            auth.apply(&signed(&other_key, "uav1", 3, 14, 9_000), 0),
+            Err(AuthError::BadSignature)
+        );
+        assert_eq!(
+            auth.apply(&signed(&signing, "uav1", 3, 15, 100), 200),
+            Err(AuthError::Expired)
+        );
+    }
+
+    #[test]
+    fn an_abort_always_wins_even_unsigned() {
+        let (signing, key) = operator();
+        let mut auth = Authorizer::new("uav1", &[key]).unwrap();
+        auth.apply(&signed(&signing, "uav1", 3, 1, 9_000), 0)
+            .unwrap();
+        let abort = OperatorCommand {
+            action: OperatorAction::Abort,
+            ..Default::default()
+        };
+        auth.apply(&abort, 0).unwrap();
+        assert_eq!(auth.check(3, 0), Err(RefusalReason::Aborted));
+        auth.apply(&signed(&signing, "uav1", 3, 2, 9_000), 0)
+            .unwrap();
+        assert!(
+            auth.check(3, 0).is_ok(),
+            "a new signed authorization decides again"
+        );
+    }
+
+    #[test]
+    fn a_malformed_key_is_a_config_error() {
+        let bad = OperatorKey {
+            key_id: 2,
+            public_key_hex: "abcd".into(),
+        };
+        assert!(matches!(
+            Authorizer::new("uav1", &[bad]),
+            Err(AuthError::BadKey(2))
+        ));
+    }
+}

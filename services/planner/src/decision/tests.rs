@@ -1,0 +1,243 @@
+use trackdrop_ballistics::closed_form::state_at;
+use trackdrop_ballistics::PayloadState;
+use trackdrop_messages::{BoundedVec, Name, ServiceHealth};
+
+use super::*;
+use crate::authorization::tests::{operator, signed};
+
+const UNIX_MS: u64 = 1_000_000;
+
+/// A target moving north at 2 m/s from the origin, a UAV behind it at 20 m flying north at
+/// 6 m/s: straight lines, so the release time has one right answer.
+struct Scene {
+    t: f64,
+}
+
+impl Scene {
+    fn now_ns(&self) -> u64 {
+        (self.t * 1e9) as u64 + 1_000_000_000
+    }
+
+    fn track(&self) -> Track {
+        Track {
+            id: 7,
+            status: TrackStatus::Confirmed,
+            position_ned_m: [2.0 * self.t, 0.0, 0.0],
+            velocity_ned_m_s: [2.0, 0.0, 0.0],
+            position_cov_m2: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01],
+            velocity_cov_m2_s2: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01],
+            last_update_ns: self.now_ns(),
+            ..Default::default()
+        }
+    }
+
+    fn uav(&self) -> UavState {
+        let mut u = UavState {
+            position_ned_m: [-30.0 + 6.0 * self.t, 0.0, -20.0],
+            velocity_ned_m_s: [6.0, 0.0, 0.0],
+            ned_from_body_wxyz: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        u.header.stamp_ns = self.now_ns();
+        u
+    }
+}
+
+/// Runs the scene at 20 Hz for `seconds`; returns the plans and the release with its time.
+fn fly(
+    planner: &mut Planner,
+    authorizer: &Authorizer,
+    seconds: f64,
+    health: Option<&Health>,
+) -> (Vec<ReleasePlan>, Vec<(f64, ReleaseCommand)>) {
+    let mut scene = Scene { t: 0.0 };
+    let (mut plans, mut releases) = (Vec::new(), Vec::new());
+    while scene.t < seconds {
+        let (track, uav) = (scene.track(), scene.uav());
+        let d = planner.step(
+            &Inputs {
+                now_ns: scene.now_ns(),
+                now_unix_ms: UNIX_MS,
+                track: Some(&track),
+                uav: Some(&uav),
+                health,
+            },
+            authorizer,
+        );
+        plans.push(d.plan);
+        if let Some(r) = d.release {
+            releases.push((scene.t, r));
+        }
+        scene.t += 0.05;
+    }
+    (plans, releases)
+}
+
+fn authorized() -> Authorizer {
+    let (signing, key) = operator();
+    let mut a = Authorizer::new("uav1", &[key]).unwrap();
+    a.apply(&signed(&signing, "uav1", 7, 1, UNIX_MS + 60_000), UNIX_MS)
+        .unwrap();
+    a
+}
+
+#[test]
+fn authorized_it_releases_once_and_the_payload_lands_on_the_target() {
+    let config = PlannerConfig::default();
+    let env = Environment::new(config.drag, Vector3::zeros());
+    let mut planner = Planner::new(config.clone());
+    let (plans, releases) = fly(&mut planner, &authorized(), 15.0, None);
+    assert_eq!(releases.len(), 1, "exactly one release");
+    let (t, release) = releases[0];
+    assert_eq!((release.track_id, release.authorization_nonce), (7, 1));
+    assert!(plans.iter().any(|p| p.state == PlannerState::Armed));
+    assert_eq!(plans.last().unwrap().state, PlannerState::Released);
+    // Independent check with the closed form of eq 1: where does a payload let go at
+    // t + latency from the UAV land, and where is the target then?
+    let leaves = t + config.release_latency_s;
+    let start = PayloadState {
+        position_ned_m: Vector3::new(-30.0 + 6.0 * leaves, 0.0, -20.0),
+        velocity_ned_m_s: Vector3::new(6.0, 0.0, 0.0),
+    };
+    let (mut lo, mut hi) = (0.0, 5.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if state_at(&env, &start, mid).unwrap().position_ned_m.z < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let impact = state_at(&env, &start, hi).unwrap().position_ned_m;
+    let target = 2.0 * (leaves + hi);
+    let miss = (impact.x - target).hypot(impact.y);
+    // Released within 25 ms of the ideal time at a closing speed of 4 m/s: 0.1 m.
+    assert!(miss < 0.15, "lands {miss} m from the target");
+}
+
+#[test]
+fn without_authorization_it_refuses_and_says_so() {
+    let (_, key) = operator();
+    let unauthorized = Authorizer::new("uav1", &[key]).unwrap();
+    let mut planner = Planner::new(PlannerConfig::default());
+    let (plans, releases) = fly(&mut planner, &unauthorized, 15.0, None);
+    assert!(releases.is_empty());
+    assert!(plans
+        .iter()
+        .any(|p| p.state == PlannerState::Refused && p.refusal == RefusalReason::NotAuthorized));
+}
+
+fn refusals(config: PlannerConfig, health: Option<&Health>) -> Vec<RefusalReason> {
+    let mut planner = Planner::new(config);
+    let (plans, releases) = fly(&mut planner, &authorized(), 15.0, health);
+    assert!(releases.is_empty());
+    plans
+        .iter()
+        .map(|p| p.refusal)
+        .filter(|r| *r != RefusalReason::None)
+        .collect()
+}
+
+#[test]
+fn every_part_of_the_envelope_can_refuse() {
+    let geofence = PlannerConfig {
+        geofence_ned_m: vec![
+            [-100.0, -100.0],
+            [0.0, -100.0],
+            [0.0, 100.0],
+            [-100.0, 100.0],
+        ],
+        ..Default::default()
+    };
+    assert!(refusals(geofence, None).contains(&RefusalReason::ImpactOutsideGeofence));
+    let height = PlannerConfig {
+        height_window_m: [25.0, 40.0],
+        ..Default::default()
+    };
+    assert!(refusals(height, None).contains(&RefusalReason::HeightOutsideWindow));
+    let speed = PlannerConfig {
+        speed_window_m_s: [0.0, 5.0],
+        ..Default::default()
+    };
+    assert!(refusals(speed, None).contains(&RefusalReason::SpeedOutsideWindow));
+    let tight = PlannerConfig {
+        max_cep_m: 0.01,
+        ..Default::default()
+    };
+    assert!(refusals(tight, None).contains(&RefusalReason::DispersionTooLarge));
+    let needs = PlannerConfig {
+        required_services: vec!["fusion".into()],
+        ..Default::default()
+    };
+    assert!(refusals(needs.clone(), None).contains(&RefusalReason::UpstreamUnhealthy));
+    let mut services = BoundedVec::default();
+    services
+        .push(ServiceHealth {
+            name: Name::new("fusion").unwrap(),
+            state: SupervisedState::Running,
+            reported: ServiceState::Degraded,
+            ..Default::default()
+        })
+        .unwrap();
+    let mut degraded = Health {
+        services,
+        ..Default::default()
+    };
+    degraded.header.stamp_ns = 1_000_000_000;
+    // A stale health message counts as unhealthy too, so this covers both.
+    assert!(refusals(needs, Some(&degraded)).contains(&RefusalReason::UpstreamUnhealthy));
+}
+
+#[test]
+fn stale_inputs_are_refusals_not_guesses() {
+    let mut planner = Planner::new(PlannerConfig::default());
+    let scene = Scene { t: 1.0 };
+    let (mut track, uav) = (scene.track(), scene.uav());
+    let auth = authorized();
+    let step = |p: &mut Planner, track: Option<&Track>, uav: Option<&UavState>| {
+        p.step(
+            &Inputs {
+                now_ns: scene.now_ns(),
+                now_unix_ms: UNIX_MS,
+                track,
+                uav,
+                health: None,
+            },
+            &auth,
+        )
+    };
+    let d = step(&mut planner, Some(&track), None);
+    assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
+    assert!(d.guidance.is_none(), "no state: no guidance");
+    assert_eq!(
+        step(&mut planner, None, Some(&uav)).plan.refusal,
+        RefusalReason::NoConfirmedTrack
+    );
+    track.last_update_ns -= 500_000_000;
+    assert_eq!(
+        step(&mut planner, Some(&track), Some(&uav)).plan.refusal,
+        RefusalReason::TrackStale
+    );
+    track.status = TrackStatus::Tentative;
+    assert_eq!(
+        step(&mut planner, Some(&track), Some(&uav)).plan.refusal,
+        RefusalReason::NoConfirmedTrack
+    );
+}
+
+#[test]
+fn the_approach_comes_onto_the_targets_line_behind_it() {
+    let planner = Planner::new(PlannerConfig::default());
+    let scene = Scene { t: 0.0 };
+    let mut uav = scene.uav();
+    uav.position_ned_m = [-30.0, 8.0, -12.0];
+    let g = planner.guidance(&scene.track(), &uav, scene.now_ns());
+    // Target speed 2 + closing 4 along north, back toward the line (east -8 m), and down to 20 m.
+    assert!((g.velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
+    assert!(g.velocity_ned_m_s[1] < 0.0);
+    assert!(
+        g.velocity_ned_m_s[2] < 0.0,
+        "climb (negative down) from 12 m to 20 m"
+    );
+    assert!(g.yaw_rad.abs() < 1e-9, "nose along the target's track");
+}

@@ -1,0 +1,130 @@
+//! The planner service: approach guidance, the release decision and the safety envelope
+//! (`decision`), and the operator's authorization (`authorization`). At `rate_hz` it publishes
+//! the plan with the reason for any refusal on `planner/release_plan`, the approach on
+//! `planner/guidance`, and, once, `planner/release_command`.
+
+pub mod authorization;
+pub mod decision;
+
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{topics, PlannerState, ServiceState};
+use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+
+use authorization::{Authorizer, OperatorKey};
+use decision::{Inputs, Planner, PlannerConfig};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerServiceConfig {
+    pub rate_hz: f64,
+    /// The operators whose signed authorizations count; none: nothing is ever released.
+    pub operators: Vec<OperatorKey>,
+    #[serde(flatten)]
+    pub planner: PlannerConfig,
+}
+
+impl Default for PlannerServiceConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 20.0,
+            operators: Vec::new(),
+            planner: PlannerConfig::default(),
+        }
+    }
+}
+
+impl ServiceConfig for PlannerServiceConfig {
+    fn validate(&self) -> Result<(), String> {
+        if !(self.rate_hz >= 5.0 && self.rate_hz <= 200.0) {
+            return Err(format!("rate_hz = {} is outside [5, 200]", self.rate_hz));
+        }
+        self.planner.validate()
+    }
+}
+
+fn unix_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+pub fn run<T: Transport>(
+    node: &mut ServiceNode<T>,
+    config: &PlannerServiceConfig,
+) -> Result<(), RunError> {
+    let mut authorizer = Authorizer::new(node.vehicle(), &config.operators).map_err(|e| {
+        RunError::Config(ConfigError::Invalid {
+            path: None,
+            message: e.to_string(),
+        })
+    })?;
+    if config.operators.is_empty() {
+        tracing::warn!("no operator keys configured: this planner will never release");
+    }
+    let mut planner = Planner::new(config.planner.clone());
+    let mut tracks_in = node.subscriber(topics::TRACKS)?;
+    let mut uav_in = node.subscriber(topics::UAV_STATE)?;
+    let mut health_in = node.subscriber(topics::HEALTH)?;
+    let mut operator_in = node.subscriber(topics::OPERATOR_COMMAND)?;
+    let mut plans = node.outbox(topics::RELEASE_PLAN)?;
+    let mut guidance = node.outbox(topics::GUIDANCE_SETPOINT)?;
+    let mut releases = node.outbox(topics::RELEASE_COMMAND)?;
+    let (mut tracks, mut uav, mut health) = (None, None, None);
+    let period_ns = (1e9 / config.rate_hz) as u64;
+    let mut next_ns = node.now_ns();
+    let mut last_state = PlannerState::Idle;
+    node.set_state(ServiceState::Running)?;
+    while !node.should_stop() {
+        let counters = node.counters().clone();
+        node.drain(&mut operator_in, |command| match authorizer.apply(&command, unix_ms()) {
+            Ok(()) => tracing::warn!(action = ?command.action, track = command.target_track_id, "operator command accepted"),
+            Err(e) => {
+                tracing::warn!(error = %e, "operator command refused");
+                counters.rejected();
+            }
+        })?;
+        node.drain(&mut tracks_in, |t| tracks = Some(t))?;
+        node.drain(&mut uav_in, |u| uav = Some(u))?;
+        node.drain(&mut health_in, |h| health = Some(h))?;
+        let now = node.now_ns();
+        if now >= next_ns {
+            let track = tracks
+                .as_ref()
+                .and_then(|t: &trackdrop_messages::Tracks| t.primary().copied());
+            let decision = planner.step(
+                &Inputs {
+                    now_ns: now,
+                    now_unix_ms: unix_ms(),
+                    track: track.as_ref(),
+                    uav: uav.as_ref(),
+                    health: health.as_ref(),
+                },
+                &authorizer,
+            );
+            if decision.plan.state != last_state {
+                tracing::info!(state = ?decision.plan.state, refusal = ?decision.plan.refusal, "planner");
+                last_state = decision.plan.state;
+            }
+            if let Some(release) = decision.release {
+                tracing::warn!(
+                    track = release.track_id,
+                    predicted_miss_m = release.predicted_miss_m,
+                    "release"
+                );
+                releases.publish(now, release)?;
+            }
+            if let Some(g) = decision.guidance {
+                guidance.publish(now, g)?;
+            }
+            plans.publish(now, decision.plan)?;
+            next_ns = (next_ns + period_ns).max(now + 1);
+        }
+        node.keep_alive()?;
+        let until = Duration::from_nanos(next_ns.saturating_sub(node.now_ns()));
+        node.wait(&[operator_in.waker()], until)?;
+    }
+    Ok(())
+}

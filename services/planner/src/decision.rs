@@ -366,7 +366,7 @@ impl Planner {
             Some(RefusalReason::SpeedOutsideWindow)
         } else if !inside(&c.geofence_ned_m, solution.impact.position_ned_m.xy()) {
             Some(RefusalReason::ImpactOutsideGeofence)
-        } else if !(plan.predicted_cep_m <= c.max_cep_m) {
+        } else if plan.predicted_cep_m.is_nan() || plan.predicted_cep_m > c.max_cep_m {
             Some(RefusalReason::DispersionTooLarge)
         } else {
             authorizer.check(track.id, inputs.now_unix_ms).err()

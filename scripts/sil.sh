@@ -1,21 +1,27 @@
 #!/usr/bin/env bash
-# The main job: set up (idempotent), build, and run the stack in the loop against the simulator,
-# watched over Zenoh from a second process. The simulator service plays the world, camera and
-# autopilot; until the pipeline services land, stand-ins (a ticker and an echo) exchange
-# messages over iceoryx2, this run SIGKILLs one of them to show the supervisor bringing it back,
-# and the drop at the end is the simulator's oracle (release on the true states), not yet the
-# pipeline's.
+# The main job: set up (idempotent), build, and run the whole stack in the loop against the
+# simulator: the supervisor starts the simulator (world, rendered camera, ArduCopter over
+# MAVLink) and the pipeline (autopilot bridge, detector, geolocator, fusion, gimbal, planner);
+# from a second process, the ground station's command line authorizes the target it sees over
+# Zenoh and follows the engagement to the impact and its miss distance. Meanwhile the health
+# table is read over Zenoh and a stand-in service is SIGKILLed to show the supervisor restart
+# it. Ends with the in-process oracle drop of the same scenario for comparison.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo build --workspace --release --quiet
 bin=target/release
 
-"$bin/trackdrop" run deploy/sil.toml --duration-s 12 &
+"$bin/trackdrop" run deploy/sil.toml --duration-s 60 &
 supervisor=$!
 trap 'kill "$supervisor" 2> /dev/null || true' EXIT
 
-sleep 3
+# The operator's decision, from the ground: authorize the confirmed track, then watch.
+"$bin/trackdrop" authorize --key deploy/sil/operator-demo.key --track auto --wait-impact \
+    --timeout-s 50 > target/sil-engagement.txt 2>&1 &
+ground=$!
+
+sleep 4
 echo "== health table, read over Zenoh by a second process =="
 "$bin/trackdrop" status --connect tcp/127.0.0.1:7447 --vehicle uav1
 echo0=$("$bin/trackdrop" status --json | python3 -c 'import json,sys; print(next(s["pid"] for s in json.load(sys.stdin)["services"] if s["name"]=="echo"))')
@@ -23,8 +29,15 @@ echo "== SIGKILL the echo (pid $echo0) =="
 kill -9 "$echo0"
 sleep 2
 "$bin/trackdrop" status --connect tcp/127.0.0.1:7447 --vehicle uav1
-wait "$supervisor"
+
+echo "== the engagement, as the ground station saw it =="
+status=0
+wait "$ground" || status=$?
+cat target/sil-engagement.txt
+kill -INT "$supervisor" 2> /dev/null || true
+wait "$supervisor" || true
 trap - EXIT
 echo "== stopped cleanly =="
-echo "== the 20 m drop on a target at 2 m/s, in-process, released by the oracle =="
+echo "== the same drop in-process, released by the oracle on the true states (the floor) =="
 "$bin/trackdrop" sim --scenario deploy/scenarios/drop-20m.toml --fast
+exit "$status"

@@ -4,10 +4,12 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod authorize;
 mod bench;
 mod eval;
 mod fusion_cli;
 mod geolocate;
+mod ground;
 mod sim;
 mod status;
 
@@ -79,6 +81,13 @@ enum Command {
         #[command(subcommand)]
         eval: eval::EvalCommand,
     },
+    /// Ground station: sign and send the operator's authorization (or abort) to the vehicle.
+    Authorize(authorize::AuthorizeArgs),
+    /// Make an operator key pair: the private key to FILE, the public key printed.
+    Keygen {
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
     /// Play a scenario: in real time as the simulator service, or --fast in-process.
     Sim(sim::SimArgs),
     /// Benchmarks.
@@ -126,6 +135,11 @@ fn main() -> ExitCode {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(eval::run(eval))
         }
+        Command::Authorize(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(authorize::run(&args))
+        }
+        Command::Keygen { out } => report(authorize::keygen(&out)),
         Command::Sim(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(sim::run(&args))

@@ -3,7 +3,6 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings};
 use trackdrop_bus::{recv_timeout, Transport};
 use trackdrop_messages::{topics, Health, ServiceHealth, SupervisedState};
 
@@ -28,21 +27,7 @@ pub struct StatusArgs {
 pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
     let timeout = Duration::try_from_secs_f64(args.timeout_s)
         .with_context(|| format!("--timeout-s {}", args.timeout_s))?;
-    let settings = ZenohSettings {
-        mode: "client".into(),
-        listen: vec![],
-        connect: vec![args.connect.clone()],
-        multicast_scouting: false,
-    };
-    let bus = ZenohBus::new(
-        settings.open().with_context(|| {
-            format!(
-                "cannot reach vehicle `{}` at {}: is `trackdrop run` up there?",
-                args.vehicle, args.connect
-            )
-        })?,
-        &args.vehicle,
-    );
+    let bus = crate::ground::connect(&args.connect, &args.vehicle)?;
     let mut health = bus.subscriber(topics::HEALTH)?;
     loop {
         let start = Instant::now();

@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_fusion::error_model::{ErrorModel, Features};
-use trackdrop_fusion::filter::AdaptiveNoise;
+use trackdrop_fusion::filter::{AdaptiveNoise, DEFAULT_VELOCITY_WINDOW_S};
 use trackdrop_fusion::tracker::{Outcome, Rejection, Status, Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, TargetFilter};
 use trackdrop_messages::{topics, Observation, ServiceState, Track, TrackStatus, Tracks};
@@ -111,6 +111,10 @@ pub fn tracks_message(tracker: &Tracker, now_ns: u64) -> Tracks {
             position_ned_m: p.into(),
             velocity_ned_m_s: v.into(),
             position_cov_m2: std::array::from_fn(|i| cov[(i / 3, i % 3)]),
+            // Eq 13's velocity is a difference of two states t_max apart: 2 P / t_max^2.
+            velocity_cov_m2_s2: std::array::from_fn(|i| {
+                2.0 * cov[(i / 3, i % 3)] / DEFAULT_VELOCITY_WINDOW_S.powi(2)
+            }),
             // Half at a 0.5 m horizontal spread, and less while tentative or coasting.
             quality: ((1.0 / (1.0 + 2.0 * spread))
                 * if status == TrackStatus::Confirmed {

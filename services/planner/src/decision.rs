@@ -3,7 +3,7 @@
 //! its own: every release needs the operator's authorization (see `authorization`), and
 //! every "no" carries its reason.
 
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::dispersion::{dispersion, Uncertainty};
 use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
@@ -14,6 +14,7 @@ use trackdrop_messages::{
 };
 
 use crate::authorization::Authorizer;
+use crate::target_fit::{Fit, TargetFit};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -49,6 +50,13 @@ pub struct PlannerConfig {
     pub geofence_ned_m: Vec<[f64; 2]>,
     /// Services the supervisor must report running and healthy for a release.
     pub required_services: Vec<String>,
+    /// The target's line is fitted over this much of the track (see `target_fit`).
+    pub fit_window_s: f64,
+    pub fit_variance_inflation: f64,
+    /// Until the fit spans this long, no guidance and no release (refused as `TrackStale`).
+    pub min_track_age_s: f64,
+    /// Turn the nose along the target's track during the approach.
+    pub align_yaw: bool,
 }
 
 impl Default for PlannerConfig {
@@ -83,6 +91,10 @@ impl Default for PlannerConfig {
                 [-200.0, 200.0],
             ],
             required_services: Vec::new(),
+            fit_window_s: 3.0,
+            fit_variance_inflation: 4.0,
+            min_track_age_s: 1.5,
+            align_yaw: false,
         }
     }
 }
@@ -144,6 +156,9 @@ pub struct Planner {
     config: PlannerConfig,
     released: bool,
     plans: u64,
+    /// Too close to (or past) the target to release on this pass: falling back behind it.
+    repositioning: bool,
+    fit: TargetFit,
 }
 
 /// Even-odd rule.
@@ -161,16 +176,14 @@ fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     inside
 }
 
-fn matrix(m: &[f64; 9]) -> Matrix3<f64> {
-    Matrix3::from_row_slice(m)
-}
-
 impl Planner {
     pub fn new(config: PlannerConfig) -> Self {
         Self {
-            config,
             released: false,
             plans: 0,
+            repositioning: false,
+            fit: TargetFit::new(config.fit_window_s, config.fit_variance_inflation),
+            config,
         }
     }
 
@@ -179,12 +192,12 @@ impl Planner {
     }
 
     /// Approach: onto the line the target moves along, behind it, closing at the configured
-    /// speed, at the release height.
-    fn guidance(&self, track: &Track, uav: &UavState, now_ns: u64) -> GuidanceSetpoint {
+    /// speed, at the release height. Closer than the payload's throw (or past the target), it
+    /// falls back first, for a new pass.
+    fn guidance(&mut self, fit: &Fit, uav: &UavState) -> GuidanceSetpoint {
         let c = &self.config;
-        let ahead = now_ns.saturating_sub(track.last_update_ns) as f64 * 1e-9;
-        let v_target = Vector3::from(track.velocity_ned_m_s);
-        let target = Vector3::from(track.position_ned_m) + v_target * ahead;
+        let v_target = fit.velocity_ned_m_s;
+        let target = fit.position_ned_m;
         let uav_p = Vector3::from(uav.position_ned_m);
         let to_target = (target - uav_p).xy();
         let along = v_target
@@ -193,8 +206,22 @@ impl Planner {
             .or_else(|| to_target.try_normalize(1e-3))
             .unwrap_or(Vector2::x());
         let lateral = to_target - along * to_target.dot(&along);
-        let mut horizontal =
-            v_target.xy() + along * c.closing_speed_m_s + lateral * c.lateral_gain_per_s;
+        let gap = to_target.dot(&along);
+        // In vacuum the payload lands (speed x fall time) ahead of the release point.
+        let fall_s =
+            (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
+        let throw_m = (v_target.xy().norm() + c.closing_speed_m_s) * fall_s;
+        if gap < throw_m - 2.0 {
+            self.repositioning = true;
+        } else if gap > throw_m + 10.0 {
+            self.repositioning = false;
+        }
+        let closing = if self.repositioning {
+            -c.closing_speed_m_s
+        } else {
+            c.closing_speed_m_s
+        };
+        let mut horizontal = v_target.xy() + along * closing + lateral * c.lateral_gain_per_s;
         if horizontal.norm() > c.max_speed_m_s {
             horizontal *= c.max_speed_m_s / horizontal.norm();
         }
@@ -203,14 +230,17 @@ impl Planner {
         GuidanceSetpoint {
             kind: SetpointKind::Velocity,
             velocity_ned_m_s: [horizontal.x, horizontal.y, vertical],
-            yaw_rad: along.y.atan2(along.x),
+            // Turning the vehicle faster than the gimbal can turn back would lose the target.
+            yaw_rad: if c.align_yaw {
+                along.y.atan2(along.x)
+            } else {
+                f64::NAN
+            },
             ..Default::default()
         }
     }
 
-    fn problem(&self, track: &Track, uav: &UavState, now_ns: u64) -> ReleaseProblem {
-        let ahead = now_ns.saturating_sub(track.last_update_ns) as f64 * 1e-9;
-        let v_target = Vector3::from(track.velocity_ned_m_s);
+    fn problem(&self, fit: &Fit, uav: &UavState, now_ns: u64) -> ReleaseProblem {
         // The UAV's state is as old as its stamp: carry it to now as well.
         let uav_ahead = now_ns.saturating_sub(uav.header.stamp_ns) as f64 * 1e-9;
         let uav_v = Vector3::from(uav.velocity_ned_m_s);
@@ -218,8 +248,8 @@ impl Planner {
             uav_position_ned_m: Vector3::from(uav.position_ned_m) + uav_v * uav_ahead,
             uav_velocity_ned_m_s: uav_v,
             target: Target {
-                position_ned_m: Vector3::from(track.position_ned_m) + v_target * ahead,
-                velocity_ned_m_s: v_target,
+                position_ned_m: fit.position_ned_m,
+                velocity_ned_m_s: fit.velocity_ned_m_s,
             },
             ground_down_m: self.config.ground_down_m,
             latency_s: self.config.release_latency_s,
@@ -230,14 +260,15 @@ impl Planner {
 
     fn predicted_cep(
         &self,
-        track: &Track,
+        seed: u64,
+        fit: &Fit,
         problem: &ReleaseProblem,
         solution: &ReleaseSolution,
     ) -> f64 {
         let c = &self.config;
         let uncertainty = Uncertainty {
-            target_position_cov_m2: matrix(&track.position_cov_m2),
-            target_velocity_cov_m2_s2: matrix(&track.velocity_cov_m2_s2),
+            target_position_cov_m2: fit.position_cov_m2,
+            target_velocity_cov_m2_s2: fit.velocity_cov_m2_s2,
             uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s,
             height_sigma_m: c.height_sigma_m,
             drag_sigma_fraction: c.drag_sigma_fraction,
@@ -250,7 +281,7 @@ impl Planner {
             solution.command_in_s,
             &uncertainty,
             c.dispersion_samples,
-            u64::from(track.id),
+            seed,
         )
         .map_or(f64::INFINITY, |d| d.cep50_m)
     }
@@ -277,7 +308,8 @@ impl Planner {
 
     /// One planning step.
     pub fn step(&mut self, inputs: &Inputs, authorizer: &Authorizer) -> Decision {
-        let c = &self.config;
+        let c = self.config.clone();
+        let c = &c;
         let mut plan = ReleasePlan {
             state: if self.released {
                 PlannerState::Released
@@ -324,9 +356,19 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, None);
         }
-        let guidance = self.guidance(track, uav, inputs.now_ns);
+        self.fit.push(track);
+        // A young track's velocity is not known well enough to steer, let alone release, by.
+        let Some(fit) = self
+            .fit
+            .at(inputs.now_ns)
+            .filter(|f| f.span_s >= c.min_track_age_s)
+        else {
+            plan.refusal = RefusalReason::TrackStale;
+            return decision(plan, None);
+        };
+        let guidance = self.guidance(&fit, uav);
         plan.state = PlannerState::Approaching;
-        let problem = self.problem(track, uav, inputs.now_ns);
+        let problem = self.problem(&fit, uav, inputs.now_ns);
         let solution = match solve(&self.environment(), &problem) {
             Ok(s) => s,
             Err(ReleaseError::OutOfReach {
@@ -354,7 +396,7 @@ impl Planner {
         if solution.command_in_s > 1.0 {
             return decision(plan, Some(guidance));
         }
-        plan.predicted_cep_m = self.predicted_cep(track, &problem, &solution);
+        plan.predicted_cep_m = self.predicted_cep(u64::from(track.id), &fit, &problem, &solution);
         let height = c.ground_down_m - problem.uav_position_ned_m.z;
         let speed = problem.uav_velocity_ned_m_s.xy().norm();
         let inside_window = |w: [f64; 2], v: f64| w[0] <= v && v <= w[1];

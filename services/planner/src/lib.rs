@@ -5,6 +5,7 @@
 
 pub mod authorization;
 pub mod decision;
+pub mod target_fit;
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 

@@ -422,6 +422,12 @@ impl Transport for IpcBus {
         if pending > 0 {
             return Ok(Wake::Data);
         }
+        // iceoryx2 waits on a socket timeout, and a timeout that rounds to zero microseconds
+        // there means no timeout at all: a loop whose deadline just passed would block until
+        // the next event. Nothing to wait for is nothing to wait for.
+        if timeout < Duration::from_micros(1) {
+            return Ok(Wake::Timeout);
+        }
         // One input, the common case: block on its listener alone, without a WaitSet's epoll.
         if let [listener] = wakers {
             return match listener.timed_wait(|_| {}, timeout) {

@@ -127,6 +127,22 @@ fn waiting_without_data_times_out<T: Transport>((_, b): (T, T)) {
     assert!(start.elapsed() >= Duration::from_millis(90));
 }
 
+/// A loop whose deadline has just passed asks for a zero (or sub-microsecond) wait; a socket
+/// timeout of zero means "forever", which once hung the planner until the supervisor killed it.
+fn a_zero_wait_returns_at_once<T: Transport>((_, b): (T, T)) {
+    let subscriber = b.subscriber(topics::PONG).unwrap();
+    for timeout in [Duration::ZERO, Duration::from_nanos(300)] {
+        let start = Instant::now();
+        let wake = b.wait_any(&[subscriber.waker()], timeout).unwrap();
+        assert_eq!(wake, Wake::Timeout);
+        assert!(
+            start.elapsed() < Duration::from_millis(50),
+            "{timeout:?} waited {:?}",
+            start.elapsed()
+        );
+    }
+}
+
 fn waiting_with_data_pending_returns_at_once<T: Transport>((a, b): (T, T)) {
     let mut publisher = a.publisher(topics::PING).unwrap();
     let mut subscriber = b.subscriber(topics::PING).unwrap();
@@ -222,6 +238,11 @@ macro_rules! suite {
             #[test]
             fn waiting_without_data_times_out() {
                 super::waiting_without_data_times_out($pair());
+            }
+
+            #[test]
+            fn a_zero_wait_returns_at_once() {
+                super::a_zero_wait_returns_at_once($pair());
             }
 
             #[test]

@@ -73,6 +73,18 @@ fn fly(
     (plans, releases)
 }
 
+/// The scene's target as the planner's line fit would have it.
+fn fit(scene: &Scene) -> crate::target_fit::Fit {
+    let t = scene.track();
+    crate::target_fit::Fit {
+        position_ned_m: t.position_ned_m.into(),
+        velocity_ned_m_s: t.velocity_ned_m_s.into(),
+        position_cov_m2: nalgebra::Matrix3::zeros(),
+        velocity_cov_m2_s2: nalgebra::Matrix3::zeros(),
+        span_s: 3.0,
+    }
+}
+
 fn authorized() -> Authorizer {
     let (signing, key) = operator();
     let mut a = Authorizer::new("uav1", &[key]).unwrap();
@@ -227,11 +239,11 @@ fn stale_inputs_are_refusals_not_guesses() {
 
 #[test]
 fn the_approach_comes_onto_the_targets_line_behind_it() {
-    let planner = Planner::new(PlannerConfig::default());
+    let mut planner = Planner::new(PlannerConfig::default());
     let scene = Scene { t: 0.0 };
     let mut uav = scene.uav();
     uav.position_ned_m = [-30.0, 8.0, -12.0];
-    let g = planner.guidance(&scene.track(), &uav, scene.now_ns());
+    let g = planner.guidance(&fit(&scene), &uav);
     // Target speed 2 + closing 4 along north, back toward the line (east -8 m), and down to 20 m.
     assert!((g.velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
     assert!(g.velocity_ned_m_s[1] < 0.0);
@@ -239,5 +251,27 @@ fn the_approach_comes_onto_the_targets_line_behind_it() {
         g.velocity_ned_m_s[2] < 0.0,
         "climb (negative down) from 12 m to 20 m"
     );
-    assert!(g.yaw_rad.abs() < 1e-9, "nose along the target's track");
+    assert!(
+        g.yaw_rad.is_nan(),
+        "the nose stays: turning it could outrun the gimbal"
+    );
+}
+
+#[test]
+fn past_the_target_it_falls_back_for_another_pass() {
+    let mut planner = Planner::new(PlannerConfig::default());
+    let scene = Scene { t: 0.0 };
+    let mut uav = scene.uav();
+    uav.position_ned_m = [5.0, 0.0, -20.0];
+    let g = planner.guidance(&fit(&scene), &uav);
+    assert!(
+        (g.velocity_ned_m_s[0] - (2.0 - 4.0)).abs() < 1e-9,
+        "{:?}",
+        g.velocity_ned_m_s
+    );
+    // Still falling back when somewhat behind again, approaching once far enough.
+    uav.position_ned_m = [-15.0, 0.0, -20.0];
+    assert!(planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] < 0.0);
+    uav.position_ned_m = [-30.0, 0.0, -20.0];
+    assert!((planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
 }

@@ -1,0 +1,155 @@
+//! Paper eq 2 assumes the target keeps its velocity; the release needs that velocity far more
+//! accurately than the position (it is multiplied by the ~2 s fall). The fused track's own
+//! velocity comes from half a second of states (eq 13) and is noisy, so the planner fits a
+//! straight line to the primary track's positions over a longer window: the slope is the
+//! velocity, the residuals say how well it is known.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, Vector3};
+use trackdrop_messages::Track;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    pub position_ned_m: Vector3<f64>,
+    pub velocity_ned_m_s: Vector3<f64>,
+    pub position_cov_m2: Matrix3<f64>,
+    pub velocity_cov_m2_s2: Matrix3<f64>,
+    /// Time the fitted samples span.
+    pub span_s: f64,
+}
+
+pub struct TargetFit {
+    window_ns: u64,
+    /// Filtered positions are correlated from sample to sample, so the textbook variance of a
+    /// fit to them is too small; this scales it up.
+    inflation: f64,
+    track_id: Option<u32>,
+    samples: VecDeque<(u64, Vector3<f64>)>,
+}
+
+impl TargetFit {
+    pub fn new(window_s: f64, inflation: f64) -> Self {
+        Self {
+            window_ns: (window_s * 1e9) as u64,
+            inflation,
+            track_id: None,
+            samples: VecDeque::new(),
+        }
+    }
+
+    pub fn push(&mut self, track: &Track) {
+        if self.track_id != Some(track.id) {
+            self.samples.clear();
+            self.track_id = Some(track.id);
+        }
+        if self
+            .samples
+            .back()
+            .is_some_and(|(t, _)| *t >= track.last_update_ns)
+        {
+            return;
+        }
+        self.samples
+            .push_back((track.last_update_ns, track.position_ned_m.into()));
+        while self
+            .samples
+            .front()
+            .is_some_and(|(t, _)| track.last_update_ns - t > self.window_ns)
+        {
+            self.samples.pop_front();
+        }
+    }
+
+    /// The line through the samples, evaluated at `now_ns`; `None` with fewer than 5 samples.
+    pub fn at(&self, now_ns: u64) -> Option<Fit> {
+        let n = self.samples.len();
+        if n < 5 {
+            return None;
+        }
+        let t0 = self.samples[0].0;
+        let ts: Vec<f64> = self
+            .samples
+            .iter()
+            .map(|(t, _)| (t - t0) as f64 * 1e-9)
+            .collect();
+        let mean_t = ts.iter().sum::<f64>() / n as f64;
+        let mean_p = self.samples.iter().map(|(_, p)| p).sum::<Vector3<f64>>() / n as f64;
+        let stt: f64 = ts.iter().map(|t| (t - mean_t).powi(2)).sum();
+        if stt <= 0.0 {
+            return None;
+        }
+        let velocity = self
+            .samples
+            .iter()
+            .zip(&ts)
+            .map(|((_, p), t)| (p - mean_p) * (t - mean_t))
+            .sum::<Vector3<f64>>()
+            / stt;
+        let residual = self
+            .samples
+            .iter()
+            .zip(&ts)
+            .map(|((_, p), t)| {
+                let r = p - (mean_p + velocity * (t - mean_t));
+                r * r.transpose()
+            })
+            .sum::<Matrix3<f64>>()
+            / (n - 2) as f64
+            * self.inflation;
+        let dt_now = (now_ns.saturating_sub(t0)) as f64 * 1e-9 - mean_t;
+        Some(Fit {
+            position_ned_m: mean_p + velocity * dt_now,
+            velocity_ned_m_s: velocity,
+            position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / stt),
+            velocity_cov_m2_s2: residual / stt,
+            span_s: ts[n - 1] - ts[0],
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(id: u32, t: f64, x: f64) -> Track {
+        Track {
+            id,
+            position_ned_m: [x, 1.0, 0.0],
+            last_update_ns: (t * 1e9) as u64,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_noisy_straight_line_gives_its_slope_and_an_honest_spread() {
+        let mut fit = TargetFit::new(3.0, 1.0);
+        // 2 m/s with a +-0.1 m zigzag at 15 Hz over 3 s.
+        for k in 0..45 {
+            let t = k as f64 / 15.0;
+            fit.push(&track(1, t, 2.0 * t + if k % 2 == 0 { 0.1 } else { -0.1 }));
+        }
+        let f = fit.at((2.9333 * 1e9) as u64).unwrap();
+        assert!(
+            (f.velocity_ned_m_s.x - 2.0).abs() < 0.02,
+            "{}",
+            f.velocity_ned_m_s
+        );
+        assert!((f.position_ned_m.x - 2.0 * 2.9333).abs() < 0.05);
+        // Residual sigma 0.1 m; slope sigma = 0.1 / sqrt(sum (t - mean)^2) ~ 0.026 m/s.
+        let sigma_v = f.velocity_cov_m2_s2[(0, 0)].sqrt();
+        assert!((0.015..0.04).contains(&sigma_v), "{sigma_v}");
+        assert!((f.span_s - 44.0 / 15.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_new_track_starts_a_new_fit_and_few_samples_give_none() {
+        let mut fit = TargetFit::new(3.0, 1.0);
+        for k in 0..10 {
+            fit.push(&track(1, k as f64 * 0.1, 0.0));
+        }
+        assert!(fit.at(1_000_000_000).is_some());
+        fit.push(&track(2, 1.1, 5.0));
+        assert!(fit.at(1_100_000_000).is_none());
+    }
+}

@@ -17,7 +17,7 @@ supervisor=$!
 trap 'kill "$supervisor" 2> /dev/null || true' EXIT
 
 # The operator's decision, from the ground: authorize the confirmed track, then watch.
-"$bin/trackdrop" authorize --key deploy/sil/operator-demo.key --track auto --wait-impact \
+"$bin/trackdrop" authorize --key deploy/sil/operator-demo.key --track auto --wait-impact --follow \
     --timeout-s 50 > target/sil-engagement.txt 2>&1 &
 ground=$!
 

@@ -125,7 +125,6 @@ pub fn tracks_message(tracker: &Tracker, now_ns: u64) -> Tracks {
             hits: t.hits,
             first_seen_ns: t.first_seen_ns,
             last_update_ns: t.filter.last_ns(),
-            ..Default::default()
         };
         if out.tracks.push(track).is_err() {
             break;

@@ -207,10 +207,11 @@ impl Planner {
             .unwrap_or(Vector2::x());
         let lateral = to_target - along * to_target.dot(&along);
         let gap = to_target.dot(&along);
-        // In vacuum the payload lands (speed x fall time) ahead of the release point.
+        // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
+        // (closing speed x fall time): the gap at the release.
         let fall_s =
             (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
-        let throw_m = (v_target.xy().norm() + c.closing_speed_m_s) * fall_s;
+        let throw_m = c.closing_speed_m_s * fall_s;
         if gap < throw_m - 2.0 {
             self.repositioning = true;
         } else if gap > throw_m + 10.0 {

@@ -269,9 +269,87 @@ fn past_the_target_it_falls_back_for_another_pass() {
         "{:?}",
         g.velocity_ned_m_s
     );
-    // Still falling back when somewhat behind again, approaching once far enough.
-    uav.position_ned_m = [-15.0, 0.0, -20.0];
+    // Still falling back when somewhat behind again (the throw is 4 m/s x 2.02 s = 8 m, and
+    // 10 m more), approaching once far enough.
+    uav.position_ned_m = [-12.0, 0.0, -20.0];
     assert!(planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] < 0.0);
     uav.position_ned_m = [-30.0, 0.0, -20.0];
     assert!((planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
+}
+
+/// The planner flying the simulator's vehicle (its dynamics, lags and limits) onto the
+/// drop-20m target from the true track, released through the simulated gripper.
+#[test]
+fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
+    use trackdrop_sim::autopilot::{Autopilot, FlightMode};
+    use trackdrop_sim::scenario::Scenario;
+    use trackdrop_sim::vehicle::Setpoint;
+    use trackdrop_sim::world::World;
+
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../deploy/scenarios/drop-20m.toml");
+    let s = Scenario::load(&path).unwrap();
+    let mut world = World::new(s.world.clone(), s.seed);
+    let mut autopilot = Autopilot::new(true);
+    let config = PlannerConfig {
+        wind_ned_m_s: s.world.wind.mean_ned_m_s.into(),
+        ..Default::default()
+    };
+    let mut planner = Planner::new(config);
+    let auth = authorized();
+    let steps_per_plan = (0.05 / s.step_s).round() as usize;
+    let mut k = 0usize;
+    while world.payload().impact().is_none() && world.time_s() < 40.0 {
+        if k % steps_per_plan == 0 {
+            let truth = world.truth();
+            let now_ns = (world.time_s() * 1e9) as u64 + 1;
+            let track = Track {
+                id: 7,
+                status: TrackStatus::Confirmed,
+                position_ned_m: truth.target_ned_m.into(),
+                velocity_ned_m_s: truth.target_velocity_ned_m_s.into(),
+                last_update_ns: now_ns,
+                ..Default::default()
+            };
+            let mut uav = UavState {
+                position_ned_m: truth.vehicle.position_ned_m.into(),
+                velocity_ned_m_s: truth.vehicle.velocity_ned_m_s.into(),
+                ..Default::default()
+            };
+            uav.header.stamp_ns = now_ns;
+            let d = planner.step(
+                &Inputs {
+                    now_ns,
+                    now_unix_ms: UNIX_MS,
+                    track: Some(&track),
+                    uav: Some(&uav),
+                    health: None,
+                },
+                &auth,
+            );
+            if let Some(g) = d.guidance {
+                if autopilot.mode() != FlightMode::Guided {
+                    autopilot.set_mode(FlightMode::Guided, &world);
+                }
+                autopilot
+                    .guide(
+                        Setpoint::Velocity {
+                            velocity_ned_m_s: g.velocity_ned_m_s.into(),
+                            yaw_rad: g.yaw_rad.is_finite().then_some(g.yaw_rad),
+                        },
+                        &world,
+                    )
+                    .unwrap();
+            }
+            if d.release.is_some() {
+                autopilot.release(&mut world).unwrap();
+            }
+        }
+        let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
+        world.step(s.step_s, &commands);
+        k += 1;
+    }
+    let impact = world.payload().impact().expect("released and landed");
+    // Perfect knowledge but for the gusts and the 25 ms decision step: the oracle's 0.06 m CEP50.
+    assert!(impact.miss_m < 0.4, "{impact:?}");
 }

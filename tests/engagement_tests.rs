@@ -1,0 +1,164 @@
+//! The whole engagement as separate processes on the real bus, the test standing in for the
+//! ground station: the simulator, the autopilot bridge, the detector, the geolocator, fusion,
+//! the gimbal and the planner. The planner must refuse for want of an authorization (and
+//! release nothing); authorized, it releases once (on that pass if there is still time, else
+//! on the next), and the payload must land within a metre of the target moving at 2 m/s,
+//! from 20 m.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::*;
+use ed25519_dalek::{Signer, SigningKey};
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{
+    topics, BoundedVec, CredentialScheme, Credentials, Name, OperatorAction, OperatorCommand,
+    PayloadPhase, PlannerState, RefusalReason, ReleaseCommand, TrackStatus,
+};
+use trackdrop_planner::authorization::signed_bytes;
+use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
+
+fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
+    let mut command = Command::new(bin(binary));
+    command.args(["--vehicle", vehicle]);
+    if let Some(config) = config {
+        command.arg("--config").arg(config);
+    }
+    Running::spawn(&mut command)
+}
+
+fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> OperatorCommand {
+    let unix_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis() as u64;
+    let mut command = OperatorCommand {
+        action: OperatorAction::Authorize,
+        target_track_id: track,
+        nonce,
+        expires_unix_ms: unix_ms + 60_000,
+        ..Default::default()
+    };
+    let mut signature = BoundedVec::default();
+    for b in key.sign(&signed_bytes(vehicle, &command)).to_bytes() {
+        signature.push(b).unwrap();
+    }
+    command.credentials = Credentials {
+        scheme: CredentialScheme::Ed25519,
+        key_id: 1,
+        signature,
+    };
+    command
+}
+
+#[test]
+fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("engage");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let key = SigningKey::from_bytes(&[42u8; 32]);
+    let root = env!("CARGO_MANIFEST_DIR");
+    let write = |name: &str, text: String| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let sim = write(
+        "sim.toml",
+        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
+    );
+    let bridge = write(
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n"),
+    );
+    let planner = write(
+        "planner.toml",
+        format!(
+            "wind_ned_m_s = [0.5, -0.3, 0.0]\n[[operators]]\nkey_id = 1\npublic_key_hex = \"{}\"\n",
+            hex::encode(key.verifying_key().to_bytes())
+        ),
+    );
+    let bus = IpcBus::open(&vehicle, "ground").unwrap();
+    let mut tracks = bus.subscriber(topics::TRACKS).unwrap();
+    let mut plans = bus.subscriber(topics::RELEASE_PLAN).unwrap();
+    let mut releases = bus
+        .subscriber::<ReleaseCommand>(topics::RELEASE_COMMAND)
+        .unwrap();
+    let mut truth = bus.subscriber(topics::SIM_TRUTH).unwrap();
+    let mut operator = Outbox::new(
+        bus.publisher(topics::OPERATOR_COMMAND).unwrap(),
+        Name::new("ground").unwrap(),
+        SharedCounters::default(),
+    );
+    let _services = [
+        service("trackdrop-fusion", &vehicle, None),
+        service("trackdrop-geolocator", &vehicle, None),
+        service("trackdrop-detector", &vehicle, None),
+        service("trackdrop-gimbal", &vehicle, None),
+        service("trackdrop-planner", &vehicle, Some(&planner)),
+        service("trackdrop-autopilot", &vehicle, Some(&bridge)),
+        service("trackdrop-sim", &vehicle, Some(&sim)),
+    ];
+
+    let start = Instant::now();
+    let mut refused_unauthorized = false;
+    let mut authorized: Option<u32> = None;
+    let mut nonce = 0;
+    let mut released = Vec::new();
+    let mut landed = None;
+    while start.elapsed() < Duration::from_secs(60) && landed.is_none() {
+        while let Some(p) = plans.try_recv().unwrap() {
+            if p.state == PlannerState::Refused && p.refusal == RefusalReason::NotAuthorized {
+                refused_unauthorized = true;
+            }
+        }
+        while let Some(r) = releases.try_recv().unwrap() {
+            released.push((start.elapsed(), r));
+        }
+        // Authorize only once the planner has refused a pass for want of it; follow the
+        // primary track if the vehicle re-acquires the target as a new one.
+        while let Some(t) = tracks.try_recv().unwrap() {
+            if let Some(p) = t.primary().filter(|p| p.status == TrackStatus::Confirmed) {
+                if refused_unauthorized && authorized != Some(p.id) {
+                    assert!(released.is_empty(), "released before any authorization");
+                    nonce += 1;
+                    operator
+                        .publish(
+                            MonotonicClock.now_ns(),
+                            authorization(&key, &vehicle, p.id, nonce),
+                        )
+                        .unwrap();
+                    authorized = Some(p.id);
+                }
+            }
+        }
+        while let Some(t) = truth.try_recv().unwrap() {
+            if t.payload != PayloadPhase::Carried {
+                assert!(
+                    authorized.is_some(),
+                    "the payload left without an authorization"
+                );
+            }
+            if t.payload == PayloadPhase::Landed {
+                landed = Some(t);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        refused_unauthorized,
+        "no pass was refused for want of an authorization"
+    );
+    let landed = landed.expect("the payload landed within 60 s");
+    assert_eq!(released.len(), 1, "one release command: {released:?}");
+    println!(
+        "released after {:?}, landed {:.2} m from the target",
+        released[0].0, landed.miss_m
+    );
+    assert!(landed.miss_m < 1.0, "missed by {} m", landed.miss_m);
+}

@@ -7,8 +7,6 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -21,15 +19,6 @@ use trackdrop_messages::{
 };
 use trackdrop_planner::authorization::signed_bytes;
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
-
-fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
-    let mut command = Command::new(bin(binary));
-    command.args(["--vehicle", vehicle]);
-    if let Some(config) = config {
-        command.arg("--config").arg(config);
-    }
-    Running::spawn(&mut command)
-}
 
 fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> OperatorCommand {
     let unix_ms = std::time::SystemTime::now()

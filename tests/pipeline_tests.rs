@@ -5,8 +5,6 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -16,15 +14,6 @@ use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_geometry::frames::base_from_cam;
 use trackdrop_geometry::GimbalJoints;
 use trackdrop_messages::{topics, SimTruth, TrackStatus, Tracks};
-
-fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
-    let mut command = Command::new(bin(binary));
-    command.args(["--vehicle", vehicle]);
-    if let Some(config) = config {
-        command.arg("--config").arg(config);
-    }
-    Running::spawn(&mut command)
-}
 
 struct Outcome {
     confirmed_after: Duration,

@@ -170,3 +170,13 @@ pub fn deploy_file(dir: &Path, vehicle: &str, supervisor: &str, services: &str) 
     .unwrap();
     path
 }
+
+/// A workspace service binary on `vehicle`'s bus, with an optional config file.
+pub fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
+    let mut command = Command::new(bin(binary));
+    command.args(["--vehicle", vehicle]);
+    if let Some(config) = config {
+        command.arg("--config").arg(config);
+    }
+    Running::spawn(&mut command)
+}

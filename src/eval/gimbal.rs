@@ -115,6 +115,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
             runs.push((name, samples));
         }
         let mut plane = vec![Series {
+            dots: false,
             name: "target",
             points: runs[0]
                 .1
@@ -124,6 +125,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         }];
         plane.extend(runs.iter().map(|(name, samples)| {
             Series {
+                dots: false,
                 name,
                 points: samples
                     .iter()
@@ -142,6 +144,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         let rates: Vec<Series> = runs
             .iter()
             .map(|(name, samples)| Series {
+                dots: false,
                 name,
                 points: samples
                     .iter()

@@ -1,6 +1,7 @@
 //! `trackdrop eval ...`: the evaluations whose figures docs/results.md reports.
 
 mod ballistics;
+mod drops;
 mod fusion;
 mod gimbal;
 mod plot;
@@ -31,12 +32,35 @@ pub enum EvalCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Monte Carlo of whole engagements in-process (world, rendered camera, detector,
+    /// geolocator, tracker, gimbal, planner): CEP50, R95, refusals, and a scatter plot.
+    Drops {
+        #[arg(long, default_value = "deploy/scenarios/drop-20m.toml")]
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 200)]
+        runs: u64,
+        /// Folder for the plot.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn run(command: EvalCommand) -> anyhow::Result<()> {
+    if let EvalCommand::Drops {
+        scenario,
+        runs,
+        out,
+        json,
+    } = &command
+    {
+        return drops::run(scenario, *runs, out, *json);
+    }
     match command {
         EvalCommand::Ballistics { json } => ballistics::run(json),
         EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
         EvalCommand::Fusion { json } => fusion::run(json),
+        EvalCommand::Drops { .. } => unreachable!("handled above"),
     }
 }

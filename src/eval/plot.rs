@@ -8,6 +8,8 @@ use plotters::prelude::*;
 pub struct Series<'a> {
     pub name: &'a str,
     pub points: Vec<(f64, f64)>,
+    /// Draw the points as dots instead of joining them.
+    pub dots: bool,
 }
 
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -55,11 +57,15 @@ pub fn line_chart(
         .map_err(|e| plot_error(&e))?;
     for (i, s) in series.iter().enumerate() {
         let color = Palette99::pick(first_colour + i).to_rgba();
-        chart
-            .draw_series(LineSeries::new(
+        let drawn = if s.dots {
+            chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
+        } else {
+            chart.draw_series(LineSeries::new(
                 s.points.iter().copied(),
                 color.stroke_width(2),
             ))
+        };
+        drawn
             .map_err(|e| plot_error(&e))?
             .label(s.name)
             .legend(move |(x, y)| {

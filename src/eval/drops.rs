@@ -1,0 +1,357 @@
+//! `trackdrop eval drops`: Monte Carlo of whole engagements, in-process and as fast as the CPU
+//! allows, with the library code the services run: the simulator's world and rendered camera,
+//! the colour detector, the geolocator's pose interpolation, the fusion tracker, the gimbal's
+//! damped Jacobian and the planner with its envelope and authorization. Only the bus and
+//! MAVLink are left out: the autopilot's state reaches the pipeline as the simulated sensors
+//! report it, after their latency.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context;
+use ed25519_dalek::{Signer, SigningKey};
+use nalgebra::Vector3;
+use trackdrop_ballistics::dispersion::Dispersion;
+use trackdrop_control::Rates;
+use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
+use trackdrop_fusion::FilterSpec;
+use trackdrop_geolocator::{LocateConfig, Locator};
+use trackdrop_gimbal::{Pointing, PointingConfig};
+use trackdrop_messages::{
+    BoundedVec, CredentialScheme, Credentials, Detection, Detections, GimbalState, OperatorAction,
+    OperatorCommand, RefusalReason, TrackStatus, UavState,
+};
+use trackdrop_perception::ColourDetector;
+use trackdrop_planner::authorization::{signed_bytes, Authorizer, OperatorKey};
+use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
+use trackdrop_render::SimCamera;
+use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
+use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::vehicle::Setpoint;
+use trackdrop_sim::world::World;
+
+use super::plot::{line_chart, Series};
+
+/// How one engagement ended.
+enum Ending {
+    Landed {
+        miss_m: f64,
+        offset: Vector3<f64>,
+    },
+    /// No release before the time ran out; the planner's last refusal.
+    NoRelease(RefusalReason),
+}
+
+const VEHICLE: &str = "eval";
+const UNIX_MS: u64 = 1_700_000_000_000;
+
+fn sign(key: &SigningKey, track: u32, nonce: u64) -> OperatorCommand {
+    let mut command = OperatorCommand {
+        action: OperatorAction::Authorize,
+        target_track_id: track,
+        nonce,
+        expires_unix_ms: UNIX_MS + 3_600_000,
+        ..Default::default()
+    };
+    let mut signature = BoundedVec::default();
+    for b in key.sign(&signed_bytes(VEHICLE, &command)).to_bytes() {
+        signature.push(b).expect("64 bytes fit");
+    }
+    command.credentials = Credentials {
+        scheme: CredentialScheme::Ed25519,
+        key_id: 1,
+        signature,
+    };
+    command
+}
+
+fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<Ending> {
+    let scenario = Scenario {
+        seed,
+        ..scenario.clone()
+    };
+    let s = &scenario;
+    let ns = |t: f64| (t * 1e9) as u64 + 1_000_000_000;
+    let mut world = World::new(s.world.clone(), seed);
+    let mut autopilot = Autopilot::new(s.airborne_at_start());
+    let mut camera = SimCamera::new(s)?;
+    let detector = ColourDetector::default();
+    let mut locator = Locator::new(&LocateConfig::default())?;
+    let mut tracker = Tracker::new(
+        TrackerConfig::default(),
+        FilterSpec::Kf {
+            measurement_m2: 0.25,
+            process_m2: 0.05,
+        },
+    );
+    let mut pointing = Pointing::new(PointingConfig::default());
+    let mut planner = Planner::new(PlannerConfig {
+        wind_ned_m_s: s.world.wind.mean_ned_m_s.into(),
+        ..Default::default()
+    });
+    let key = SigningKey::from_bytes(&[5u8; 32]);
+    let mut authorizer = Authorizer::new(
+        VEHICLE,
+        &[OperatorKey {
+            key_id: 1,
+            public_key_hex: hex::encode(key.verifying_key().to_bytes()),
+        }],
+    )?;
+    let (mut authorized, mut nonce) = (None, 0);
+    // Readings and frames on their way, by arrival time.
+    let mut states: VecDeque<(f64, UavState, GimbalState)> = VecDeque::new();
+    let mut frames: VecDeque<(f64, Detections)> = VecDeque::new();
+    let (mut uav, mut gimbal) = (None::<UavState>, None::<GimbalState>);
+    let mut tracks = None;
+    let mut last_refusal = RefusalReason::NoConfirmedTrack;
+    let per = |period_s: f64| ((period_s / s.step_s).round() as u64).max(1);
+    let (state_every, control_every) = (per(0.02), per(0.05));
+    let mut k = 0u64;
+    while world.time_s() < limit_s {
+        let t = world.time_s();
+        let now = ns(t);
+        if k % state_every == 0 {
+            let (r, delay) = world.read_state();
+            let (g, _) = world.read_gimbal();
+            let q = r.ned_from_body;
+            let mut u = UavState {
+                position_ned_m: r.position_ned_m.into(),
+                velocity_ned_m_s: r.velocity_ned_m_s.into(),
+                height_above_ground_m: r.height_above_ground_m,
+                ned_from_body_wxyz: [q.w, q.i, q.j, q.k],
+                body_rates_rad_s: r.body_rates_rad_s.into(),
+                ..Default::default()
+            };
+            u.header.stamp_ns = ns(r.measured_at_s);
+            let mut gs = GimbalState {
+                yaw_rad: g.joints.yaw_rad,
+                tilt_rad: g.joints.tilt_rad,
+                yaw_rate_rad_s: g.rates.yaw_rad_s,
+                tilt_rate_rad_s: g.rates.tilt_rad_s,
+                ..Default::default()
+            };
+            gs.header.stamp_ns = ns(g.measured_at_s);
+            states.push_back((t + delay, u, gs));
+        }
+        while states.front().is_some_and(|(at, _, _)| *at <= t) {
+            let (_, u, g) = states.pop_front().expect("checked");
+            // Out-of-order samples are refused by the histories, as on the bus.
+            let _ = locator.add_uav(&u);
+            let _ = locator.add_gimbal(&g);
+            (uav, gimbal) = (Some(u), Some(g));
+        }
+        if let Some(index) = camera.exposure_due(t) {
+            let image = camera.render(&world, index)?;
+            let mut found = Detections {
+                frame_seq: index,
+                ..Default::default()
+            };
+            found.header.stamp_ns = now;
+            for b in detector
+                .detect(&image)?
+                .into_iter()
+                .filter(|b| b.confidence >= 0.2)
+            {
+                let d = Detection {
+                    min_px: b.min_px,
+                    max_px: b.max_px,
+                    centre_px: b.centre_px,
+                    confidence: b.confidence,
+                    class_id: 0,
+                };
+                if found.detections.push(d).is_err() {
+                    break;
+                }
+            }
+            frames.push_back((t + s.camera.latency_s, found));
+        }
+        while frames.front().is_some_and(|(at, _)| *at <= t) {
+            let (_, d) = frames.pop_front().expect("checked");
+            locator.add_detections(d, now);
+        }
+        for result in locator.ready(now) {
+            for o in result.into_iter().flatten() {
+                let f = o.features;
+                tracker.observe(&trackdrop_fusion::Observation {
+                    stamp_ns: o.header.stamp_ns,
+                    point_ned_m: o.point_ned_m.into(),
+                    camera_ned_m: Some(o.camera_ned_m.into()),
+                    features: trackdrop_fusion::error_model::Features {
+                        pitch_rate_rad_s: f.pitch_rate_rad_s,
+                        gimbal_rate_rad_s: f.gimbal_rate_rad_s,
+                        height_m: f.height_m,
+                        los_elevation_rad: f.los_elevation_rad,
+                        ground_speed_m_s: f.ground_speed_m_s,
+                    },
+                });
+                tracker.maintain(now);
+                tracks = Some(trackdrop_fusion_service::tracks_message(&tracker, now));
+            }
+        }
+        if k % control_every == 0 {
+            let (_, rates) = pointing.command(now, tracks.as_ref(), uav.as_ref(), gimbal.as_ref());
+            autopilot.point_gimbal(GimbalTarget::Rates(Rates {
+                yaw_rad_s: rates.yaw_rad_s,
+                tilt_rad_s: rates.tilt_rad_s,
+            }));
+            let primary = tracks.as_ref().and_then(|t| t.primary().copied());
+            // The operator authorizes the confirmed primary track, and a new one if the target
+            // is re-acquired under another id (as `trackdrop authorize --follow`).
+            if let Some(p) = primary.filter(|p| p.status == TrackStatus::Confirmed) {
+                if authorized != Some(p.id) {
+                    nonce += 1;
+                    authorizer.apply(&sign(&key, p.id, nonce), UNIX_MS)?;
+                    authorized = Some(p.id);
+                }
+            }
+            let decision = planner.step(
+                &Inputs {
+                    now_ns: now,
+                    now_unix_ms: UNIX_MS,
+                    track: primary.as_ref(),
+                    uav: uav.as_ref(),
+                    health: None,
+                },
+                &authorizer,
+            );
+            if decision.plan.refusal != RefusalReason::None {
+                last_refusal = decision.plan.refusal;
+            }
+            if let Some(g) = decision.guidance {
+                if autopilot.mode() != FlightMode::Guided {
+                    autopilot.set_mode(FlightMode::Guided, &world);
+                }
+                let setpoint = Setpoint::Velocity {
+                    velocity_ned_m_s: g.velocity_ned_m_s.into(),
+                    yaw_rad: g.yaw_rad.is_finite().then_some(g.yaw_rad),
+                };
+                // Refused only outside GUIDED, which was just set.
+                let _ = autopilot.guide(setpoint, &world);
+            }
+            if decision.release.is_some() {
+                let _ = autopilot.release(&mut world);
+            }
+        }
+        let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
+        world.step(s.step_s, &commands);
+        k += 1;
+        if let Some(impact) = world.payload().impact() {
+            let d = impact.point_ned_m - impact.target_ned_m;
+            return Ok(Ending::Landed {
+                miss_m: impact.miss_m,
+                offset: Vector3::new(d.x, d.y, 0.0),
+            });
+        }
+    }
+    Ok(Ending::NoRelease(last_refusal))
+}
+
+pub fn run(scenario: &Path, runs: u64, out: &Path, json: bool) -> anyhow::Result<()> {
+    let scenario = Scenario::load(scenario)?;
+    anyhow::ensure!(runs > 0, "--runs must be at least 1");
+    let started = Instant::now();
+    let bar = indicatif::ProgressBar::new(runs);
+    let (mut misses, mut offsets, mut refusals) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..runs {
+        match engagement(&scenario, scenario.seed + i, scenario.duration_s.min(45.0))
+            .with_context(|| format!("run {i}"))?
+        {
+            Ending::Landed { miss_m, offset } => {
+                misses.push(miss_m);
+                offsets.push(offset);
+            }
+            Ending::NoRelease(why) => refusals.push(why),
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let wall_s = started.elapsed().as_secs_f64();
+    let max = misses.iter().copied().fold(0.0, f64::max);
+    let stats = (!misses.is_empty()).then(|| {
+        let mean = offsets.iter().sum::<Vector3<f64>>() / offsets.len() as f64;
+        Dispersion::from_misses(misses.clone(), mean)
+    });
+    let mut reasons: Vec<(String, usize)> = Vec::new();
+    for r in &refusals {
+        let name = format!("{r:?}");
+        match reasons.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, c)) => *c += 1,
+            None => reasons.push((name, 1)),
+        }
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "scenario": scenario.name, "runs": runs, "released": misses.len(),
+                "cep50_m": stats.map(|d| d.cep50_m), "r95_m": stats.map(|d| d.r95_m),
+                "max_m": max, "refusals": reasons, "wall_s": wall_s,
+            })
+        );
+    } else {
+        println!(
+            "scenario          {} x {runs} seeds from {}",
+            scenario.name, scenario.seed
+        );
+        println!(
+            "released          {} ({} runs without a release)",
+            misses.len(),
+            refusals.len()
+        );
+        if let Some(d) = stats {
+            println!("CEP50             {:.3} m   (goal <= 0.5 m)", d.cep50_m);
+            println!("R95               {:.3} m   (goal <= 1.0 m)", d.r95_m);
+            println!("max               {max:.3} m");
+            println!(
+                "mean offset       ({:.3}, {:.3}) m north, east",
+                d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
+            );
+        }
+        for (name, count) in &reasons {
+            println!("no release        {count} x last refusal {name}");
+        }
+        println!(
+            "wall              {wall_s:.1} s ({:.2} s per engagement)",
+            wall_s / runs as f64
+        );
+    }
+    if !offsets.is_empty() {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let path = out.join(format!("drops-{}.svg", scenario.name));
+        let circle = |r: f64| Series {
+            name: if r == 0.5 { "0.5 m" } else { "1 m" },
+            points: (0..=64)
+                .map(|i| {
+                    let a = std::f64::consts::TAU * i as f64 / 64.0;
+                    (r * a.sin(), r * a.cos())
+                })
+                .collect(),
+            dots: false,
+        };
+        line_chart(
+            &path,
+            &format!(
+                "{}: impacts around the target ({} drops)",
+                scenario.name,
+                offsets.len()
+            ),
+            ("east of the target (m)", "north of the target (m)"),
+            &[
+                Series {
+                    name: "impact",
+                    points: offsets.iter().map(|o| (o.y, o.x)).collect(),
+                    dots: true,
+                },
+                circle(0.5),
+                circle(1.0),
+            ],
+            0,
+            true,
+        )?;
+        if !json {
+            println!("scatter plot      {}", path.display());
+        }
+    }
+    Ok(())
+}

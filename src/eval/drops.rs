@@ -86,10 +86,13 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         },
     );
     let mut pointing = Pointing::new(PointingConfig::default());
-    let mut planner = Planner::new(PlannerConfig {
+    let planner_config = PlannerConfig {
         wind_ned_m_s: s.world.wind.mean_ned_m_s.into(),
         ..Default::default()
-    });
+    };
+    let latency_s = planner_config.release_latency_s;
+    let mut release_at: Option<f64> = None;
+    let mut planner = Planner::new(planner_config);
     let key = SigningKey::from_bytes(&[5u8; 32]);
     let mut authorizer = Authorizer::new(
         VEHICLE,
@@ -230,8 +233,12 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                 let _ = autopilot.guide(setpoint, &world);
             }
             if decision.release.is_some() {
-                let _ = autopilot.release(&mut world);
+                release_at.get_or_insert(t + latency_s);
             }
+        }
+        // The gripper opens after the release latency the planner plans with.
+        if release_at.is_some_and(|at| t >= at) {
+            let _ = autopilot.release(&mut world);
         }
         let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
         world.step(s.step_s, &commands);

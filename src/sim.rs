@@ -175,14 +175,7 @@ fn monte_carlo(scenario: &Scenario, runs: u64) -> anyhow::Result<()> {
     }
     let max = misses.iter().copied().fold(0.0, f64::max);
     let n = misses.len() as f64;
-    let d = Dispersion::from_misses(misses, offset / n);
-    println!("CEP50             {:.3} m", d.cep50_m);
-    println!("R95               {:.3} m", d.r95_m);
-    println!("max               {max:.3} m");
-    println!(
-        "mean offset       ({:.3}, {:.3}) m north, east",
-        d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
-    );
+    crate::eval::print_spread(&Dispersion::from_misses(misses, offset / n), max, false);
     println!("wall              {wall_s:.2} s");
     Ok(())
 }

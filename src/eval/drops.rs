@@ -307,13 +307,7 @@ pub fn run(scenario: &Path, runs: u64, out: &Path, json: bool) -> anyhow::Result
             refusals.len()
         );
         if let Some(d) = stats {
-            println!("CEP50             {:.3} m   (goal <= 0.5 m)", d.cep50_m);
-            println!("R95               {:.3} m   (goal <= 1.0 m)", d.r95_m);
-            println!("max               {max:.3} m");
-            println!(
-                "mean offset       ({:.3}, {:.3}) m north, east",
-                d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
-            );
+            super::print_spread(&d, max, true);
         }
         for (name, count) in &reasons {
             println!("no release        {count} x last refusal {name}");

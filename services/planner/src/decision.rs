@@ -176,6 +176,59 @@ fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     inside
 }
 
+/// Approach: onto the line the target moves along, behind it, closing at the configured
+/// speed, at the release height. Closer than the payload's throw (or past the target), it
+/// falls back first, for a new pass.
+pub(crate) fn approach(
+    c: &PlannerConfig,
+    repositioning: &mut bool,
+    fit: &Fit,
+    uav: &UavState,
+) -> GuidanceSetpoint {
+    let v_target = fit.velocity_ned_m_s;
+    let target = fit.position_ned_m;
+    let uav_p = Vector3::from(uav.position_ned_m);
+    let to_target = (target - uav_p).xy();
+    let along = v_target
+        .xy()
+        .try_normalize(0.3)
+        .or_else(|| to_target.try_normalize(1e-3))
+        .unwrap_or(Vector2::x());
+    let lateral = to_target - along * to_target.dot(&along);
+    let gap = to_target.dot(&along);
+    // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
+    // (closing speed x fall time): the gap at the release.
+    let fall_s = (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
+    let throw_m = c.closing_speed_m_s * fall_s;
+    if gap < throw_m - 2.0 {
+        *repositioning = true;
+    } else if gap > throw_m + 10.0 {
+        *repositioning = false;
+    }
+    let closing = if *repositioning {
+        -c.closing_speed_m_s
+    } else {
+        c.closing_speed_m_s
+    };
+    let mut horizontal = v_target.xy() + along * closing + lateral * c.lateral_gain_per_s;
+    if horizontal.norm() > c.max_speed_m_s {
+        horizontal *= c.max_speed_m_s / horizontal.norm();
+    }
+    let wanted_down = c.ground_down_m - c.release_height_m;
+    let vertical = (c.height_gain_per_s * (wanted_down - uav_p.z)).clamp(-2.0, 2.0);
+    GuidanceSetpoint {
+        kind: SetpointKind::Velocity,
+        velocity_ned_m_s: [horizontal.x, horizontal.y, vertical],
+        // Turning the vehicle faster than the gimbal can turn back would lose the target.
+        yaw_rad: if c.align_yaw {
+            along.y.atan2(along.x)
+        } else {
+            f64::NAN
+        },
+        ..Default::default()
+    }
+}
+
 impl Planner {
     pub fn new(config: PlannerConfig) -> Self {
         Self {
@@ -189,56 +242,6 @@ impl Planner {
 
     fn environment(&self) -> Environment {
         Environment::new(self.config.drag, self.config.wind_ned_m_s.into())
-    }
-
-    /// Approach: onto the line the target moves along, behind it, closing at the configured
-    /// speed, at the release height. Closer than the payload's throw (or past the target), it
-    /// falls back first, for a new pass.
-    fn guidance(&mut self, fit: &Fit, uav: &UavState) -> GuidanceSetpoint {
-        let c = &self.config;
-        let v_target = fit.velocity_ned_m_s;
-        let target = fit.position_ned_m;
-        let uav_p = Vector3::from(uav.position_ned_m);
-        let to_target = (target - uav_p).xy();
-        let along = v_target
-            .xy()
-            .try_normalize(0.3)
-            .or_else(|| to_target.try_normalize(1e-3))
-            .unwrap_or(Vector2::x());
-        let lateral = to_target - along * to_target.dot(&along);
-        let gap = to_target.dot(&along);
-        // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
-        // (closing speed x fall time): the gap at the release.
-        let fall_s =
-            (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
-        let throw_m = c.closing_speed_m_s * fall_s;
-        if gap < throw_m - 2.0 {
-            self.repositioning = true;
-        } else if gap > throw_m + 10.0 {
-            self.repositioning = false;
-        }
-        let closing = if self.repositioning {
-            -c.closing_speed_m_s
-        } else {
-            c.closing_speed_m_s
-        };
-        let mut horizontal = v_target.xy() + along * closing + lateral * c.lateral_gain_per_s;
-        if horizontal.norm() > c.max_speed_m_s {
-            horizontal *= c.max_speed_m_s / horizontal.norm();
-        }
-        let wanted_down = c.ground_down_m - c.release_height_m;
-        let vertical = (c.height_gain_per_s * (wanted_down - uav_p.z)).clamp(-2.0, 2.0);
-        GuidanceSetpoint {
-            kind: SetpointKind::Velocity,
-            velocity_ned_m_s: [horizontal.x, horizontal.y, vertical],
-            // Turning the vehicle faster than the gimbal can turn back would lose the target.
-            yaw_rad: if c.align_yaw {
-                along.y.atan2(along.x)
-            } else {
-                f64::NAN
-            },
-            ..Default::default()
-        }
     }
 
     fn problem(&self, fit: &Fit, uav: &UavState, now_ns: u64) -> ReleaseProblem {
@@ -309,8 +312,7 @@ impl Planner {
 
     /// One planning step.
     pub fn step(&mut self, inputs: &Inputs, authorizer: &Authorizer) -> Decision {
-        let c = self.config.clone();
-        let c = &c;
+        let c = &self.config;
         let mut plan = ReleasePlan {
             state: if self.released {
                 PlannerState::Released
@@ -367,7 +369,7 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, None);
         };
-        let guidance = self.guidance(&fit, uav);
+        let guidance = approach(c, &mut self.repositioning, &fit, uav);
         plan.state = PlannerState::Approaching;
         let problem = self.problem(&fit, uav, inputs.now_ns);
         let solution = match solve(&self.environment(), &problem) {

@@ -73,6 +73,10 @@ fn fly(
     (plans, releases)
 }
 
+fn guide(planner: &mut Planner, fit: &crate::target_fit::Fit, uav: &UavState) -> GuidanceSetpoint {
+    approach(&planner.config, &mut planner.repositioning, fit, uav)
+}
+
 /// The scene's target as the planner's line fit would have it.
 fn fit(scene: &Scene) -> crate::target_fit::Fit {
     let t = scene.track();
@@ -243,7 +247,7 @@ fn the_approach_comes_onto_the_targets_line_behind_it() {
     let scene = Scene { t: 0.0 };
     let mut uav = scene.uav();
     uav.position_ned_m = [-30.0, 8.0, -12.0];
-    let g = planner.guidance(&fit(&scene), &uav);
+    let g = guide(&mut planner, &fit(&scene), &uav);
     // Target speed 2 + closing 4 along north, back toward the line (east -8 m), and down to 20 m.
     assert!((g.velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
     assert!(g.velocity_ned_m_s[1] < 0.0);
@@ -263,7 +267,7 @@ fn past_the_target_it_falls_back_for_another_pass() {
     let scene = Scene { t: 0.0 };
     let mut uav = scene.uav();
     uav.position_ned_m = [5.0, 0.0, -20.0];
-    let g = planner.guidance(&fit(&scene), &uav);
+    let g = guide(&mut planner, &fit(&scene), &uav);
     assert!(
         (g.velocity_ned_m_s[0] - (2.0 - 4.0)).abs() < 1e-9,
         "{:?}",
@@ -272,9 +276,9 @@ fn past_the_target_it_falls_back_for_another_pass() {
     // Still falling back when somewhat behind again (the throw is 4 m/s x 2.02 s = 8 m, and
     // 10 m more), approaching once far enough.
     uav.position_ned_m = [-12.0, 0.0, -20.0];
-    assert!(planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] < 0.0);
+    assert!(guide(&mut planner, &fit(&scene), &uav).velocity_ned_m_s[0] < 0.0);
     uav.position_ned_m = [-30.0, 0.0, -20.0];
-    assert!((planner.guidance(&fit(&scene), &uav).velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
+    assert!((guide(&mut planner, &fit(&scene), &uav).velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
 }
 
 /// The planner flying the simulator's vehicle (its dynamics, lags and limits) onto the

@@ -8,15 +8,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context};
-use ed25519_dalek::{Signer, SigningKey};
+use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_messages::Name;
 use trackdrop_messages::{
-    topics, BoundedVec, CredentialScheme, Credentials, OperatorAction, OperatorCommand,
-    PayloadPhase, PlannerState, ReleasePlan, TrackStatus,
+    topics, Name, OperatorAction, OperatorCommand, PayloadPhase, PlannerState, ReleasePlan,
+    TrackStatus,
 };
-use trackdrop_planner::authorization::signed_bytes;
+use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 #[derive(clap::Args)]
@@ -148,28 +147,23 @@ impl<'a> Operator<'a> {
 
     fn send(&mut self, track_id: u32) -> anyhow::Result<()> {
         let args = self.args;
-        let mut command = OperatorCommand {
-            action: if args.abort {
-                OperatorAction::Abort
-            } else {
-                OperatorAction::Authorize
+        let command = sign(
+            &self.key,
+            args.key_id,
+            &args.vehicle,
+            OperatorCommand {
+                action: if args.abort {
+                    OperatorAction::Abort
+                } else {
+                    OperatorAction::Authorize
+                },
+                target_track_id: track_id,
+                // Milliseconds since 1970 only grow: a fresh nonce for every command of this key.
+                nonce: unix_ms(),
+                expires_unix_ms: unix_ms() + (args.expires_s * 1e3) as u64,
+                ..Default::default()
             },
-            target_track_id: track_id,
-            // Milliseconds since 1970 only grow: a fresh nonce for every command of this key.
-            nonce: unix_ms(),
-            expires_unix_ms: unix_ms() + (args.expires_s * 1e3) as u64,
-            ..Default::default()
-        };
-        let signature = self.key.sign(&signed_bytes(&args.vehicle, &command));
-        let mut bytes = BoundedVec::default();
-        for b in signature.to_bytes() {
-            bytes.push(b).map_err(|e| anyhow::anyhow!("{e}"))?;
-        }
-        command.credentials = Credentials {
-            scheme: CredentialScheme::Ed25519,
-            key_id: args.key_id,
-            signature: bytes,
-        };
+        );
         self.outbox.publish(MonotonicClock.now_ns(), command)?;
         println!(
             "{} sent for track {track_id}, valid {:.0} s",

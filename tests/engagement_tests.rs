@@ -10,14 +10,14 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::*;
-use ed25519_dalek::{Signer, SigningKey};
+use ed25519_dalek::SigningKey;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, BoundedVec, CredentialScheme, Credentials, Name, OperatorAction, OperatorCommand,
-    PayloadPhase, PlannerState, RefusalReason, ReleaseCommand, TrackStatus,
+    topics, Name, OperatorAction, OperatorCommand, PayloadPhase, PlannerState, RefusalReason,
+    ReleaseCommand, TrackStatus,
 };
-use trackdrop_planner::authorization::signed_bytes;
+use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> OperatorCommand {
@@ -25,23 +25,14 @@ fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> Ope
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
         .as_millis() as u64;
-    let mut command = OperatorCommand {
+    let command = OperatorCommand {
         action: OperatorAction::Authorize,
         target_track_id: track,
         nonce,
         expires_unix_ms: unix_ms + 60_000,
         ..Default::default()
     };
-    let mut signature = BoundedVec::default();
-    for b in key.sign(&signed_bytes(vehicle, &command)).to_bytes() {
-        signature.push(b).unwrap();
-    }
-    command.credentials = Credentials {
-        scheme: CredentialScheme::Ed25519,
-        key_id: 1,
-        signature,
-    };
-    command
+    sign(key, 1, vehicle, command)
 }
 
 #[test]

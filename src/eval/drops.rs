@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
-use ed25519_dalek::{Signer, SigningKey};
+use ed25519_dalek::SigningKey;
 use nalgebra::Vector3;
 use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_control::Rates;
@@ -19,11 +19,11 @@ use trackdrop_fusion::FilterSpec;
 use trackdrop_geolocator::{LocateConfig, Locator};
 use trackdrop_gimbal::{Pointing, PointingConfig};
 use trackdrop_messages::{
-    BoundedVec, CredentialScheme, Credentials, Detection, Detections, GimbalState, OperatorAction,
-    OperatorCommand, RefusalReason, TrackStatus, UavState,
+    Detection, Detections, GimbalState, OperatorAction, OperatorCommand, RefusalReason,
+    TrackStatus, UavState,
 };
 use trackdrop_perception::ColourDetector;
-use trackdrop_planner::authorization::{signed_bytes, Authorizer, OperatorKey};
+use trackdrop_planner::authorization::{self, Authorizer, OperatorKey};
 use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
 use trackdrop_render::SimCamera;
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
@@ -47,23 +47,14 @@ const VEHICLE: &str = "eval";
 const UNIX_MS: u64 = 1_700_000_000_000;
 
 fn sign(key: &SigningKey, track: u32, nonce: u64) -> OperatorCommand {
-    let mut command = OperatorCommand {
+    let command = OperatorCommand {
         action: OperatorAction::Authorize,
         target_track_id: track,
         nonce,
         expires_unix_ms: UNIX_MS + 3_600_000,
         ..Default::default()
     };
-    let mut signature = BoundedVec::default();
-    for b in key.sign(&signed_bytes(VEHICLE, &command)).to_bytes() {
-        signature.push(b).expect("64 bytes fit");
-    }
-    command.credentials = Credentials {
-        scheme: CredentialScheme::Ed25519,
-        key_id: 1,
-        signature,
-    };
-    command
+    authorization::sign(key, 1, VEHICLE, command)
 }
 
 fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<Ending> {

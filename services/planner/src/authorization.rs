@@ -54,6 +54,28 @@ pub fn signed_bytes(vehicle: &str, command: &OperatorCommand) -> Vec<u8> {
     bytes
 }
 
+/// `command` signed by `key` (configured as `key_id`) for `vehicle`: what a ground station
+/// sends.
+pub fn sign(
+    key: &ed25519_dalek::SigningKey,
+    key_id: u32,
+    vehicle: &str,
+    mut command: OperatorCommand,
+) -> OperatorCommand {
+    use ed25519_dalek::Signer;
+    let mut signature = trackdrop_messages::BoundedVec::default();
+    for b in key.sign(&signed_bytes(vehicle, &command)).to_bytes() {
+        // 64 bytes into a list of 64.
+        let _ = signature.push(b);
+    }
+    command.credentials = trackdrop_messages::Credentials {
+        scheme: CredentialScheme::Ed25519,
+        key_id,
+        signature,
+    };
+    command
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Authorization {
     pub track_id: u32,
@@ -156,8 +178,7 @@ impl Authorizer {
 
 #[cfg(test)]
 pub(crate) mod tests {
-    use ed25519_dalek::{Signer, SigningKey};
-    use trackdrop_messages::{BoundedVec, Credentials};
+    use ed25519_dalek::SigningKey;
 
     use super::*;
 
@@ -177,24 +198,14 @@ pub(crate) mod tests {
         nonce: u64,
         expires_unix_ms: u64,
     ) -> OperatorCommand {
-        let mut command = OperatorCommand {
+        let command = OperatorCommand {
             action: OperatorAction::Authorize,
             target_track_id: track,
             nonce,
             expires_unix_ms,
             ..Default::default()
         };
-        let signature = signing.sign(&signed_bytes(vehicle, &command));
-        let mut bytes = BoundedVec::default();
-        for b in signature.to_bytes() {
-            bytes.push(b).unwrap();
-        }
-        command.credentials = Credentials {
-            scheme: CredentialScheme::Ed25519,
-            key_id: 1,
-            signature: bytes,
-        };
-        command
+        sign(signing, 1, vehicle, command)
     }
 
     #[test]

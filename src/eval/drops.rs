@@ -166,19 +166,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         }
         for result in locator.ready(now) {
             for o in result.into_iter().flatten() {
-                let f = o.features;
-                tracker.observe(&trackdrop_fusion::Observation {
-                    stamp_ns: o.header.stamp_ns,
-                    point_ned_m: o.point_ned_m.into(),
-                    camera_ned_m: Some(o.camera_ned_m.into()),
-                    features: trackdrop_fusion::error_model::Features {
-                        pitch_rate_rad_s: f.pitch_rate_rad_s,
-                        gimbal_rate_rad_s: f.gimbal_rate_rad_s,
-                        height_m: f.height_m,
-                        los_elevation_rad: f.los_elevation_rad,
-                        ground_speed_m_s: f.ground_speed_m_s,
-                    },
-                });
+                tracker.observe(&trackdrop_fusion_service::observation(&o));
                 tracker.maintain(now);
                 tracks = Some(trackdrop_fusion_service::tracks_message(&tracker, now));
             }

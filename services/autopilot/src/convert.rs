@@ -226,11 +226,7 @@ pub fn gimbal_rates(command: &GimbalRateCommand, target: Target) -> Option<MavMe
 }
 
 /// A guidance setpoint as SET_POSITION_TARGET_LOCAL_NED.
-pub fn guidance(
-    setpoint: &GuidanceSetpoint,
-    target: Target,
-    time_boot_ms: u32,
-) -> Option<MavMessage> {
+pub fn guidance(setpoint: &GuidanceSetpoint, target: Target) -> Option<MavMessage> {
     use PositionTargetTypemask as M;
     let p = setpoint.position_ned_m;
     let v = setpoint.velocity_ned_m_s;
@@ -254,7 +250,8 @@ pub fn guidance(
     }
     Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
         SET_POSITION_TARGET_LOCAL_NED_DATA {
-            time_boot_ms,
+            // ArduPilot ignores the sender's boot time here.
+            time_boot_ms: 0,
             x: p[0] as f32,
             y: p[1] as f32,
             z: p[2] as f32,

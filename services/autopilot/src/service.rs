@@ -84,11 +84,7 @@ impl ServiceConfig for BridgeConfig {
             ("reconnect_s", self.reconnect_s),
             ("command_timeout_s", self.command_timeout_s),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(format!("{name} = {value} must be a positive number"));
-            }
-        }
+        trackdrop_runtime::require_positive(&positive)?;
         if self.stream_rate_hz > 400.0 {
             return Err(format!(
                 "stream_rate_hz = {} is above 400",
@@ -331,8 +327,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 bridge.start_command(cmd, params, "set GUIDED", now);
                 bridge.last_guided_request_ns = now;
             }
-            let boot_ms = 0;
-            match convert::guidance(&g, bridge.target, boot_ms) {
+            match convert::guidance(&g, bridge.target) {
                 Some(m) => {
                     bridge.send(&m);
                 }

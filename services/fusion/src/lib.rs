@@ -75,7 +75,8 @@ impl FusionConfig {
     }
 }
 
-fn observation(o: &Observation) -> trackdrop_fusion::Observation {
+/// The bus message as the tracker takes it.
+pub fn observation(o: &Observation) -> trackdrop_fusion::Observation {
     let f = o.features;
     trackdrop_fusion::Observation {
         stamp_ns: o.header.stamp_ns,

@@ -43,11 +43,7 @@ impl ServiceConfig for GimbalConfig {
             ("plane_distance_m", self.pointing.plane_distance_m),
             ("max_age_s", self.pointing.max_age_s),
         ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be a positive number"));
-            }
-        }
+        trackdrop_runtime::require_positive(&positive)?;
         if !(c.damping_m.is_finite() && c.damping_m >= 0.0) {
             return Err("controller.damping_m must not be negative".into());
         }

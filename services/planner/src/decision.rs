@@ -123,11 +123,7 @@ impl PlannerConfig {
             ("max_track_age_s", self.max_track_age_s),
             ("max_state_age_s", self.max_state_age_s),
         ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be a positive number"));
-            }
-        }
+        trackdrop_runtime::require_positive(&positive)?;
         if self.dispersion_samples < 10 {
             return Err("dispersion_samples must be at least 10".into());
         }

@@ -30,6 +30,14 @@ pub trait ServiceConfig: DeserializeOwned + Serialize + Default {
     }
 }
 
+/// The range check most config values need: each `(key, value)` finite and above zero.
+pub fn require_positive(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((name, v)) => Err(format!("{name} = {v} must be a positive number")),
+        None => Ok(()),
+    }
+}
+
 /// Reads and validates a TOML config; without a path, the defaults. Config structs use
 /// `#[serde(deny_unknown_fields)]`, so a misspelt key is an error, not a silent default.
 pub fn load_config<C: ServiceConfig>(path: Option<&Path>) -> Result<C, ConfigError> {

@@ -155,7 +155,7 @@ fn commands_become_the_messages_ardupilot_expects() {
         yaw_rad: f64::NAN,
         ..Default::default()
     };
-    let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) = guidance(&setpoint, TARGET, 5) else {
+    let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) = guidance(&setpoint, TARGET) else {
         panic!()
     };
     use PositionTargetTypemask as M;
@@ -172,7 +172,7 @@ fn commands_become_the_messages_ardupilot_expects() {
         yaw_rad: 0.5,
         ..setpoint
     };
-    let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) = guidance(&position, TARGET, 5) else {
+    let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) = guidance(&position, TARGET) else {
         panic!()
     };
     assert!(!t

@@ -348,3 +348,42 @@ fn a_valid_service_config_is_printed_with_its_defaults_filled_in() {
         "{printed}"
     );
 }
+
+#[test]
+fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() {
+    for deploy in ["deploy/sil.toml", "deploy/flight.toml"] {
+        let output = Command::new(bin("trackdrop"))
+            .args(["run", "--check", deploy])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{deploy}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+}
+
+#[test]
+fn a_deploy_whose_service_config_is_invalid_is_refused_naming_the_service_and_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("ticker.toml"), "rate_hzz = 5.0\n").unwrap();
+    let deploy = deploy_file(
+        dir.path(),
+        "v",
+        "",
+        "[[service]]\nname = \"tick\"\nbinary = \"trackdrop-ticker\"\nconfig = \"ticker.toml\"\n",
+    );
+    let output = Command::new(bin("trackdrop"))
+        .args(["run", "--check"])
+        .arg(&deploy)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(78));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("tick:") && stderr.contains("rate_hzz"),
+        "{stderr}"
+    );
+}

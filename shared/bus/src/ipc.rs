@@ -428,6 +428,11 @@ impl Transport for IpcBus {
         if timeout < Duration::from_micros(1) {
             return Ok(Wake::Timeout);
         }
+        // A WaitSet refuses to wait on nothing; a loop without inputs (a camera) just paces.
+        if wakers.is_empty() {
+            std::thread::sleep(timeout);
+            return Ok(Wake::Timeout);
+        }
         // One input, the common case: block on its listener alone, without a WaitSet's epoll.
         if let [listener] = wakers {
             return match listener.timed_wait(|_| {}, timeout) {

@@ -53,7 +53,8 @@ pub trait Transport {
     /// Blocks until one of the subscribers behind `wakers` may have data, or `timeout` passes.
     /// iceoryx2 may also return early on a signal ([`Wake::Interrupted`]); loops check their
     /// stop flag at least every timeout either way. A wake-up is a hint: receive with
-    /// `try_recv` until it returns `None`.
+    /// `try_recv` until it returns `None`. With no wakers it waits out `timeout` (the
+    /// in-process and Zenoh transports may wake early on any data).
     fn wait_any(&self, wakers: &[&Self::Waker], timeout: Duration) -> Result<Wake, WaitError>;
 }
 

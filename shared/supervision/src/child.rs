@@ -41,6 +41,31 @@ pub fn resolve_binary(binary: &Path) -> Result<PathBuf, String> {
         })
 }
 
+/// Runs a service's own config check (`--check`), so that a deploy file is validated with every
+/// service config it names before anything starts. The error holds the service's last words.
+pub fn check_config(spec: &ServiceSpec, vehicle: &str) -> Result<(), String> {
+    let binary = resolve_binary(&spec.binary)?;
+    let mut command = Command::new(binary);
+    command.args(["--vehicle", vehicle, "--name", &spec.name, "--check"]);
+    if let Some(config) = &spec.config {
+        command.arg("--config").arg(config);
+    }
+    let output = command
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", spec.binary.display()))?;
+    if output.status.success() {
+        return Ok(());
+    }
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let last = stderr
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    Err(format!("{} ({})", last.trim(), output.status))
+}
+
 /// Starts one service. The child dies with the supervisor, even when the supervisor is
 /// SIGKILLed (PR_SET_PDEATHSIG), and gets its own process group, so a Ctrl-C on the terminal
 /// reaches only the supervisor, which then stops the services itself (SIGTERM, then SIGKILL).

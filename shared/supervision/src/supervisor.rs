@@ -18,7 +18,7 @@ use trackdrop_runtime::{
     EXIT_FAILURE, EXIT_UNAVAILABLE,
 };
 
-use crate::child::{exit_of, resolve_binary, signal, spawn};
+use crate::child::{check_config, exit_of, resolve_binary, signal, spawn};
 use crate::policy::{Decision, Exit, RestartTracker};
 use crate::{DeployFile, ServiceSpec};
 
@@ -424,7 +424,8 @@ impl<T: Transport> Supervisor<T> {
 pub struct SuperviseArgs {
     /// The deploy file (TOML), e.g. deploy/sil.toml.
     pub deploy: PathBuf,
-    /// Validate the deploy file and exit.
+    /// Validate the deploy file and every service config it names (each service's `--check`),
+    /// and exit.
     #[arg(long)]
     pub check: bool,
     /// Stop everything after this many seconds (default: run until SIGINT/SIGTERM).
@@ -445,6 +446,21 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
         }
     };
     if check {
+        let failed: Vec<String> = deploy
+            .services
+            .iter()
+            .filter_map(|spec| {
+                check_config(spec, &deploy.vehicle)
+                    .err()
+                    .map(|e| format!("{}: {e}", spec.name))
+            })
+            .collect();
+        if !failed.is_empty() {
+            for failure in &failed {
+                tracing::error!("service config refused: {failure}");
+            }
+            return ExitCode::from(EXIT_CONFIG);
+        }
         println!(
             "{} is valid: {} services for vehicle {}",
             deploy_path.display(),

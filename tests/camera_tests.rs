@@ -1,0 +1,105 @@
+//! The camera service as a process on the real bus: a video file becomes frames in order at
+//! the file's rate, and a missing device leaves the service up, degraded, retrying.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::*;
+use opencv::core::{Mat, Scalar, Size, CV_8UC3};
+use opencv::prelude::*;
+use opencv::videoio::VideoWriter;
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::{FrameSubscriber, Subscriber, Transport};
+use trackdrop_messages::{topics, ServiceState};
+
+const FRAMES: u8 = 30;
+
+/// Frame i of the clip is grey level 8 * i, at 25 frames per second.
+fn write_clip(path: &std::path::Path) {
+    let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let mut writer = VideoWriter::new(
+        path.to_str().unwrap(),
+        fourcc,
+        25.0,
+        Size::new(64, 48),
+        true,
+    )
+    .unwrap();
+    for i in 0..FRAMES {
+        let level = f64::from(i) * 8.0;
+        let image = Mat::new_rows_cols_with_default(48, 64, CV_8UC3, Scalar::all(level)).unwrap();
+        writer.write(&image).unwrap();
+    }
+}
+
+#[test]
+fn a_video_file_is_published_frame_by_frame_at_its_rate() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("camera-file");
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.avi");
+    write_clip(&clip);
+    let config = dir.path().join("camera.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "latency_s = 0.01\nsource = {{ kind = \"file\", path = \"{}\", loop = false }}\n",
+            clip.display()
+        ),
+    )
+    .unwrap();
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut frames = bus.frame_subscriber(topics::CAMERA_FRAME).unwrap();
+    let mut camera = service("trackdrop-camera", &vehicle, Some(&config));
+
+    let mut seen = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while seen.len() < usize::from(FRAMES) && Instant::now() < deadline {
+        while let Some(frame) = frames
+            .try_recv_with(|header, pixels| {
+                let centre = ((24 * header.width_px + 32) * 3) as usize;
+                (*header, pixels[centre])
+            })
+            .unwrap()
+        {
+            seen.push(frame);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let status = camera.wait_exit(Duration::from_secs(5));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}");
+    assert_eq!(seen.len(), usize::from(FRAMES));
+    for (i, (header, level)) in seen.iter().enumerate() {
+        assert_eq!(header.header.seq, i as u64);
+        assert_eq!((header.width_px, header.height_px), (64, 48));
+        assert!(level.abs_diff(8 * i as u8) <= 2, "frame {i}: level {level}");
+    }
+    let span_s = (seen.last().unwrap().0.header.stamp_ns - seen[0].0.header.stamp_ns) as f64 * 1e-9;
+    let period_s = span_s / f64::from(FRAMES - 1);
+    assert!((period_s - 0.04).abs() < 0.005, "period {period_s} s");
+}
+
+#[test]
+fn a_missing_device_degrades_the_service_and_it_keeps_retrying() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("camera-missing");
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("camera.toml");
+    std::fs::write(
+        &config,
+        "retry_s = 0.2\nsource = { kind = \"v4l2\", device = \"/dev/video-not-there\" }\n",
+    )
+    .unwrap();
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut beats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let camera = service("trackdrop-camera", &vehicle, Some(&config));
+    let degraded = wait_for(Duration::from_secs(5), || {
+        std::iter::from_fn(|| beats.try_recv().unwrap())
+            .any(|b| b.state == ServiceState::Degraded)
+            .then_some(())
+    });
+    assert!(degraded.is_some(), "no degraded heartbeat");
+    std::thread::sleep(Duration::from_millis(700));
+    assert!(alive(camera.pid()), "the camera service gave up");
+}

@@ -1,6 +1,7 @@
 //! The detector service: every frame on `camera/frame` is read in place (the pixels stay in
 //! shared memory; OpenCV gets a view of them), run through the configured detector, and its
-//! boxes published on `detector/detections` with the frame's capture time.
+//! boxes published on `detector/detections` with the frame's capture time. The detector is the
+//! colour blob one or YOLO through OpenCV DNN, whose model is loaded (and tried) at start.
 
 use std::time::Duration;
 
@@ -9,21 +10,33 @@ use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{FrameSubscriber, Transport};
 use trackdrop_messages::{topics, Detection, Detections, FrameHeader, PixelEncoding, ServiceState};
-use trackdrop_perception::{Blob, ColourDetector, DetectError};
-use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
+use trackdrop_perception::{Blob, ColourDetector, DetectError, Detector, YoloConfig, YoloDetector};
+use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DetectorConfig {
+    pub kind: DetectorKind,
     pub colour: ColourDetector,
+    pub yolo: YoloConfig,
     /// Boxes below this confidence are not published.
     pub min_confidence: f32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorKind {
+    #[default]
+    Colour,
+    Yolo,
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
+            kind: DetectorKind::Colour,
             colour: ColourDetector::default(),
+            yolo: YoloConfig::default(),
             min_confidence: 0.2,
         }
     }
@@ -31,7 +44,10 @@ impl Default for DetectorConfig {
 
 impl ServiceConfig for DetectorConfig {
     fn validate(&self) -> Result<(), String> {
-        self.colour.validate().map_err(|e| format!("colour: {e}"))?;
+        match self.kind {
+            DetectorKind::Colour => self.colour.validate().map_err(|e| format!("colour: {e}"))?,
+            DetectorKind::Yolo => self.yolo.validate().map_err(|e| format!("yolo: {e}"))?,
+        }
         if !(0.0..=1.0).contains(&self.min_confidence) {
             return Err(format!(
                 "min_confidence = {} is outside 0..1",
@@ -50,8 +66,26 @@ enum FrameRejected {
     Detect(#[from] DetectError),
 }
 
+impl DetectorConfig {
+    /// The configured detector; a YOLO model that is missing or does not load is a config error.
+    pub fn detector(&self) -> Result<Detector, ConfigError> {
+        Ok(match self.kind {
+            DetectorKind::Colour => Detector::Colour(self.colour.clone()),
+            DetectorKind::Yolo => {
+                Detector::Yolo(Box::new(YoloDetector::load(&self.yolo).map_err(|e| {
+                    ConfigError::Invalid {
+                        path: None,
+                        message: e.to_string(),
+                    }
+                })?))
+            }
+        })
+    }
+}
+
 /// The detections of one frame, run on a view of its pixels.
 fn detect(
+    detector: &mut Detector,
     config: &DetectorConfig,
     header: &FrameHeader,
     pixels: &[u8],
@@ -68,7 +102,7 @@ fn detect(
     let image = flat
         .reshape(3, header.height_px as i32)
         .map_err(DetectError::from)?;
-    let blobs = config.colour.detect(&image)?;
+    let blobs = detector.detect(&image)?;
     let mut out = Detections {
         frame_seq: header.header.seq,
         image_width_px: header.width_px,
@@ -80,6 +114,7 @@ fn detect(
         max_px,
         centre_px,
         confidence,
+        class_id,
         ..
     } in blobs
         .into_iter()
@@ -93,7 +128,7 @@ fn detect(
                 max_px,
                 centre_px,
                 confidence,
-                class_id: 0,
+                class_id,
             })
             .is_err()
         {
@@ -107,13 +142,17 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &DetectorConfig,
 ) -> Result<(), RunError> {
+    let mut detector = config.detector()?;
     let mut frames = node.bus().frame_subscriber(topics::CAMERA_FRAME)?;
     let mut detections = node.outbox(topics::DETECTIONS)?;
     node.set_state(ServiceState::Running)?;
     while !node.should_stop() {
         loop {
             let result = frames.try_recv_with(|header, pixels| {
-                (header.header.stamp_ns, detect(config, header, pixels))
+                (
+                    header.header.stamp_ns,
+                    detect(&mut detector, config, header, pixels),
+                )
             });
             match result {
                 Ok(Some((stamp_ns, Ok(found)))) => {
@@ -157,18 +196,16 @@ mod tests {
             h,
             PixelEncoding::Bgr8,
         );
-        let found = detect(&DetectorConfig::default(), &header, &pixels).unwrap();
+        let config = DetectorConfig::default();
+        let mut detector = config.detector().unwrap();
+        let found = detect(&mut detector, &config, &header, &pixels).unwrap();
         assert_eq!((found.frame_seq, found.detections.len()), (9, 1));
         let d = found.detections.iter().next().unwrap();
         assert_eq!(d.centre_px, [33.5, 22.5]);
         assert_eq!((d.min_px, d.max_px), ([29.5, 19.5], [37.5, 25.5]));
         let grey = FrameHeader::packed(Header::default(), w, h, PixelEncoding::Gray8);
         assert!(matches!(
-            detect(
-                &DetectorConfig::default(),
-                &grey,
-                &pixels[..(w * h) as usize]
-            ),
+            detect(&mut detector, &config, &grey, &pixels[..(w * h) as usize]),
             Err(FrameRejected::Unsupported(..))
         ));
     }

@@ -151,6 +151,7 @@ impl ColourDetector {
                 centre_px: [cx, cy],
                 area_px: area,
                 confidence: (fill.min(1.0) * size).clamp(0.0, 1.0),
+                class_id: 0,
             });
         }
         blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));

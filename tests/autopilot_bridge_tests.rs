@@ -13,7 +13,7 @@ use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
     topics, GimbalRateCommand, Heartbeat, Name, PayloadPhase, ReleaseCommand, ServiceState,
-    SimTruth,
+    SimTruth, Track, TrackStatus, Tracks,
 };
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
@@ -210,4 +210,145 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     while uav.try_recv().unwrap().is_some() {}
     std::thread::sleep(Duration::from_millis(500));
     assert!(uav.try_recv().unwrap().is_none(), "no state without a link");
+}
+
+/// A pymavlink autopilot (tests/peers/scripted_autopilot.py) streams known states; the test
+/// plays the pipeline on the bus. The script checks what reaches it; this side checks the bus.
+#[test]
+fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("scripted-ap");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let target_ned = [110.0, -5.0, 0.0];
+    let script = Command::new(python())
+        .arg(peer_script("scripted_autopilot.py"))
+        .arg(port.to_string())
+        .args(target_ned.map(|v: f64| v.to_string()))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut script = Running { child: script };
+    let bridge_config = write(
+        dir.path(),
+        "autopilot.toml",
+        format!(
+            "connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\nlink_timeout_s = 1.0\n\
+             command_timeout_s = 0.3\ngeo_status_rate_hz = 10.0\n"
+        ),
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut uav = bus.subscriber(topics::UAV_STATE).unwrap();
+    let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();
+    let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let name = Name::new("test").unwrap();
+    let counters = SharedCounters::default;
+    let mut rates = Outbox::new(
+        bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
+        name,
+        counters(),
+    );
+    let mut tracks = Outbox::new(bus.publisher(topics::TRACKS).unwrap(), name, counters());
+    let mut release = Outbox::new(
+        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
+        name,
+        counters(),
+    );
+    let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
+    assert!(bridge_state(&mut heartbeats, ServiceState::Running));
+
+    // The state as the script streams it: attitude (0.1, -0.05, 1.0), NED (10, -5, -20),
+    // gimbal pitch -60 degrees from the horizon = 30 degrees from nadir, yaw 0.2.
+    let state = latest(&mut uav, Duration::from_secs(5), |_| true).expect("UAV state");
+    let [w, x, y, z] = state.ned_from_body_wxyz;
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let expected = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 1.0);
+    assert!(q.angle_to(&expected) < 1e-6, "{:?}", q.euler_angles());
+    assert_eq!(state.position_ned_m, [10.0, -5.0, -20.0]);
+    assert!(
+        (state.latitude_deg - 47.0).abs() < 1e-7 && (state.altitude_amsl_m - 520.0).abs() < 1e-3
+    );
+    let joints = latest(&mut gimbal, Duration::from_secs(5), |_| true).expect("gimbal state");
+    assert!(
+        (joints.tilt_rad - 30f64.to_radians()).abs() < 1e-5,
+        "{joints:?}"
+    );
+    assert!((joints.yaw_rad - 0.2).abs() < 1e-5, "{joints:?}");
+
+    let mut primary = Tracks {
+        primary_id: 7,
+        has_primary: true,
+        ..Default::default()
+    };
+    primary
+        .tracks
+        .push(Track {
+            id: 7,
+            status: TrackStatus::Confirmed,
+            position_ned_m: target_ned,
+            position_cov_m2: [0.25, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0, 0.25],
+            ..Default::default()
+        })
+        .unwrap();
+    let now = || MonotonicClock.now_ns();
+    release
+        .publish(
+            now(),
+            ReleaseCommand {
+                track_id: 7,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    // Commands at the pipeline's rate until the script has seen everything and gone quiet.
+    let went_quiet = wait_for(Duration::from_secs(20), || {
+        rates
+            .publish(
+                now(),
+                GimbalRateCommand {
+                    yaw_rate_rad_s: 0.1,
+                    tilt_rate_rad_s: -0.2,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        tracks.publish(now(), primary).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        let mut degraded = false;
+        while let Some(h) = heartbeats.try_recv().unwrap() {
+            degraded |=
+                h.header.source.as_str() == "autopilot" && h.state == ServiceState::Degraded;
+        }
+        degraded.then_some(())
+    });
+    assert!(
+        went_quiet.is_some(),
+        "the bridge never noticed the silent autopilot"
+    );
+    let status = script.wait_exit(Duration::from_secs(10));
+    assert!(status.is_some_and(|s| s.success()), "script: {status:?}");
+    let mut out = String::new();
+    std::io::Read::read_to_string(script.child.stdout.as_mut().unwrap(), &mut out).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(out.lines().last().expect("a summary")).unwrap();
+    assert_eq!(summary["all_seen"], true, "{summary}");
+    let mut streams: Vec<i64> = summary["intervals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i[0].as_i64().unwrap())
+        .collect();
+    streams.sort();
+    streams.dedup();
+    assert_eq!(streams, vec![30, 32, 33, 285], "{summary}");
+    assert_eq!(summary["rates"], serde_json::json!([-0.2f32, 0.1f32]));
+    let geo = &summary["geo"];
+    assert!(geo["dlat_deg"].as_f64().unwrap().abs() < 2e-7, "{geo}");
+    assert!(geo["dlon_deg"].as_f64().unwrap().abs() < 2e-7, "{geo}");
+    assert!(geo["dalt_m"].as_f64().unwrap().abs() < 0.01, "{geo}");
+    assert_eq!(geo["h_acc"], 0.5);
+    assert_eq!(
+        summary["gripper_attempts"], 2,
+        "acknowledged on the retry, no more"
+    );
 }

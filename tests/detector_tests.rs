@@ -68,7 +68,10 @@ fn a_yolo_detector_service_finds_the_models_box_in_published_frames() {
         recv_timeout(&bus, &mut detections, Duration::from_millis(200)).unwrap()
     })
     .expect("detections from the YOLO service");
-    assert_eq!(found.header.stamp_ns, 42, "stamped with the frame's capture time");
+    assert_eq!(
+        found.header.stamp_ns, 42,
+        "stamped with the frame's capture time"
+    );
     // Class 1 (anchor 2) is filtered out by `classes = [0]`; anchor 1 went to NMS.
     let boxes: Vec<_> = found.detections.iter().collect();
     assert_eq!(boxes.len(), 1, "{boxes:?}");

@@ -2,15 +2,17 @@
 //! is the one place that converts gimbal pitch from the horizon to tilt from nadir.
 
 use mavlink::dialects::ardupilotmega::{
-    GimbalDeviceFlags, GimbalManagerFlags, MavCmd, MavFrame, MavMessage, PositionTargetTypemask,
-    ATTITUDE_DATA, COMMAND_LONG_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
-    GIMBAL_MANAGER_SET_PITCHYAW_DATA, GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA,
+    CameraTrackingStatusFlags, GimbalDeviceFlags, GimbalManagerFlags, MavCmd, MavFrame, MavMessage,
+    PositionTargetTypemask, ATTITUDE_DATA, CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA,
+    GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, GLOBAL_POSITION_INT_DATA,
+    LOCAL_POSITION_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_messages::{
-    AltitudeSource, GimbalRateCommand, GimbalState, GuidanceSetpoint, SetpointKind, UavState,
+    AltitudeSource, GimbalRateCommand, GimbalState, GuidanceSetpoint, SetpointKind, TrackStatus,
+    Tracks, UavState,
 };
 
 /// Where the gimbal's reported attitude is referenced.
@@ -223,6 +225,65 @@ pub fn gimbal_rates(command: &GimbalRateCommand, target: Target) -> Option<MavMe
             gimbal_device_id: target.gimbal_device_id,
         },
     ))
+}
+
+/// The primary track for the ground control station, as CAMERA_TRACKING_GEO_STATUS. Tracks are
+/// in the autopilot's local NED frame, as the UAV's position is; the target's WGS84 position is
+/// the UAV's plus the offset between them (a tangent plane at the UAV, exact to millimetres
+/// over the few hundred metres a camera sees). Without a primary track the status is IDLE.
+pub fn geo_status(tracks: &Tracks, uav: &UavState) -> MavMessage {
+    let idle = CAMERA_TRACKING_GEO_STATUS_DATA {
+        lat: 0,
+        lon: 0,
+        alt: f32::NAN,
+        h_acc: f32::NAN,
+        v_acc: f32::NAN,
+        vel_n: f32::NAN,
+        vel_e: f32::NAN,
+        vel_d: f32::NAN,
+        vel_acc: f32::NAN,
+        dist: f32::NAN,
+        hdg: f32::NAN,
+        hdg_acc: f32::NAN,
+        tracking_status: CameraTrackingStatusFlags::CAMERA_TRACKING_STATUS_FLAGS_IDLE,
+        camera_device_id: 0,
+    };
+    let located = uav.latitude_deg != 0.0 || uav.longitude_deg != 0.0;
+    let Some(track) = tracks
+        .primary()
+        .filter(|t| t.status != TrackStatus::Tentative && located)
+    else {
+        return MavMessage::CAMERA_TRACKING_GEO_STATUS(idle);
+    };
+    let offset = Vector3::from(track.position_ned_m) - Vector3::from(uav.position_ned_m);
+    let here = Home(Wgs84 {
+        latitude_deg: uav.latitude_deg,
+        longitude_deg: uav.longitude_deg,
+        altitude_m: uav.altitude_amsl_m,
+    });
+    let at = here.to_wgs84(&offset);
+    let [v_n, v_e, v_d] = track.velocity_ned_m_s;
+    let (p, v) = (&track.position_cov_m2, &track.velocity_cov_m2_s2);
+    let mut flags = CameraTrackingStatusFlags::CAMERA_TRACKING_STATUS_FLAGS_ACTIVE;
+    if track.status == TrackStatus::Coasting {
+        flags |= CameraTrackingStatusFlags::CAMERA_TRACKING_STATUS_FLAGS_COASTING;
+    }
+    MavMessage::CAMERA_TRACKING_GEO_STATUS(CAMERA_TRACKING_GEO_STATUS_DATA {
+        lat: (at.latitude_deg * 1e7).round() as i32,
+        lon: (at.longitude_deg * 1e7).round() as i32,
+        alt: at.altitude_m as f32,
+        h_acc: p[0].max(p[4]).sqrt() as f32,
+        v_acc: p[8].sqrt() as f32,
+        vel_n: v_n as f32,
+        vel_e: v_e as f32,
+        vel_d: v_d as f32,
+        vel_acc: v[0].max(v[4]).sqrt() as f32,
+        dist: offset.norm() as f32,
+        hdg: v_e.atan2(v_n) as f32,
+        hdg_acc: f32::NAN,
+        tracking_status: flags,
+        ..idle
+    })
 }
 
 /// A guidance setpoint as SET_POSITION_TARGET_LOCAL_NED.

@@ -8,7 +8,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::MavHeader;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_messages::{topics, ReleaseCommand, ServiceState};
+use trackdrop_messages::{topics, ReleaseCommand, ServiceState, Tracks, UavState};
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
 
 use crate::boot_clock::BootClock;
@@ -38,6 +38,8 @@ pub struct BridgeConfig {
     pub command_retries: u32,
     /// Switch the autopilot to GUIDED when the planner starts sending guidance.
     pub guided_on_guidance: bool,
+    /// CAMERA_TRACKING_GEO_STATUS with the primary track to the GCS; 0 sends none.
+    pub geo_status_rate_hz: f64,
 }
 
 impl Default for BridgeConfig {
@@ -57,6 +59,7 @@ impl Default for BridgeConfig {
             command_timeout_s: 0.5,
             command_retries: 3,
             guided_on_guidance: true,
+            geo_status_rate_hz: 5.0,
         }
     }
 }
@@ -85,6 +88,13 @@ impl ServiceConfig for BridgeConfig {
             ("command_timeout_s", self.command_timeout_s),
         ];
         trackdrop_runtime::require_positive(&positive)?;
+        if !(self.geo_status_rate_hz.is_finite() && (0.0..=50.0).contains(&self.geo_status_rate_hz))
+        {
+            return Err(format!(
+                "geo_status_rate_hz = {} is outside 0..50",
+                self.geo_status_rate_hz
+            ));
+        }
         if self.stream_rate_hz > 400.0 {
             return Err(format!(
                 "stream_rate_hz = {} is above 400",
@@ -212,6 +222,9 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     let mut rate_commands = node.subscriber(topics::GIMBAL_RATE_COMMAND)?;
     let mut guidance = node.subscriber(topics::GUIDANCE_SETPOINT)?;
     let mut releases = node.subscriber(topics::RELEASE_COMMAND)?;
+    let mut tracks_in = node.subscriber(topics::TRACKS)?;
+    let (mut tracks, mut uav): (Option<Tracks>, Option<UavState>) = (None, None);
+    let mut next_geo_status_ns = 0;
     let mut boot = BootClock::new(10_000_000_000);
     let mut assembler = StateAssembler::new(200_000_000);
     let mut next_heartbeat_ns = 0;
@@ -249,7 +262,10 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 MavMessage::ATTITUDE(a) => {
                     let stamp = boot.stamp(a.time_boot_ms, arrival_ns);
                     match assembler.attitude(stamp, a) {
-                        Ok(state) => uav_states.publish(stamp, state)?,
+                        Ok(state) => {
+                            uav = Some(state);
+                            uav_states.publish(stamp, state)?
+                        }
                         Err(convert::Rejected::NoPosition) => {}
                         Err(e) => counters.reject(&e),
                     }
@@ -347,6 +363,13 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             bridge.start_command(cmd, params, "release", now);
         }
         bridge.retry_pending(now);
+        node.drain(&mut tracks_in, |t| tracks = Some(t))?;
+        if config.geo_status_rate_hz > 0.0 && alive && now >= next_geo_status_ns {
+            if let (Some(t), Some(u)) = (&tracks, &uav) {
+                bridge.send(&convert::geo_status(t, u));
+            }
+            next_geo_status_ns = now + (1e9 / config.geo_status_rate_hz) as u64;
+        }
 
         if now >= next_heartbeat_ns {
             bridge.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {

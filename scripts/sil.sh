@@ -5,13 +5,16 @@
 # from a second process, the ground station's command line authorizes the target it sees over
 # Zenoh and follows the engagement to the impact and its miss distance. Meanwhile the health
 # table is read over Zenoh and a stand-in service is SIGKILLed to show the supervisor restart
-# it. Ends with the in-process oracle drop of the same scenario for comparison.
+# it. The recorder logs the flight to MCAP; the run ends with the report of that log (timeline,
+# miss, frame-to-gimbal-command latency) and the in-process oracle drop of the same scenario.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo build --workspace --release --quiet
 bin=target/release
 
+mkdir -p target/sil-log
+started=$(date +%s)
 "$bin/trackdrop" run deploy/sil.toml --duration-s 60 &
 supervisor=$!
 trap 'kill "$supervisor" 2> /dev/null || true' EXIT
@@ -38,6 +41,9 @@ kill -INT "$supervisor" 2> /dev/null || true
 wait "$supervisor" || true
 trap - EXIT
 echo "== stopped cleanly =="
+log=$(find target/sil-log -name '*.mcap' -newermt "@$started" | sort | tail -n 1)
+echo "== the flight log: $log =="
+"$bin/trackdrop" report "$log"
 echo "== the same drop in-process, released by the oracle on the true states (the floor) =="
 "$bin/trackdrop" sim --scenario deploy/scenarios/drop-20m.toml --fast
 exit "$status"

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod authorize;
 mod bench;
 mod eval;
+mod flight_report;
 mod fusion_cli;
 mod geolocate;
 mod ground;
@@ -83,6 +84,8 @@ enum Command {
     },
     /// Ground station: sign and send the operator's authorization (or abort) to the vehicle.
     Authorize(authorize::AuthorizeArgs),
+    /// Summarise a recorded flight (MCAP): timeline, miss, latency, drops, rates, counters.
+    Report(flight_report::ReportArgs),
     /// Make an operator key pair: the private key to FILE, the public key printed.
     Keygen {
         #[arg(long)]
@@ -140,6 +143,7 @@ fn main() -> ExitCode {
             report(authorize::run(&args))
         }
         Command::Keygen { out } => report(authorize::keygen(&out)),
+        Command::Report(args) => report(flight_report::run(&args)),
         Command::Sim(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(sim::run(&args))

@@ -205,6 +205,10 @@ fn publish<T: Transport>(
         out.height_px,
         PixelEncoding::Bgr8,
     );
+    let header = FrameHeader {
+        published_ns: node.now_ns(),
+        ..header
+    };
     out.publisher
         .publish_with(header, |_, buffer| buffer.copy_from_slice(bytes))?;
     out.seq += 1;

@@ -1,5 +1,7 @@
-//! The gimbal service: at `rate_hz`, the joint rates that keep the camera on the primary
-//! track (paper 4), or a search sweep without one, on `gimbal/rate_command`.
+//! The gimbal service: the joint rates that keep the camera on the primary track (paper 4), or
+//! a search sweep without one, on `gimbal/rate_command`: at once when the track has a new
+//! observation (so a frame's latency is one pass through the pipeline, not a wait for a tick),
+//! and at `rate_hz` in between.
 
 mod pointing;
 
@@ -7,7 +9,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_messages::{topics, GimbalRateCommand, ServiceState};
+use trackdrop_messages::{topics, GimbalMode, GimbalRateCommand, ServiceState, Tracks};
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
 
 pub use pointing::{Pointing, PointingConfig, WhenLost};
@@ -61,24 +63,33 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
     let period_ns = (1e9 / config.rate_hz) as u64;
     let mut next_ns = node.now_ns();
     node.set_state(ServiceState::Running)?;
+    let mut followed_update_ns = 0;
     while !node.should_stop() {
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         node.drain(&mut uav_in, |u| uav = Some(u))?;
         node.drain(&mut gimbal_in, |g| gimbal = Some(g))?;
+        let update_ns = tracks.as_ref().map_or(0, primary_update_ns);
         let now = node.now_ns();
-        if now >= next_ns {
+        if now >= next_ns || update_ns > followed_update_ns {
             let (mode, rates) =
                 pointing.command(now, tracks.as_ref(), uav.as_ref(), gimbal.as_ref());
+            let track_update_ns = if mode == GimbalMode::Track {
+                update_ns
+            } else {
+                0
+            };
             commands.publish(
                 now,
                 GimbalRateCommand {
                     mode,
                     yaw_rate_rad_s: rates.yaw_rad_s,
                     tilt_rate_rad_s: rates.tilt_rad_s,
+                    track_update_ns,
                     ..Default::default()
                 },
             )?;
-            next_ns = (next_ns + period_ns).max(now + 1);
+            followed_update_ns = update_ns;
+            next_ns = now + period_ns;
         }
         node.keep_alive()?;
         let until = Duration::from_nanos(next_ns.saturating_sub(node.now_ns()));
@@ -86,4 +97,8 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
         node.wait(&[tracks_in.waker()], until)?;
     }
     Ok(())
+}
+
+fn primary_update_ns(tracks: &Tracks) -> u64 {
+    tracks.primary().map_or(0, |t| t.last_update_ns)
 }

@@ -205,6 +205,10 @@ pub fn run<T: Transport>(
             let bytes = image
                 .data_bytes()
                 .map_err(|e| RunError::Failed(e.to_string()))?;
+            let header = FrameHeader {
+                published_ns: node.now_ns(),
+                ..header
+            };
             frames.publish_with(header, |_, buffer| buffer.copy_from_slice(bytes))?;
             frames_sent += 1;
             node.counters().published();

@@ -34,7 +34,8 @@ pub fn topic_key(vehicle: &str, topic: &str) -> String {
 /// A way to move messages between services.
 pub trait Transport {
     type Publisher<M: Message>: Publisher<M>;
-    type Subscriber<M: Message>: Subscriber<M, Waker = Self::Waker>;
+    /// Owned (no borrowed state), so a service can hold subscribers of many types at once.
+    type Subscriber<M: Message>: Subscriber<M, Waker = Self::Waker> + 'static;
     type FramePublisher: FramePublisher;
     type FrameSubscriber: FrameSubscriber<Waker = Self::Waker>;
     /// What [`Transport::wait_any`] waits on; each subscriber hands out its own.

@@ -25,7 +25,9 @@ impl PixelEncoding {
     }
 }
 
-/// Describes the pixels that follow it. `header.stamp_ns` is the exposure (capture) time.
+/// Describes the pixels that follow it. `header.stamp_ns` is the exposure (capture) time;
+/// `published_ns` is when the frame went onto the bus, so the camera's own delay and the
+/// pipeline's are told apart.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 pub struct FrameHeader {
@@ -35,6 +37,7 @@ pub struct FrameHeader {
     /// Bytes from the start of one row to the next (at least width * bytes per pixel).
     pub stride_bytes: u32,
     pub encoding: PixelEncoding,
+    pub published_ns: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -63,6 +66,7 @@ impl FrameHeader {
             height_px,
             stride_bytes: width_px * encoding.bytes_per_pixel(),
             encoding,
+            published_ns: 0,
         }
     }
 

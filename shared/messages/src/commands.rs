@@ -25,6 +25,9 @@ pub struct GimbalRateCommand {
     pub mode: GimbalMode,
     pub yaw_rate_rad_s: f64,
     pub tilt_rate_rad_s: f64,
+    /// The newest observation time (a frame's capture time) of the track this command follows;
+    /// 0 when it follows none. Command stamp minus this is the frame-to-command latency.
+    pub track_update_ns: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]

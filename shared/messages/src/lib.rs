@@ -49,7 +49,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire and shared-memory layout. Bump it on any change to a message's fields;
 /// the golden-bytes tests in `wire` fail until the pinned bytes are renewed on purpose.
-pub const SCHEMA_VERSION: u16 = 2;
+pub const SCHEMA_VERSION: u16 = 3;
 
 /// A message that can travel on a topic: plain data, shareable in place, serializable.
 pub trait Message:

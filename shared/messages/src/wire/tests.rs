@@ -148,7 +148,7 @@ fn ping_encoding_is_pinned() {
     assert_eq!(
         hex(&encode(&ping).unwrap()),
         concat!(
-            "0200",             // schema version 2
+            "0300",             // schema version 3
             "cdc1daae",         // FNV-1a of "trackdrop::Ping" (0xaedac1cd)
             "0000",             // reserved
             "07ca9a3b00000000", // stamp_ns

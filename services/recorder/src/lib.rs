@@ -1,0 +1,277 @@
+//! The recorder service: every message topic (or the configured ones) and the camera frames
+//! into MCAP logs in `dir`, flushed every `flush_s` and rotated by size or age, so a crash
+//! loses at most the last `flush_s` and no file grows without bound.
+
+mod file_name;
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use opencv::core::{Mat, Vector};
+use opencv::imgcodecs;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::{FrameSubscriber, OpenError, Subscriber, Transport};
+use trackdrop_messages::{
+    topics, visit_topic, FrameHeader, Message, ServiceState, Topic, TopicVisitor,
+    MESSAGE_TOPIC_NAMES,
+};
+use trackdrop_record::{LogWriter, RecordError};
+use trackdrop_runtime::{require_positive, RunError, ServiceConfig, ServiceNode, SharedCounters};
+
+pub use file_name::log_name;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderConfig {
+    /// Where the logs go (created if missing).
+    pub dir: PathBuf,
+    /// Message topics to record; empty records every one.
+    pub topics: Vec<String>,
+    /// Every frame's header is recorded; every `image_every`-th frame also as JPEG (0: none).
+    pub image_every: u32,
+    pub jpeg_quality: i32,
+    pub chunk_kib: u64,
+    pub flush_s: f64,
+    /// A new file after this many MiB (0: never).
+    pub rotate_mib: u64,
+    /// A new file after this many seconds (0: never).
+    pub rotate_s: f64,
+    /// How often the subscriptions are drained.
+    pub poll_hz: f64,
+}
+
+impl Default for RecorderConfig {
+    fn default() -> Self {
+        Self {
+            dir: "log".into(),
+            topics: Vec::new(),
+            image_every: 3,
+            jpeg_quality: 75,
+            chunk_kib: 1024,
+            flush_s: 1.0,
+            rotate_mib: 1024,
+            rotate_s: 0.0,
+            poll_hz: 200.0,
+        }
+    }
+}
+
+impl ServiceConfig for RecorderConfig {
+    fn validate(&self) -> Result<(), String> {
+        require_positive(&[
+            ("flush_s", self.flush_s),
+            ("poll_hz", self.poll_hz),
+            ("chunk_kib", self.chunk_kib as f64),
+        ])?;
+        if !(self.rotate_s.is_finite() && self.rotate_s >= 0.0) {
+            return Err(format!(
+                "rotate_s = {} must be 0 (never) or positive",
+                self.rotate_s
+            ));
+        }
+        if !(1..=100).contains(&self.jpeg_quality) {
+            return Err(format!(
+                "jpeg_quality = {} is outside 1..100",
+                self.jpeg_quality
+            ));
+        }
+        for name in &self.topics {
+            if !MESSAGE_TOPIC_NAMES.contains(&name.as_str()) {
+                return Err(format!(
+                    "topics: unknown topic `{name}`; known: {}",
+                    MESSAGE_TOPIC_NAMES.join(", ")
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+type Log = LogWriter<BufWriter<File>>;
+
+/// One subscription whose messages go into the log.
+trait Tap {
+    fn drain(&mut self, log: &mut Log, counters: &SharedCounters) -> Result<(), RunError>;
+}
+
+struct TapOf<S> {
+    name: &'static str,
+    subscriber: S,
+}
+
+impl<M: Message, S: Subscriber<M>> Tap for (TapOf<S>, std::marker::PhantomData<M>) {
+    fn drain(&mut self, log: &mut Log, counters: &SharedCounters) -> Result<(), RunError> {
+        loop {
+            match self.0.subscriber.try_recv() {
+                Ok(Some(message)) => {
+                    counters.received();
+                    log.message(self.0.name, utc_ns(), &message)
+                        .map_err(failed)?;
+                }
+                Ok(None) => return Ok(()),
+                Err(e) if e.is_bad_message() => counters.reject(&e),
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+}
+
+struct Subscribe<'a, T>(&'a T);
+
+impl<T: Transport> TopicVisitor for Subscribe<'_, T> {
+    type Output = Result<Box<dyn Tap>, OpenError>;
+    fn visit<M: Message>(self, topic: Topic<M>) -> Self::Output {
+        let subscriber = self.0.subscriber(topic)?;
+        Ok(Box::new((
+            TapOf {
+                name: topic.name(),
+                subscriber,
+            },
+            std::marker::PhantomData::<M>,
+        )))
+    }
+}
+
+fn failed(e: RecordError) -> RunError {
+    RunError::Failed(format!("cannot write the log: {e}"))
+}
+
+/// Log time is UTC, so a viewer shows when the flight was.
+fn utc_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// The open log file and when it must be flushed or replaced.
+struct Rotating {
+    log: Option<Log>,
+    path: PathBuf,
+    index: u32,
+    opened: std::time::Instant,
+    last_flush: std::time::Instant,
+}
+
+impl Rotating {
+    fn open(dir: &Path, vehicle: &str, index: u32, chunk_bytes: u64) -> Result<Self, RunError> {
+        let path = dir.join(log_name(vehicle, SystemTime::now(), index));
+        let log = LogWriter::create(&path, chunk_bytes)
+            .map_err(|e| RunError::Unavailable(e.to_string()))?;
+        tracing::info!(path = %path.display(), "recording");
+        Ok(Self {
+            log: Some(log),
+            path,
+            index,
+            opened: std::time::Instant::now(),
+            last_flush: std::time::Instant::now(),
+        })
+    }
+
+    fn log(&mut self) -> &mut Log {
+        self.log.as_mut().expect("open until closed")
+    }
+
+    fn close(&mut self) -> Result<(), RunError> {
+        if let Some(log) = self.log.take() {
+            log.finish().map_err(failed)?;
+            tracing::info!(path = %self.path.display(), "log closed");
+        }
+        Ok(())
+    }
+}
+
+pub fn run<T: Transport>(
+    node: &mut ServiceNode<T>,
+    config: &RecorderConfig,
+) -> Result<(), RunError> {
+    std::fs::create_dir_all(&config.dir).map_err(|e| {
+        RunError::Unavailable(format!("cannot create {}: {e}", config.dir.display()))
+    })?;
+    let names: Vec<&str> = if config.topics.is_empty() {
+        MESSAGE_TOPIC_NAMES.to_vec()
+    } else {
+        config.topics.iter().map(String::as_str).collect()
+    };
+    let mut taps = names
+        .iter()
+        .map(|name| {
+            visit_topic(name, Subscribe(node.bus()))
+                .map_err(|e| RunError::Failed(e.to_string()))?
+                .map_err(RunError::from)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut frames = node.bus().frame_subscriber(topics::CAMERA_FRAME)?;
+    let chunk_bytes = config.chunk_kib * 1024;
+    let vehicle = node.vehicle().to_owned();
+    let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes)?;
+    let period = Duration::from_secs_f64(1.0 / config.poll_hz);
+    let mut frame_count = 0u64;
+    let quality = Vector::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, config.jpeg_quality]);
+    node.set_state(ServiceState::Running)?;
+    while !node.should_stop() {
+        let counters = node.counters().clone();
+        for tap in &mut taps {
+            tap.drain(file.log(), &counters)?;
+        }
+        loop {
+            let log = file.log();
+            let result = frames.try_recv_with(|header, pixels| -> Result<(), RunError> {
+                log.frame(utc_ns(), header).map_err(failed)?;
+                if config.image_every > 0 && frame_count % u64::from(config.image_every) == 0 {
+                    let jpeg = encode_jpeg(header, pixels, &quality)
+                        .map_err(|e| RunError::Failed(format!("JPEG: {e}")))?;
+                    log.jpeg(utc_ns(), header.header.stamp_ns, &jpeg)
+                        .map_err(failed)?;
+                }
+                Ok(())
+            });
+            match result {
+                Ok(Some(written)) => {
+                    written?;
+                    frame_count += 1;
+                    counters.received();
+                }
+                Ok(None) => break,
+                Err(e) if e.is_bad_message() => counters.reject(&e),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if file.last_flush.elapsed().as_secs_f64() >= config.flush_s {
+            file.log().flush().map_err(failed)?;
+            file.last_flush = std::time::Instant::now();
+        }
+        let too_big =
+            config.rotate_mib > 0 && file.log().written_bytes() >= config.rotate_mib << 20;
+        let too_old =
+            config.rotate_s > 0.0 && file.opened.elapsed().as_secs_f64() >= config.rotate_s;
+        if too_big || too_old {
+            file.close()?;
+            file = Rotating::open(&config.dir, &vehicle, file.index + 1, chunk_bytes)?;
+        }
+        node.keep_alive()?;
+        node.wait(&[], period)?;
+    }
+    file.close()
+}
+
+fn encode_jpeg(
+    header: &FrameHeader,
+    pixels: &[u8],
+    quality: &Vector<i32>,
+) -> Result<Vec<u8>, opencv::Error> {
+    let channels = header.encoding.bytes_per_pixel() as i32;
+    let rows = Mat::new_rows_cols_with_data::<u8>(
+        header.height_px as i32,
+        header.stride_bytes as i32,
+        pixels,
+    )?;
+    let width = (header.width_px * header.encoding.bytes_per_pixel()) as i32;
+    let packed = rows.col_range(&opencv::core::Range::new(0, width)?)?;
+    let image = packed.reshape(channels, header.height_px as i32)?;
+    let mut jpeg = Vector::<u8>::new();
+    imgcodecs::imencode(".jpg", &image, &mut jpeg, quality)?;
+    Ok(jpeg.to_vec())
+}

@@ -1,0 +1,198 @@
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+
+use base64::Engine;
+use serde::Serialize;
+use trackdrop_messages::{FrameHeader, Message, SCHEMA_VERSION};
+
+use crate::{RecordError, FRAME_TOPIC, IMAGE_TOPIC};
+
+/// Foxglove's schema for a compressed image, as JSON schema (its `data` is base64 in JSON).
+const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}}}"#;
+
+pub struct LogWriter<W: Write + Seek> {
+    mcap: mcap::Writer<W>,
+    /// Channel id and next sequence number per topic.
+    channels: HashMap<String, (u16, u32)>,
+    written_bytes: u64,
+}
+
+impl LogWriter<BufWriter<File>> {
+    pub fn create(path: &Path, chunk_bytes: u64) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::new(BufWriter::new(file), chunk_bytes)
+    }
+}
+
+#[derive(Serialize)]
+struct FoxgloveTime {
+    sec: u64,
+    nsec: u64,
+}
+
+#[derive(Serialize)]
+struct CompressedImage<'a> {
+    timestamp: FoxgloveTime,
+    frame_id: &'a str,
+    data: String,
+    format: &'a str,
+}
+
+impl<W: Write + Seek> LogWriter<W> {
+    pub fn new(out: W, chunk_bytes: u64) -> Result<Self, RecordError> {
+        let mcap = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(chunk_bytes))
+            .profile("")
+            .library(concat!("trackdrop-record ", env!("CARGO_PKG_VERSION")))
+            .create(out)?;
+        Ok(Self {
+            mcap,
+            channels: HashMap::new(),
+            written_bytes: 0,
+        })
+    }
+
+    /// Roughly the bytes handed to the file so far (before compression), for rotation.
+    pub fn written_bytes(&self) -> u64 {
+        self.written_bytes
+    }
+
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+    ) -> Result<u16, RecordError> {
+        if let Some((id, _)) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = self
+            .mcap
+            .add_schema(schema_name, "jsonschema", schema.as_bytes())?;
+        let metadata = BTreeMap::from([(
+            "trackdrop_schema_version".to_owned(),
+            SCHEMA_VERSION.to_string(),
+        )]);
+        let id = self.mcap.add_channel(schema_id, topic, "json", &metadata)?;
+        self.channels.insert(topic.to_owned(), (id, 0));
+        Ok(id)
+    }
+
+    fn write(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let channel_id = self.channel(topic, schema_name, schema)?;
+        let sequence = self.channels.get_mut(topic).map_or(0, |(_, next)| {
+            *next = next.wrapping_add(1);
+            *next - 1
+        });
+        self.mcap.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id,
+                sequence,
+                log_time: log_time_ns,
+                publish_time: publish_time_ns,
+            },
+            data,
+        )?;
+        self.written_bytes += data.len() as u64;
+        Ok(())
+    }
+
+    /// One bus message on `topic`, which carries `M`.
+    pub fn message<M: Message>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        message: &M,
+    ) -> Result<(), RecordError> {
+        let data = serde_json::to_vec(message).map_err(|source| RecordError::Encode {
+            type_name: M::TYPE_NAME,
+            source,
+        })?;
+        let schema = format!(r#"{{"title":"{}","type":"object"}}"#, M::TYPE_NAME);
+        self.write(
+            topic,
+            M::TYPE_NAME,
+            &schema,
+            log_time_ns,
+            message.header().stamp_ns,
+            &data,
+        )
+    }
+
+    /// A camera frame's header (every frame, so latency and drops can be read from the log).
+    pub fn frame(&mut self, log_time_ns: u64, header: &FrameHeader) -> Result<(), RecordError> {
+        let data = serde_json::to_vec(header).map_err(|source| RecordError::Encode {
+            type_name: "trackdrop::FrameHeader",
+            source,
+        })?;
+        self.write(
+            FRAME_TOPIC,
+            "trackdrop::FrameHeader",
+            r#"{"title":"trackdrop::FrameHeader","type":"object"}"#,
+            log_time_ns,
+            header.header.stamp_ns,
+            &data,
+        )
+    }
+
+    /// A JPEG of the frame captured at `stamp_ns`.
+    pub fn jpeg(
+        &mut self,
+        log_time_ns: u64,
+        stamp_ns: u64,
+        jpeg: &[u8],
+    ) -> Result<(), RecordError> {
+        let image = CompressedImage {
+            timestamp: FoxgloveTime {
+                sec: stamp_ns / 1_000_000_000,
+                nsec: stamp_ns % 1_000_000_000,
+            },
+            frame_id: "camera",
+            data: base64::engine::general_purpose::STANDARD.encode(jpeg),
+            format: "jpeg",
+        };
+        let data = serde_json::to_vec(&image).map_err(|source| RecordError::Encode {
+            type_name: "foxglove.CompressedImage",
+            source,
+        })?;
+        self.write(
+            IMAGE_TOPIC,
+            "foxglove.CompressedImage",
+            COMPRESSED_IMAGE_SCHEMA,
+            log_time_ns,
+            stamp_ns,
+            &data,
+        )
+    }
+
+    /// Closes the open chunk and hands it to the file.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        Ok(self.mcap.flush()?)
+    }
+
+    /// Writes the summary and the footer, and hands back the stream.
+    pub fn finish(mut self) -> Result<W, RecordError> {
+        self.mcap.finish()?;
+        Ok(self.mcap.into_inner())
+    }
+
+    /// The stream as a crash would leave it: no summary, no footer.
+    #[cfg(test)]
+    pub(crate) fn into_unfinished(self) -> W {
+        self.mcap.into_inner()
+    }
+}

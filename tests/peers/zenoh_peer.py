@@ -12,7 +12,7 @@ import time
 
 import zenoh
 
-VERSION = 2
+VERSION = 3
 
 
 def fnv1a32(text):

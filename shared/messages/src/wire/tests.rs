@@ -168,7 +168,7 @@ fn tracks_encoding_is_pinned() {
 }
 
 const GOLDEN_TRACKS: &str = concat!(
-    "020059076d1f0000", // envelope: version 2, FNV-1a of "trackdrop::Tracks"
+    "030059076d1f0000", // envelope: version 3, FNV-1a of "trackdrop::Tracks"
     "07ca9a3b000000002a000000000000000600000000000000667573696f6e", // header
     "0700000001", // primary_id 7, has_primary
     "0100000000000000", // 1 track

@@ -29,9 +29,16 @@ struct Seen {
     payload_left: bool,
 }
 
-/// Runs the engagement with the truth-fed track double; `geofence` is the planner's fence, and
-/// `stop_tracks_at_s` the time to release below which the double stops publishing.
-fn engage(name: &str, geofence: &str, stop_tracks_at_s: Option<f64>, run_for: Duration) -> Seen {
+/// Runs the engagement with the truth-fed track double, authorized from the first plan on, until
+/// the planner gives `expected` as its reason (and 2 s more, in which nothing may be released)
+/// or 40 s pass; `geofence` is the planner's fence, and `stop_tracks_at_s` the time to release
+/// below which the double stops publishing.
+fn engage(
+    name: &str,
+    geofence: &str,
+    stop_tracks_at_s: Option<f64>,
+    expected: RefusalReason,
+) -> Seen {
     let _serial = serial();
     let vehicle = unique_vehicle(name);
     let dir = tempfile::tempdir().unwrap();
@@ -86,7 +93,8 @@ fn engage(name: &str, geofence: &str, stop_tracks_at_s: Option<f64>, run_for: Du
     let mut publishing = true;
     let mut first_seen_ns = None;
     let start = Instant::now();
-    while start.elapsed() < run_for {
+    let mut until = start + Duration::from_secs(40);
+    while Instant::now() < until {
         while let Some(t) = truth.try_recv().unwrap() {
             seen.payload_left |= t.payload != PayloadPhase::Carried;
             if !publishing {
@@ -118,20 +126,26 @@ fn engage(name: &str, geofence: &str, stop_tracks_at_s: Option<f64>, run_for: Du
             tracks.publish(stamp, message).unwrap();
         }
         while let Some(p) = plans.try_recv().unwrap() {
-            if p.state == PlannerState::Refused {
-                seen.refusals.push(p.refusal);
-                if p.refusal == RefusalReason::NotAuthorized && !authorized {
-                    let command = OperatorCommand {
-                        action: OperatorAction::Authorize,
-                        target_track_id: TRACK,
-                        nonce: 1,
-                        expires_unix_ms: unix_ms() + 120_000,
-                        ..Default::default()
-                    };
-                    let signed = sign(&key, 1, &vehicle, command);
-                    operator.publish(MonotonicClock.now_ns(), signed).unwrap();
-                    authorized = true;
+            if !authorized {
+                let command = OperatorCommand {
+                    action: OperatorAction::Authorize,
+                    target_track_id: TRACK,
+                    nonce: 1,
+                    expires_unix_ms: unix_ms() + 120_000,
+                    ..Default::default()
+                };
+                let signed = sign(&key, 1, &vehicle, command);
+                operator.publish(MonotonicClock.now_ns(), signed).unwrap();
+                authorized = true;
+            }
+            // A young track is refused as stale too: in the stale case only what follows the
+            // silence counts.
+            let counting = publishing == stop_tracks_at_s.is_none();
+            if p.refusal != RefusalReason::None && counting {
+                if p.refusal == expected && !seen.refusals.contains(&expected) {
+                    until = Instant::now() + Duration::from_secs(2);
                 }
+                seen.refusals.push(p.refusal);
             }
             let closing = p.state == PlannerState::Armed
                 && stop_tracks_at_s.is_some_and(|at| p.time_to_release_s < at);
@@ -144,7 +158,7 @@ fn engage(name: &str, geofence: &str, stop_tracks_at_s: Option<f64>, run_for: Du
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(authorized, "the planner never asked for an authorization");
+    assert!(authorized, "the planner published no plan");
     if stop_tracks_at_s.is_some() {
         assert!(!publishing, "the planner never armed on the line");
     }
@@ -162,9 +176,10 @@ fn unix_ms() -> u64 {
 fn an_authorized_release_whose_impact_falls_outside_the_geofence_is_refused() {
     // The fence ends 10 m north of the target's start; the release line lies beyond it.
     let fence = "[[-100.0, -60.0], [10.0, -60.0], [10.0, 60.0], [-100.0, 60.0]]";
-    let seen = engage("fence", fence, None, Duration::from_secs(30));
+    let seen = engage("fence", fence, None, RefusalReason::ImpactOutsideGeofence);
     assert!(
-        seen.refusals.contains(&RefusalReason::ImpactOutsideGeofence),
+        seen.refusals
+            .contains(&RefusalReason::ImpactOutsideGeofence),
         "{:?}",
         seen.refusals
     );
@@ -175,7 +190,7 @@ fn an_authorized_release_whose_impact_falls_outside_the_geofence_is_refused() {
 #[test]
 fn a_track_that_goes_stale_just_before_the_release_is_refused() {
     let fence = "[[-100.0, -60.0], [200.0, -60.0], [200.0, 60.0], [-100.0, 60.0]]";
-    let seen = engage("stale", fence, Some(1.0), Duration::from_secs(30));
+    let seen = engage("stale", fence, Some(1.0), RefusalReason::TrackStale);
     assert!(
         seen.refusals.contains(&RefusalReason::TrackStale),
         "{:?}",

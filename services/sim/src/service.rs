@@ -135,7 +135,8 @@ pub fn run<T: Transport>(
     let mut truth = node.outbox(topics::SIM_TRUTH)?;
 
     let mut world = World::new(scenario.world.clone(), scenario.seed);
-    let mut autopilot = Autopilot::new(scenario.airborne_at_start());
+    let mut autopilot = Autopilot::new(scenario.airborne_at_start())
+        .with_gripper_delay(scenario.autopilot.gripper_delay_s);
     let mut frame_rng = ChaCha8Rng::seed_from_u64(scenario.seed);
     frame_rng.set_stream(3);
     let start_ns = node.now_ns();
@@ -168,6 +169,7 @@ pub fn run<T: Transport>(
         while world.time_s() + scenario.step_s <= wall_s.min(end) {
             let commands = autopilot.commands(&world, &scenario.mission, &scenario.gimbal_script);
             world.step(scenario.step_s, &commands);
+            autopilot.actuate(&mut world);
             let t = world.time_s();
             let due = sender.face.due(&autopilot, &mut world);
             sender.queue(t, due);

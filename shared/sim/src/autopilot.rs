@@ -59,6 +59,9 @@ pub struct Autopilot {
     hold_at: Option<Vector3<f64>>,
     gimbal: GimbalTarget,
     mission_started_at_s: f64,
+    /// From the release command to the payload leaving the hook (the gripper's travel).
+    gripper_delay_s: f64,
+    release_at_s: Option<f64>,
 }
 
 impl Autopilot {
@@ -75,6 +78,16 @@ impl Autopilot {
             hold_at: None,
             gimbal: GimbalTarget::Script,
             mission_started_at_s: 0.0,
+            gripper_delay_s: 0.0,
+            release_at_s: None,
+        }
+    }
+
+    /// A gripper that lets go `delay_s` after the command (a servo's travel), not at once.
+    pub fn with_gripper_delay(self, delay_s: f64) -> Self {
+        Self {
+            gripper_delay_s: delay_s,
+            ..self
         }
     }
 
@@ -145,13 +158,27 @@ impl Autopilot {
         self.gimbal = target;
     }
 
-    /// MAV_CMD_DO_GRIPPER release (or the servo that does it).
+    /// MAV_CMD_DO_GRIPPER release (or the servo that does it): the gripper starts to open and
+    /// lets go after its delay ([`Autopilot::actuate`]).
     pub fn release(&mut self, world: &mut World) -> Result<(), Refusal> {
-        if !matches!(world.payload(), crate::payload::Payload::Carried) {
+        let carried = matches!(world.payload(), crate::payload::Payload::Carried);
+        if !carried || self.release_at_s.is_some() {
             return Err(Refusal::AlreadyReleased);
         }
-        world.release();
+        self.release_at_s = Some(world.time_s() + self.gripper_delay_s);
+        self.actuate(world);
         Ok(())
+    }
+
+    /// Lets the payload go once the gripper has opened; call it after every step.
+    pub fn actuate(&mut self, world: &mut World) {
+        if self
+            .release_at_s
+            .is_some_and(|at| world.time_s() + 1e-9 >= at)
+        {
+            self.release_at_s = None;
+            world.release();
+        }
     }
 
     fn hold(&self, world: &World) -> Setpoint {

@@ -63,6 +63,8 @@ pub struct AutopilotSpec {
     pub system_id: u8,
     /// Until a GCS asks for other rates with SET_MESSAGE_INTERVAL.
     pub default_rate_hz: f64,
+    /// From a release command to the payload leaving the hook: a servo gripper's travel.
+    pub gripper_delay_s: f64,
 }
 
 impl Default for AutopilotSpec {
@@ -77,6 +79,7 @@ impl Default for AutopilotSpec {
             },
             system_id: 1,
             default_rate_hz: 4.0,
+            gripper_delay_s: 0.05,
         }
     }
 }
@@ -193,6 +196,9 @@ impl Scenario {
                 "step_s {} is too coarse for the dynamics (at most 0.05)",
                 self.step_s
             ));
+        }
+        if !(0.0..=1.0).contains(&self.autopilot.gripper_delay_s) {
+            return Err("autopilot.gripper_delay_s must be within 0..1 s".into());
         }
         if !(0.0..=1.0).contains(&self.camera.drop_probability) {
             return Err("camera.drop_probability must be within 0..1".into());

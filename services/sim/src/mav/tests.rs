@@ -33,7 +33,8 @@ impl Sitl {
         edit(&mut scenario);
         Self {
             face: MavlinkFace::new(&scenario.autopilot),
-            autopilot: Autopilot::new(scenario.airborne_at_start()),
+            autopilot: Autopilot::new(scenario.airborne_at_start())
+                .with_gripper_delay(scenario.autopilot.gripper_delay_s),
             world: World::new(scenario.world.clone(), scenario.seed),
             scenario,
         }
@@ -89,6 +90,7 @@ impl Sitl {
                 &self.scenario.gimbal_script,
             );
             self.world.step(self.scenario.step_s, &commands);
+            self.autopilot.actuate(&mut self.world);
             out.extend(
                 self.face
                     .due(&self.autopilot, &mut self.world)
@@ -278,14 +280,32 @@ fn setpoints_are_obeyed_in_guided_only_and_time_out_as_ardupilots() {
 }
 
 #[test]
-fn the_gripper_releases_once() {
-    let mut sitl = Sitl::new(|_| {});
+fn the_gripper_releases_once_after_its_travel_time() {
+    let mut sitl = Sitl::new(|s| s.autopilot.gripper_delay_s = 0.05);
     sitl.fly(1.0);
     let released = sitl.command(
         MavCmd::MAV_CMD_DO_GRIPPER,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     assert_eq!(released, MavResult::MAV_RESULT_ACCEPTED);
+    let t0 = sitl.world.time_s();
+    sitl.fly(0.045);
+    assert!(matches!(
+        sitl.world.payload(),
+        trackdrop_sim::payload::Payload::Carried
+    ));
+    sitl.fly(0.01);
+    let trackdrop_sim::payload::Payload::Falling {
+        released_at_s: released_at,
+        ..
+    } = *sitl.world.payload()
+    else {
+        panic!("not released 55 ms after the command")
+    };
+    assert!(
+        (released_at - (t0 + 0.05)).abs() < 0.006,
+        "{released_at} vs {t0}"
+    );
     assert!(matches!(
         sitl.world.payload(),
         trackdrop_sim::payload::Payload::Falling { .. }

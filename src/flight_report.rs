@@ -44,6 +44,9 @@ struct Flight {
     last_plan: Option<Value>,
     plan_at_release: Option<Value>,
     impact: Option<Value>,
+    release_ns: Option<u64>,
+    /// The simulator's UAV position (stamp, NED) at 50 Hz, to see where the release happened.
+    uav_truth: Vec<(u64, [f64; 3])>,
     heartbeats: BTreeMap<String, Value>,
     messages: u64,
     truncated: Option<String>,
@@ -130,7 +133,11 @@ impl Flight {
             }
             t if t == topics::RELEASE_COMMAND.name() => {
                 self.plan_at_release = self.last_plan.clone();
+                self.release_ns.get_or_insert(stamp);
                 self.event(stamp, "release", format!("track {}", v["track_id"]));
+            }
+            t if t == topics::SIM_TRUTH.name() && v["payload"] == "Carried" => {
+                self.uav_truth.push((stamp, vec3(&v["uav_position_ned_m"])));
             }
             t if t == topics::SIM_TRUTH.name()
                 && v["payload"] == "Landed"
@@ -216,6 +223,27 @@ fn render(flight: &Flight, log: &Path) -> String {
                 predicted[1],
                 f64_of(&plan["predicted_miss_m"]),
                 f64_of(&plan["predicted_cep_m"])
+            );
+        }
+        let released_ns = truth["released_at_ns"].as_u64().unwrap_or(0);
+        if let (Some(command_ns), true) = (flight.release_ns, released_ns > 0) {
+            let _ = writeln!(
+                out,
+                "release command to payload off the hook: {:.0} ms (simulator truth)",
+                released_ns.saturating_sub(command_ns) as f64 * 1e-6
+            );
+        }
+        let last_carried = flight
+            .uav_truth
+            .iter()
+            .rev()
+            .find(|(ns, _)| *ns <= released_ns);
+        if let (Some(plan), Some((_, at))) = (&flight.plan_at_release, last_carried) {
+            let planned = vec3(&plan["release_point_ned_m"]);
+            let _ = writeln!(
+                out,
+                "released at        ({:.2}, {:.2}) m NE, planned ({:.2}, {:.2})",
+                at[0], at[1], planned[0], planned[1]
             );
         }
         let _ = writeln!(out, "\n**MISS DISTANCE {:.2} m**", f64_of(&truth["miss_m"]));

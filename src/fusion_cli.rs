@@ -1,5 +1,5 @@
 //! `trackdrop fit-error-model` and `trackdrop fuse`: the fusion core on users' own logs, as JSON
-//! lines (docs/fusion.md).
+//! lines, CSV or a recorded flight (MCAP) (docs/fusion.md).
 
 use std::io::{BufRead, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -13,6 +13,7 @@ use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Outcome, Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, Observation, TargetFilter};
+use trackdrop_messages::{topics, SimTruth};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FilterKind {
@@ -91,9 +92,62 @@ impl From<CsvRow> for Line {
 
 type Numbered = (usize, anyhow::Result<Line>);
 
-/// The records of a log, JSON lines or (by the `.csv` extension) CSV with a header row, each
-/// with its line number; a bad record is an error for that record only.
+/// The observations of a flight log (MCAP from the recorder), numbered in the geolocator's
+/// order; with the simulator's truth in the log (SIL), each carries the target's true position
+/// at its time, interpolated between truth samples, so the log feeds the error-model fit.
+fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
+    let reader = trackdrop_record::LogReader::open(path)?;
+    let mut observations: Vec<(usize, anyhow::Result<trackdrop_messages::Observation>)> =
+        Vec::new();
+    let mut truth: Vec<(u64, Vector3<f64>)> = Vec::new();
+    reader.for_each(|topic, _, _, json| {
+        if topic == topics::OBSERVATIONS.name() {
+            let number = observations.len() + 1;
+            observations.push((
+                number,
+                trackdrop_record::decode(json).map_err(anyhow::Error::from),
+            ));
+        } else if topic == topics::SIM_TRUTH.name() {
+            if let Ok(t) = trackdrop_record::decode::<SimTruth>(json) {
+                truth.push((t.header.stamp_ns, Vector3::from(t.target_ned_m)));
+            }
+        }
+    })?;
+    truth.sort_by_key(|(ns, _)| *ns);
+    let truth_at = move |ns: u64| -> Option<[f64; 3]> {
+        let after = truth.partition_point(|(t, _)| *t < ns);
+        let ((t0, p0), (t1, p1)) = (truth.get(after.checked_sub(1)?)?, truth.get(after)?);
+        let f = (ns - t0) as f64 / (t1 - t0).max(1) as f64;
+        Some((p0 + (p1 - p0) * f).into())
+    };
+    observations.sort_by_key(|(_, o)| o.as_ref().map_or(0, |o| o.header.seq));
+    Ok(Box::new(observations.into_iter().map(
+        move |(number, o)| {
+            let line = o.map(|o| {
+                let fused = trackdrop_fusion_service::observation(&o);
+                Line {
+                    stamp_ns: Some(fused.stamp_ns),
+                    point_ned_m: Some(fused.point_ned_m.into()),
+                    camera_ned_m: fused.camera_ned_m.map(Into::into),
+                    truth_ned_m: truth_at(fused.stamp_ns),
+                    error_m: None,
+                    features: fused.features,
+                }
+            });
+            (number, line)
+        },
+    )))
+}
+
+/// The records of a log: JSON lines, CSV with a header row (by the `.csv` extension) or a
+/// flight log (`.mcap`), each with its number; a bad record is an error for that record only.
 fn lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    {
+        return mcap_lines(path);
+    }
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     if path

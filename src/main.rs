@@ -11,6 +11,7 @@ mod flight_report;
 mod fusion_cli;
 mod geolocate;
 mod ground;
+mod replay;
 mod sim;
 mod status;
 
@@ -47,7 +48,8 @@ enum Command {
     },
     /// Fit the observation error model (paper eqs 15-19) to observations with ground truth.
     FitErrorModel {
-        /// JSON lines: `features` and `error_m`, or `point_ned_m` and `truth_ned_m`.
+        /// JSON lines or CSV: `features` and `error_m`, or `point_ned_m` and `truth_ned_m`; or a
+        /// SIL flight log (.mcap), whose observations are scored against its simulator truth.
         #[arg(long)]
         input: std::path::PathBuf,
         /// Where to write the model (JSON), for `fuse --model` and the fusion service.
@@ -57,7 +59,8 @@ enum Command {
         #[arg(long)]
         eq16: bool,
     },
-    /// Run a filter and the Algorithm 1 tracker over recorded observations (JSON lines).
+    /// Run a filter and the Algorithm 1 tracker over recorded observations (JSON lines, CSV or
+    /// a flight log, .mcap).
     Fuse {
         #[arg(long, value_enum, default_value = "dac-kf")]
         filter: fusion_cli::FilterKind,
@@ -86,6 +89,8 @@ enum Command {
     Authorize(authorize::AuthorizeArgs),
     /// Summarise a recorded flight (MCAP): timeline, miss, latency, drops, rates, counters.
     Report(flight_report::ReportArgs),
+    /// Play a recorded flight (MCAP) back onto the bus, or re-run fusion on it offline.
+    Replay(replay::ReplayArgs),
     /// Make an operator key pair: the private key to FILE, the public key printed.
     Keygen {
         #[arg(long)]
@@ -144,6 +149,10 @@ fn main() -> ExitCode {
         }
         Command::Keygen { out } => report(authorize::keygen(&out)),
         Command::Report(args) => report(flight_report::run(&args)),
+        Command::Replay(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(replay::run(&args))
+        }
         Command::Sim(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(sim::run(&args))

@@ -19,8 +19,7 @@ use trackdrop_fusion::FilterSpec;
 use trackdrop_geolocator::{LocateConfig, Locator};
 use trackdrop_gimbal::{Pointing, PointingConfig};
 use trackdrop_messages::{
-    Detection, Detections, GimbalState, OperatorAction, OperatorCommand, RefusalReason,
-    TrackStatus, UavState,
+    Detections, GimbalState, OperatorAction, OperatorCommand, RefusalReason, TrackStatus, UavState,
 };
 use trackdrop_perception::ColourDetector;
 use trackdrop_planner::authorization::{self, Authorizer, OperatorKey};
@@ -98,6 +97,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
     let mut frames: VecDeque<(f64, Detections)> = VecDeque::new();
     let (mut uav, mut gimbal) = (None::<UavState>, None::<GimbalState>);
     let mut tracks = None;
+    let mut taken = 0;
     let mut last_refusal = RefusalReason::NoConfirmedTrack;
     let per = |period_s: f64| ((period_s / s.step_s).round() as u64).max(1);
     let (state_every, control_every) = (per(0.02), per(0.05));
@@ -142,22 +142,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                 ..Default::default()
             };
             found.header.stamp_ns = now;
-            for b in detector
-                .detect(&image)?
-                .into_iter()
-                .filter(|b| b.confidence >= 0.2)
-            {
-                let d = Detection {
-                    min_px: b.min_px,
-                    max_px: b.max_px,
-                    centre_px: b.centre_px,
-                    confidence: b.confidence,
-                    class_id: 0,
-                };
-                if found.detections.push(d).is_err() {
-                    break;
-                }
-            }
+            trackdrop_detector::keep_best(&mut found, &detector.detect(&image)?, 0.2);
             frames.push_back((t + s.camera.latency_s, found));
         }
         while frames.front().is_some_and(|(at, _)| *at <= t) {
@@ -167,8 +152,11 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         for result in locator.ready(now) {
             for o in result.into_iter().flatten() {
                 tracker.observe(&trackdrop_fusion_service::observation(&o));
+                taken += 1;
                 tracker.maintain(now);
-                tracks = Some(trackdrop_fusion_service::tracks_message(&tracker, now));
+                tracks = Some(trackdrop_fusion_service::tracks_message(
+                    &tracker, now, taken,
+                ));
             }
         }
         if k % control_every == 0 {

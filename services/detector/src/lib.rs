@@ -109,33 +109,25 @@ fn detect(
         image_height_px: header.height_px,
         ..Default::default()
     };
-    for Blob {
-        min_px,
-        max_px,
-        centre_px,
-        confidence,
-        class_id,
-        ..
-    } in blobs
-        .into_iter()
-        .filter(|b| b.confidence >= config.min_confidence)
-    {
-        // The list holds MAX_DETECTIONS; the detector returns its largest first.
-        if out
-            .detections
-            .push(Detection {
-                min_px,
-                max_px,
-                centre_px,
-                confidence,
-                class_id,
-            })
-            .is_err()
-        {
+    keep_best(&mut out, &blobs, config.min_confidence);
+    Ok(out)
+}
+
+/// Puts the boxes at or above `min_confidence` into `out`, as many as it holds (detectors
+/// return their best first).
+pub fn keep_best(out: &mut Detections, blobs: &[Blob], min_confidence: f32) {
+    for b in blobs.iter().filter(|b| b.confidence >= min_confidence) {
+        let detection = Detection {
+            min_px: b.min_px,
+            max_px: b.max_px,
+            centre_px: b.centre_px,
+            confidence: b.confidence,
+            class_id: b.class_id,
+        };
+        if out.detections.push(detection).is_err() {
             break;
         }
     }
-    Ok(out)
 }
 
 pub fn run<T: Transport>(

@@ -59,7 +59,7 @@ impl ServiceConfig for FusionConfig {
 }
 
 impl FusionConfig {
-    fn spec(&self) -> Result<FilterSpec, RunError> {
+    pub fn spec(&self) -> Result<FilterSpec, RunError> {
         match &self.error_model_file {
             Some(path) => Ok(FilterSpec::DacKf {
                 model: ErrorModel::load(path).map_err(|e| {
@@ -93,9 +93,12 @@ pub fn observation(o: &Observation) -> trackdrop_fusion::Observation {
     }
 }
 
-/// The tracker's state as a message at `now_ns`.
-pub fn tracks_message(tracker: &Tracker, now_ns: u64) -> Tracks {
-    let mut out = Tracks::default();
+/// The tracker's state as a message at `now_ns`, after `observations_taken` observations.
+pub fn tracks_message(tracker: &Tracker, now_ns: u64, observations_taken: u64) -> Tracks {
+    let mut out = Tracks {
+        observations_taken,
+        ..Default::default()
+    };
     for t in tracker.tracks() {
         let p = t.filter.position();
         let v = t.filter.velocity();
@@ -146,11 +149,13 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Re
     let mut tracks = node.outbox(topics::TRACKS)?;
     let period_ns = (1e9 / config.publish_rate_hz) as u64;
     let mut next_publish_ns = node.now_ns();
+    let mut taken = 0u64;
     node.set_state(ServiceState::Running)?;
     while !node.should_stop() {
         let counters = node.counters().clone();
         let mut fused = false;
         node.drain(&mut observations, |o| {
+            taken += 1;
             match tracker.observe(&observation(&o)) {
                 Outcome::Fused { .. } | Outcome::Started { .. } => fused = true,
                 Outcome::Rejected(Rejection::Stale) => counters.stale(),
@@ -160,7 +165,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Re
         let now = node.now_ns();
         if fused || now >= next_publish_ns {
             tracker.maintain(now);
-            tracks.publish(now, tracks_message(&tracker, now))?;
+            tracks.publish(now, tracks_message(&tracker, now, taken))?;
             next_publish_ns = now + period_ns;
         }
         node.keep_alive()?;

@@ -44,6 +44,9 @@ pub struct Tracks {
     pub primary_id: u32,
     pub has_primary: bool,
     pub tracks: BoundedVec<Track, MAX_TRACKS>,
+    /// Observations the tracker had taken in (fused, started a track, or rejected) when this
+    /// was published: replaying the same observations to this count reproduces the message.
+    pub observations_taken: u64,
 }
 
 impl Tracks {

@@ -3,15 +3,17 @@
 //! camera frames are logged as their header on `camera/frame` and, at a lower rate, as JPEG on
 //! `camera/image` (`foxglove.CompressedImage`). Log time is UTC (so viewers show the flight's
 //! date); publish time is the message's own stamp on the stack's monotonic clock. JSON has no
-//! NaN: non-finite floats are written as `null`.
+//! NaN: non-finite floats are written as `null`, and [`decode`] reads them back as NaN.
 //!
 //! Chunks are zstd-compressed and closed at `chunk_bytes` or on `flush`, so a crash loses at
 //! most the open chunk; the reader takes a file without its summary (a crashed recorder's) up
 //! to its last whole chunk.
 
+mod decode;
 mod read;
 mod write;
 
+pub use decode::decode;
 pub use read::{LogReader, ReadSummary};
 pub use write::LogWriter;
 

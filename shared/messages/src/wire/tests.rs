@@ -16,6 +16,7 @@ fn tracks() -> Tracks {
         header: header(),
         primary_id: 7,
         has_primary: true,
+        observations_taken: 12,
         ..Default::default()
     };
     tracks
@@ -179,6 +180,7 @@ const GOLDEN_TRACKS: &str = concat!(
     "000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000", // velocity covariance
     "0000403f09000000", // quality 0.75 (f32), hits 9
     "00000000000000000000000000000000", // first_seen_ns, last_update_ns
+    "0c00000000000000", // observations_taken 12
 );
 
 #[test]

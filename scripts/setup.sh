@@ -8,7 +8,8 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 
 # clang/libclang: iceoryx2's bindgen loads libclang at build time; opencv's crate binds with it too.
-APT_PACKAGES=(build-essential pkg-config clang libclang-dev libopencv-dev python3-venv)
+# chromium/chromium-driver: the browser test of the ground station's page.
+APT_PACKAGES=(build-essential pkg-config clang libclang-dev libopencv-dev python3-venv chromium chromium-driver)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

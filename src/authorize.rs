@@ -5,18 +5,15 @@
 //! key and prints the public half for the planner's config.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, Name, OperatorAction, OperatorCommand, PayloadPhase, PlannerState, ReleasePlan,
-    TrackStatus,
+    topics, OperatorAction, PayloadPhase, PlannerState, ReleasePlan, TrackStatus,
 };
-use trackdrop_planner::authorization::sign;
-use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 #[derive(clap::Args)]
 pub struct AuthorizeArgs {
@@ -50,16 +47,6 @@ pub struct AuthorizeArgs {
     vehicle: String,
 }
 
-fn read_key(path: &PathBuf) -> anyhow::Result<SigningKey> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read key {}", path.display()))?;
-    let bytes: [u8; 32] = hex::decode(text.trim())
-        .ok()
-        .and_then(|b| b.try_into().ok())
-        .with_context(|| format!("{} does not hold 32 bytes of hex", path.display()))?;
-    Ok(SigningKey::from_bytes(&bytes))
-}
-
 pub fn keygen(out: &PathBuf) -> anyhow::Result<()> {
     let mut seed = [0u8; 32];
     std::fs::File::open("/dev/urandom")
@@ -75,16 +62,10 @@ pub fn keygen(out: &PathBuf) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn unix_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
-
 pub fn run(args: &AuthorizeArgs) -> anyhow::Result<()> {
-    let key = read_key(&args.key)?;
+    let key = trackdrop_ground::read_key(&args.key)?;
     let deadline = Instant::now() + Duration::from_secs_f64(args.timeout_s);
-    let bus = crate::ground::connect_until(&args.connect, &args.vehicle, deadline)?;
+    let bus = trackdrop_ground::connect_until(&args.connect, &args.vehicle, deadline)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
     let track_id = match (args.abort, args.track.as_str()) {
         (true, _) => 0,
@@ -125,46 +106,28 @@ pub fn run(args: &AuthorizeArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Signs and sends commands for one operator key.
+/// The station's operator, printing what it sent.
 struct Operator<'a> {
-    key: SigningKey,
+    inner: trackdrop_ground::Operator,
     args: &'a AuthorizeArgs,
-    outbox: Outbox<<ZenohBus as Transport>::Publisher<OperatorCommand>, OperatorCommand>,
 }
 
 impl<'a> Operator<'a> {
     fn new(bus: &ZenohBus, key: SigningKey, args: &'a AuthorizeArgs) -> anyhow::Result<Self> {
         Ok(Self {
-            key,
+            inner: trackdrop_ground::Operator::new(bus, key, args.key_id, &args.vehicle)?,
             args,
-            outbox: Outbox::new(
-                bus.publisher(topics::OPERATOR_COMMAND)?,
-                Name::new("ground").expect("a valid name"),
-                SharedCounters::default(),
-            ),
         })
     }
 
     fn send(&mut self, track_id: u32) -> anyhow::Result<()> {
         let args = self.args;
-        let command = sign(
-            &self.key,
-            args.key_id,
-            &args.vehicle,
-            OperatorCommand {
-                action: if args.abort {
-                    OperatorAction::Abort
-                } else {
-                    OperatorAction::Authorize
-                },
-                target_track_id: track_id,
-                // Milliseconds since 1970 only grow: a fresh nonce for every command of this key.
-                nonce: unix_ms(),
-                expires_unix_ms: unix_ms() + (args.expires_s * 1e3) as u64,
-                ..Default::default()
-            },
-        );
-        self.outbox.publish(MonotonicClock.now_ns(), command)?;
+        let action = if args.abort {
+            OperatorAction::Abort
+        } else {
+            OperatorAction::Authorize
+        };
+        self.inner.send(action, track_id, args.expires_s)?;
         println!(
             "{} sent for track {track_id}, valid {:.0} s",
             if args.abort { "abort" } else { "authorization" },

@@ -10,7 +10,6 @@ mod eval;
 mod flight_report;
 mod fusion_cli;
 mod geolocate;
-mod ground;
 mod replay;
 mod sim;
 mod status;
@@ -91,6 +90,8 @@ enum Command {
     Report(flight_report::ReportArgs),
     /// Play a recorded flight (MCAP) back onto the bus, or re-run fusion on it offline.
     Replay(replay::ReplayArgs),
+    /// The ground station: a web dashboard of the vehicle, with Authorize and Abort.
+    Ground(trackdrop_ground::GroundArgs),
     /// Make an operator key pair: the private key to FILE, the public key printed.
     Keygen {
         #[arg(long)]
@@ -149,6 +150,10 @@ fn main() -> ExitCode {
         }
         Command::Keygen { out } => report(authorize::keygen(&out)),
         Command::Report(args) => report(flight_report::run(&args)),
+        Command::Ground(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(trackdrop_ground::run(&args))
+        }
         Command::Replay(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(replay::run(&args))

@@ -27,7 +27,7 @@ pub struct StatusArgs {
 pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
     let timeout = Duration::try_from_secs_f64(args.timeout_s)
         .with_context(|| format!("--timeout-s {}", args.timeout_s))?;
-    let bus = crate::ground::connect(&args.connect, &args.vehicle)?;
+    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
     let mut health = bus.subscriber(topics::HEALTH)?;
     loop {
         let start = Instant::now();

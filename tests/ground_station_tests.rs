@@ -1,0 +1,136 @@
+//! The ground station against a running SIL: the whole stack under the supervisor (its own
+//! vehicle and Zenoh port), `trackdrop ground` connected to it, and headless Chromium driven by
+//! Selenium (tests/peers/dashboard_check.py) on the page. Live data must appear, and the
+//! Authorize click must reach the vehicle's bus as a command the planner's own check accepts.
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{topics, OperatorAction};
+use trackdrop_planner::authorization::{Authorizer, OperatorKey};
+
+/// The demo key's public half, as deploy/sil/planner.toml lists it.
+const DEMO_PUBLIC_KEY: &str = "66ce1f8b190d91f6eb0425e5c797f48241cd7f9c2d012635ceb3148158171c6b";
+
+#[test]
+fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner() {
+    let _serial = serial();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let vehicle = unique_vehicle("ground");
+    let dir = tempfile::tempdir().unwrap();
+    let (zenoh, mavlink, http) = (free_port(), free_port(), free_port());
+    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).unwrap();
+    write(
+        "sim.toml",
+        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{mavlink}\"\nudp_send = \"\"\n"),
+    );
+    write(
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{mavlink}\"\nreconnect_s = 0.2\n"),
+    );
+    let gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
+    write(
+        "gateway.toml",
+        gateway.replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{zenoh}")),
+    );
+    let planner = format!("{root}/deploy/sil/planner.toml");
+    let services = [
+        ("sim", "trackdrop-sim", Some("sim.toml".to_owned())),
+        (
+            "autopilot",
+            "trackdrop-autopilot",
+            Some("autopilot.toml".to_owned()),
+        ),
+        ("detector", "trackdrop-detector", None),
+        ("geolocator", "trackdrop-geolocator", None),
+        ("fusion", "trackdrop-fusion", None),
+        ("gimbal", "trackdrop-gimbal", None),
+        ("planner", "trackdrop-planner", Some(planner)),
+        (
+            "gateway",
+            "trackdrop-gateway",
+            Some("gateway.toml".to_owned()),
+        ),
+    ]
+    .iter()
+    .map(|(name, binary, config)| {
+        let config = config
+            .as_ref()
+            .map(|c| format!("config = \"{c}\"\n"))
+            .unwrap_or_default();
+        format!("[[service]]\nname = \"{name}\"\nbinary = \"{binary}\"\n{config}")
+    })
+    .collect::<String>();
+    let deploy = deploy_file(
+        dir.path(),
+        &vehicle,
+        &format!("[supervisor.zenoh]\nmode = \"router\"\nlisten = [\"tcp/127.0.0.1:{zenoh}\"]\nconnect = []\nmulticast_scouting = false\n"),
+        &services,
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut commands = bus.subscriber(topics::OPERATOR_COMMAND).unwrap();
+    let _stack = Running::spawn(
+        Command::new(bin("trackdrop"))
+            .args(["run", "--duration-s", "90"])
+            .arg(&deploy),
+    );
+    let _station = Running::spawn(
+        Command::new(bin("trackdrop"))
+            .args(["ground", "--vehicle", &vehicle])
+            .args(["--connect", &format!("tcp/127.0.0.1:{zenoh}")])
+            .args(["--listen", &format!("127.0.0.1:{http}")])
+            .arg("--key")
+            .arg(format!("{root}/deploy/sil/operator-demo.key")),
+    );
+    let screenshot = dir.path().join("dashboard.png");
+    let page = Command::new(python())
+        .arg(peer_script("dashboard_check.py"))
+        .arg(format!("http://127.0.0.1:{http}/"))
+        .arg(&screenshot)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&page.stdout);
+    assert!(page.status.success(), "the page check failed: {out}");
+    let summary: serde_json::Value =
+        serde_json::from_str(out.lines().last().expect("a summary")).unwrap();
+    assert_eq!(summary["link"], "live", "{summary}");
+    assert!(
+        summary["target"].as_str().unwrap().contains("Confirmed"),
+        "{summary}"
+    );
+    assert_eq!(
+        summary["services"], 8,
+        "the health table lists every service: {summary}"
+    );
+    assert_eq!(summary["drawn"]["uav"], 1, "{summary}");
+    assert_eq!(summary["drawn"]["target"], 1, "{summary}");
+    assert!(std::fs::metadata(&screenshot).unwrap().len() > 10_000);
+
+    // The click, through the station and the gateway, on the vehicle's bus: signed, fresh, and
+    // accepted by the planner's own check.
+    let command = wait_for(Duration::from_secs(5), || commands.try_recv().unwrap())
+        .expect("the authorization on the vehicle's bus");
+    assert_eq!(command.action, OperatorAction::Authorize);
+    let mut authorizer = Authorizer::new(
+        &vehicle,
+        &[OperatorKey {
+            key_id: 1,
+            public_key_hex: DEMO_PUBLIC_KEY.into(),
+        }],
+    )
+    .unwrap();
+    let unix_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis() as u64;
+    authorizer
+        .apply(&command, unix_ms)
+        .expect("a valid authorization");
+    assert!(authorizer.check(command.target_track_id, unix_ms).is_ok());
+}

@@ -1,0 +1,49 @@
+"""Drives the ground station's page in headless Chromium through chromedriver with Selenium
+(PyPI), as an operator would: waits for live data and a confirmed target, clicks Authorize,
+and waits for the station's answer. Saves a screenshot. Every check raises on failure; the last
+line printed is a JSON summary.
+
+usage: dashboard_check.py URL SCREENSHOT.png
+"""
+import json
+import sys
+
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import WebDriverWait
+
+url, screenshot = sys.argv[1], sys.argv[2]
+options = webdriver.ChromeOptions()
+options.binary_location = "/usr/bin/chromium"
+for arg in ("--headless=new", "--no-sandbox", "--disable-gpu",
+            "--disable-background-networking", "--window-size=1400,800"):
+    options.add_argument(arg)
+driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+try:
+    driver.get(url)
+    wait = WebDriverWait(driver, 40, poll_frequency=0.2)
+    text = lambda id: driver.find_element(By.ID, id).text  # noqa: E731
+    wait.until(lambda d: text("link") == "live")
+    wait.until(lambda d: "Confirmed" in text("target"))
+    services = len(driver.find_elements(By.CSS_SELECTOR, "#services tr")) - 1
+    drawn = {
+        "uav": len(driver.find_elements(By.ID, "uav-icon")),
+        "target": len(driver.find_elements(By.ID, "target-dot")),
+    }
+    button = driver.find_element(By.ID, "authorize")
+    wait.until(lambda d: button.is_enabled())
+    button.click()
+    wait.until(lambda d: "authorization sent" in text("operator"))
+    summary = {
+        "link": text("link"),
+        "target": text("target"),
+        "planner": text("planner-state"),
+        "operator": text("operator"),
+        "services": services,
+        "drawn": drawn,
+    }
+    driver.save_screenshot(screenshot)
+finally:
+    driver.quit()
+print(json.dumps(summary), flush=True)

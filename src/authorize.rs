@@ -204,3 +204,28 @@ fn wait_impact(
     }
     bail!("the payload did not land before the timeout")
 }
+
+#[derive(clap::Args)]
+pub struct AbortArgs {
+    /// The operator's private key (from `trackdrop keygen`).
+    #[arg(long)]
+    key: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    key_id: u32,
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: String,
+    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
+    vehicle: String,
+}
+
+/// `trackdrop abort`: withdraws every authorization on the vehicle at once. Abort always wins.
+pub fn abort(args: &AbortArgs) -> anyhow::Result<()> {
+    let key = trackdrop_ground::read_key(&args.key)?;
+    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
+    let mut operator = trackdrop_ground::Operator::new(&bus, key, args.key_id, &args.vehicle)?;
+    let command = operator.send(OperatorAction::Abort, 0, 10.0)?;
+    // Zenoh delivers in the background: give it a moment before the session closes.
+    std::thread::sleep(Duration::from_millis(300));
+    println!("abort sent to `{}` (nonce {})", args.vehicle, command.nonce);
+    Ok(())
+}

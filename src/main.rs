@@ -13,6 +13,7 @@ mod geolocate;
 mod replay;
 mod sim;
 mod status;
+mod tail;
 
 #[derive(Parser)]
 #[command(
@@ -86,6 +87,10 @@ enum Command {
     },
     /// Ground station: sign and send the operator's authorization (or abort) to the vehicle.
     Authorize(authorize::AuthorizeArgs),
+    /// Ground station: withdraw every authorization on the vehicle now.
+    Abort(authorize::AbortArgs),
+    /// Print a topic the vehicle routes to the ground, as JSON lines.
+    Tail(tail::TailArgs),
     /// Summarise a recorded flight (MCAP): timeline, miss, latency, drops, rates, counters.
     Report(flight_report::ReportArgs),
     /// Play a recorded flight (MCAP) back onto the bus, or re-run fusion on it offline.
@@ -148,6 +153,8 @@ fn main() -> ExitCode {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(authorize::run(&args))
         }
+        Command::Abort(args) => report(authorize::abort(&args)),
+        Command::Tail(args) => report(tail::run(&args)),
         Command::Keygen { out } => report(authorize::keygen(&out)),
         Command::Report(args) => report(flight_report::run(&args)),
         Command::Ground(args) => {

@@ -132,5 +132,47 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
     authorizer
         .apply(&command, unix_ms)
         .expect("a valid authorization");
-    assert!(authorizer.check(command.target_track_id, unix_ms).is_ok());
+    let authorized_track = command.target_track_id;
+    assert!(authorizer.check(authorized_track, unix_ms).is_ok());
+
+    // The command line beside the page: `tail` prints what the vehicle routes, `abort` wins.
+    let zenoh_endpoint = format!("tcp/127.0.0.1:{zenoh}");
+    let tail = Command::new(bin("trackdrop"))
+        .args([
+            "tail",
+            "fusion/tracks",
+            "--count",
+            "3",
+            "--vehicle",
+            &vehicle,
+        ])
+        .args(["--connect", &zenoh_endpoint])
+        .output()
+        .unwrap();
+    assert!(tail.status.success());
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&tail.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines
+        .iter()
+        .all(|t| t["tracks"].is_array() && t["header"]["source"] == "fusion"));
+    let abort = Command::new(bin("trackdrop"))
+        .args(["abort", "--vehicle", &vehicle, "--connect", &zenoh_endpoint])
+        .arg("--key")
+        .arg(format!("{root}/deploy/sil/operator-demo.key"))
+        .status()
+        .unwrap();
+    assert!(abort.success());
+    let command = wait_for(Duration::from_secs(5), || {
+        std::iter::from_fn(|| commands.try_recv().unwrap())
+            .find(|c| c.action == OperatorAction::Abort)
+    })
+    .expect("the abort on the vehicle's bus");
+    authorizer.apply(&command, unix_ms).expect("a valid abort");
+    assert!(
+        authorizer.check(authorized_track, unix_ms).is_err(),
+        "nothing is authorized after an abort"
+    );
 }

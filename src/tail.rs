@@ -1,0 +1,62 @@
+//! `trackdrop tail TOPIC`: a topic the vehicle routes to the ground, as JSON lines, over Zenoh.
+
+use std::time::{Duration, Instant};
+
+use anyhow::bail;
+use trackdrop_bus::zenoh::ZenohBus;
+use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_messages::{visit_topic, Message, Topic, TopicVisitor};
+
+#[derive(clap::Args)]
+pub struct TailArgs {
+    /// A message topic, e.g. `fusion/tracks` (docs/messages.md).
+    topic: String,
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: String,
+    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
+    vehicle: String,
+    /// Stop after this many messages (default: until Ctrl-C).
+    #[arg(long)]
+    count: Option<u64>,
+    /// Give up when nothing arrives for this long.
+    #[arg(long, default_value_t = 10.0)]
+    timeout_s: f64,
+}
+
+struct Tail<'a> {
+    bus: &'a ZenohBus,
+    args: &'a TailArgs,
+}
+
+impl TopicVisitor for Tail<'_> {
+    type Output = anyhow::Result<()>;
+    fn visit<M: Message>(self, topic: Topic<M>) -> Self::Output {
+        let mut subscriber = self.bus.subscriber(topic)?;
+        let silence = Duration::from_secs_f64(self.args.timeout_s);
+        let (mut printed, mut last) = (0u64, Instant::now());
+        while self.args.count.is_none_or(|n| printed < n) {
+            match subscriber.try_recv() {
+                Ok(Some(message)) => {
+                    println!("{}", serde_json::to_string(&message)?);
+                    printed += 1;
+                    last = Instant::now();
+                }
+                Ok(None) if last.elapsed() > silence => bail!(
+                    "nothing on `{}` from `{}` for {:.0} s: is it routed to the ground (deploy/sil/gateway.toml)?",
+                    topic.name(),
+                    self.args.vehicle,
+                    self.args.timeout_s
+                ),
+                Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+                Err(e) if e.is_bad_message() => eprintln!("skipped a message: {e}"),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(())
+    }
+}
+
+pub fn run(args: &TailArgs) -> anyhow::Result<()> {
+    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
+    visit_topic(&args.topic, Tail { bus: &bus, args })?
+}

@@ -7,7 +7,11 @@
 # table is read over Zenoh and a stand-in service is SIGKILLed to show the supervisor restart
 # it. The recorder logs the flight to MCAP; the run ends with the report of that log (timeline,
 # miss, frame-to-gimbal-command latency) and the in-process oracle drop of the same scenario.
+# The ground station's dashboard is served at http://127.0.0.1:8080/ throughout; with --manual
+# nothing is authorized for you: click Authorize on the dashboard (the run lasts 180 s).
 set -euo pipefail
+manual=false
+if [ "${1:-}" = "--manual" ]; then manual=true; fi
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo build --workspace --release --quiet
@@ -15,9 +19,26 @@ bin=target/release
 
 mkdir -p target/sil-log
 started=$(date +%s)
-"$bin/trackdrop" run deploy/sil.toml --duration-s 60 &
+duration=60
+if $manual; then duration=180; fi
+"$bin/trackdrop" run deploy/sil.toml --duration-s "$duration" &
 supervisor=$!
-trap 'kill "$supervisor" 2> /dev/null || true' EXIT
+"$bin/trackdrop" ground --key deploy/sil/operator-demo.key --listen 127.0.0.1:8080 \
+    > target/sil-ground.txt 2>&1 &
+station=$!
+trap 'kill "$supervisor" "$station" 2> /dev/null || true' EXIT
+echo "== dashboard: http://127.0.0.1:8080/ (open it in a browser to watch the engagement) =="
+
+if $manual; then
+  echo "== click Authorize on the dashboard once the target is confirmed; Ctrl-C ends the run =="
+  wait "$supervisor" || true
+  kill "$station" 2> /dev/null || true
+  trap - EXIT
+  log=$(find target/sil-log -name '*.mcap' -newermt "@$started" | sort | tail -n 1)
+  echo "== the flight log: $log =="
+  "$bin/trackdrop" report "$log"
+  exit 0
+fi
 
 # The operator's decision, from the ground: authorize the confirmed track, then watch.
 "$bin/trackdrop" authorize --key deploy/sil/operator-demo.key --track auto --wait-impact --follow \
@@ -39,6 +60,7 @@ wait "$ground" || status=$?
 cat target/sil-engagement.txt
 kill -INT "$supervisor" 2> /dev/null || true
 wait "$supervisor" || true
+kill "$station" 2> /dev/null || true
 trap - EXIT
 echo "== stopped cleanly =="
 log=$(find target/sil-log -name '*.mcap' -newermt "@$started" | sort | tail -n 1)

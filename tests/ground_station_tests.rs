@@ -109,6 +109,11 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         "the health table lists every service: {summary}"
     );
     assert_eq!(summary["drawn"]["uav"], 1, "{summary}");
+    assert_eq!(
+        summary["thumbnail"],
+        serde_json::json!([320, 240]),
+        "{summary}"
+    );
     assert_eq!(summary["drawn"]["target"], 1, "{summary}");
     assert!(std::fs::metadata(&screenshot).unwrap().len() > 10_000);
 

@@ -254,3 +254,66 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
         .unwrap()
         .contains("MISS DISTANCE"));
 }
+
+#[test]
+fn the_recorder_rotates_files_by_age_and_loses_nothing_between_them() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("rotate");
+    let dir = tempfile::tempdir().unwrap();
+    let logs = dir.path().join("log");
+    let config = dir.path().join("recorder.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "dir = \"{}\"\nrotate_s = 0.4\ntopics = [\"autopilot/uav_state\"]\n",
+            logs.display()
+        ),
+    )
+    .unwrap();
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut states = Outbox::new(
+        bus.publisher(topics::UAV_STATE).unwrap(),
+        Name::new("autopilot").unwrap(),
+        SharedCounters::default(),
+    );
+    let mut recorder = service("trackdrop-recorder", &vehicle, Some(&config));
+    let started = wait_for(Duration::from_secs(5), || {
+        std::fs::read_dir(&logs).ok().and_then(|mut d| d.next())
+    });
+    assert!(started.is_some(), "no log file");
+    std::thread::sleep(Duration::from_millis(300));
+    for i in 0..150 {
+        let state = UavState {
+            position_ned_m: [f64::from(i), 0.0, -20.0],
+            ..Default::default()
+        };
+        states.publish(MonotonicClock.now_ns(), state).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    recorder.signal(libc::SIGTERM);
+    recorder.wait_exit(Duration::from_secs(5)).expect("stopped");
+    let files = logs_in(&logs);
+    assert!(files.len() >= 4, "{} files in about 2 s", files.len());
+    let mut positions = Vec::new();
+    for file in &files {
+        let summary = LogReader::open(file)
+            .unwrap()
+            .for_each(|_, _, _, data| {
+                let s: serde_json::Value = serde_json::from_slice(data).unwrap();
+                positions.push(s["position_ned_m"][0].as_f64().unwrap());
+            })
+            .unwrap();
+        assert_eq!(
+            summary.truncated,
+            None,
+            "{} was not finished",
+            file.display()
+        );
+    }
+    let expected: Vec<f64> = (0..150).map(f64::from).collect();
+    assert_eq!(
+        positions, expected,
+        "every state once, in order, across the files"
+    );
+}

@@ -27,6 +27,11 @@ try:
     wait.until(lambda d: text("link") == "live")
     wait.until(lambda d: "Confirmed" in text("target"))
     services = len(driver.find_elements(By.CSS_SELECTOR, "#services tr")) - 1
+    # The camera thumbnail has loaded: a decoded image of its natural size.
+    wait.until(lambda d: d.execute_script(
+        "const i = document.getElementById('thumbnail'); return i.complete && i.naturalWidth;"))
+    thumbnail = driver.execute_script(
+        "const i = document.getElementById('thumbnail'); return [i.naturalWidth, i.naturalHeight];")
     drawn = {
         "uav": len(driver.find_elements(By.ID, "uav-icon")),
         "target": len(driver.find_elements(By.ID, "target-dot")),
@@ -41,6 +46,7 @@ try:
         "planner": text("planner-state"),
         "operator": text("operator"),
         "services": services,
+        "thumbnail": thumbnail,
         "drawn": drawn,
     }
     driver.save_screenshot(screenshot)

@@ -15,7 +15,9 @@ use trackdrop_messages::{visit_topic, Message, Topic, TopicVisitor, MESSAGE_TOPI
 use trackdrop_runtime::{RunError, ServiceConfig, SharedCounters, StopFlag};
 
 mod service;
+mod thumbnail;
 pub use service::run;
+pub use thumbnail::ThumbnailConfig;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -38,6 +40,8 @@ pub struct Route {
 pub struct GatewayConfig {
     pub zenoh: ZenohSettings,
     pub routes: Vec<Route>,
+    /// JPEG thumbnails of the camera to the ground (none without this table).
+    pub thumbnails: Option<ThumbnailConfig>,
 }
 
 impl Default for GatewayConfig {
@@ -60,6 +64,7 @@ impl Default for GatewayConfig {
                 route("planner/release_plan", ToGround),
                 route("ground/operator_command", FromGround),
             ],
+            thumbnails: None,
         }
     }
 }
@@ -71,6 +76,9 @@ pub const FROM_GROUND_TOPICS: &[&str] = &["ground/operator_command", "diagnostic
 
 impl ServiceConfig for GatewayConfig {
     fn validate(&self) -> Result<(), String> {
+        if let Some(t) = &self.thumbnails {
+            t.validate()?;
+        }
         let mut seen = std::collections::HashMap::new();
         for route in &self.routes {
             if route.direction == Direction::FromGround

@@ -52,6 +52,22 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
             .map_err(|e| RunError::Failed(format!("cannot start the uplink thread: {e}")))?
     };
 
+    let thumbnails = config.thumbnails.map(|thumbnails| {
+        let zenoh = zenoh.clone();
+        let counters = node.counters().clone();
+        let stop = node.stop_flag().clone();
+        let vehicle = node.vehicle().to_owned();
+        let name = format!("{}-thumbnails", node.name());
+        std::thread::spawn(move || {
+            let result =
+                crate::thumbnail::run(zenoh, &vehicle, &name, thumbnails, counters, stop.clone());
+            if let Err(e) = &result {
+                tracing::error!(error = %e, "thumbnails stopped");
+            }
+            result
+        })
+    });
+
     node.set_state(ServiceState::Running)?;
     let topics: Vec<&str> = to_ground.iter().map(String::as_str).collect();
     let downlink = pump(
@@ -69,5 +85,9 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
     let uplink = uplink
         .join()
         .map_err(|_| RunError::Failed("the uplink thread panicked".into()))?;
+    // Thumbnails are a convenience: their failure is logged, never the gateway's.
+    if let Some(thread) = thumbnails {
+        let _ = thread.join();
+    }
     downlink.and(uplink)
 }

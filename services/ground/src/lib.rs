@@ -81,6 +81,7 @@ fn follow(
     let mut health = bus.subscriber(topics::HEALTH)?;
     let mut events = bus.subscriber(topics::SERVICE_EVENT)?;
     let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
+    let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let mut s = snapshot.lock().unwrap_or_else(|e| e.into_inner());
         // A payload that does not decode is skipped; only a broken session ends the station.
@@ -103,6 +104,7 @@ fn follow(
         fold!(health, health);
         fold!(events, event);
         fold!(truth, truth);
+        fold!(thumbnails, thumbnail);
         drop(s);
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -5,8 +5,8 @@ use std::collections::VecDeque;
 
 use serde::Serialize;
 use trackdrop_messages::{
-    GimbalState, Health, PayloadPhase, ReleasePlan, ServiceEvent, SimTruth, TrackStatus, Tracks,
-    UavState,
+    CameraThumbnail, GimbalState, Health, PayloadPhase, ReleasePlan, ServiceEvent, SimTruth,
+    TrackStatus, Tracks, UavState,
 };
 
 /// Points kept per drawn track (at `TRAIL_PERIOD_NS`, five minutes).
@@ -100,6 +100,10 @@ pub struct Snapshot {
     pub truth: Option<Truth>,
     /// What the operator last did from this station, and what came of it.
     pub operator: Option<String>,
+    /// Capture time of the newest camera thumbnail (0: none yet); the page fetches the JPEG.
+    pub thumbnail_ns: u64,
+    #[serde(skip)]
+    pub thumbnail_jpeg: Vec<u8>,
 }
 
 fn name<T: std::fmt::Debug>(value: T) -> String {
@@ -197,6 +201,11 @@ impl Snapshot {
             e.kind,
             e.detail.as_str()
         ));
+    }
+
+    pub fn thumbnail(&mut self, t: &CameraThumbnail) {
+        self.thumbnail_ns = t.header.stamp_ns;
+        self.thumbnail_jpeg = t.jpeg.iter().copied().collect();
     }
 
     pub fn truth(&mut self, t: &SimTruth) {

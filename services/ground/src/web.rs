@@ -33,20 +33,43 @@ pub fn router(app: App) -> Router {
         .route("/", get(|| async { Html(INDEX) }))
         .route("/ws", get(push))
         .route("/api/snapshot", get(snapshot))
+        .route("/thumbnail.jpg", get(thumbnail))
         .route("/api/authorize", post(authorize))
         .route("/api/abort", post(abort))
         .with_state(app)
 }
 
+/// The snapshot without the JPEG, which the page fetches on its own.
 fn current(app: &App) -> Snapshot {
-    app.snapshot
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .clone()
+    let s = app.snapshot.lock().unwrap_or_else(|e| e.into_inner());
+    Snapshot {
+        thumbnail_jpeg: Vec::new(),
+        ..s.clone()
+    }
 }
 
 async fn snapshot(State(app): State<App>) -> Json<Snapshot> {
     Json(current(&app))
+}
+
+async fn thumbnail(State(app): State<App>) -> Response {
+    let jpeg = app
+        .snapshot
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .thumbnail_jpeg
+        .clone();
+    if jpeg.is_empty() {
+        return (StatusCode::NOT_FOUND, "no thumbnail yet").into_response();
+    }
+    (
+        [
+            (axum::http::header::CONTENT_TYPE, "image/jpeg"),
+            (axum::http::header::CACHE_CONTROL, "no-store"),
+        ],
+        jpeg,
+    )
+        .into_response()
 }
 
 async fn push(ws: WebSocketUpgrade, State(app): State<App>) -> Response {

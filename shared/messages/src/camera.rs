@@ -98,7 +98,21 @@ impl FrameHeader {
     }
 }
 
-impl_message!(FrameHeader);
+/// A small JPEG of a recent frame, for the ground station: the gateway makes one every few
+/// frames and sends it over Zenoh only (frames themselves never leave the vehicle).
+pub const MAX_THUMBNAIL_BYTES: usize = 48 * 1024;
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct CameraThumbnail {
+    /// `stamp_ns` is the frame's capture time.
+    pub header: Header,
+    pub width_px: u32,
+    pub height_px: u32,
+    pub jpeg: crate::BoundedVec<u8, MAX_THUMBNAIL_BYTES>,
+}
+
+impl_message!(FrameHeader, CameraThumbnail);
 
 #[cfg(test)]
 mod tests {

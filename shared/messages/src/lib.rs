@@ -24,7 +24,7 @@ mod truth;
 pub mod wire;
 
 pub use bounded::BoundedVec;
-pub use camera::{FrameError, FrameHeader, PixelEncoding};
+pub use camera::{CameraThumbnail, FrameError, FrameHeader, PixelEncoding, MAX_THUMBNAIL_BYTES};
 pub use commands::{
     GimbalMode, GimbalRateCommand, GuidanceSetpoint, PlannerState, RefusalReason, ReleaseCommand,
     ReleasePlan, SetpointKind,

@@ -58,6 +58,8 @@ pub mod topics {
     use super::*;
 
     pub const CAMERA_FRAME: FrameTopic = FrameTopic::new("camera/frame");
+    /// JPEG thumbnails for the ground, made by the gateway.
+    pub const CAMERA_THUMBNAIL: Topic<CameraThumbnail> = Topic::new("camera/thumbnail");
     pub const DETECTIONS: Topic<Detections> = Topic::new("detector/detections");
     pub const UAV_STATE: Topic<UavState> = Topic::new("autopilot/uav_state");
     pub const GIMBAL_STATE: Topic<GimbalState> = Topic::new("autopilot/gimbal_state");
@@ -108,6 +110,7 @@ macro_rules! message_topics {
 }
 
 message_topics!(
+    CAMERA_THUMBNAIL,
     DETECTIONS,
     UAV_STATE,
     GIMBAL_STATE,

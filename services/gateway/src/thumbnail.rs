@@ -1,0 +1,188 @@
+//! Camera thumbnails for the ground: every `every`-th frame, scaled to `width_px` wide and
+//! JPEG-encoded, straight onto Zenoh as `camera/thumbnail` (frames never leave the vehicle).
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use opencv::core::{Mat, Size, Vector};
+use opencv::prelude::*;
+use opencv::{imgcodecs, imgproc};
+use serde::{Deserialize, Serialize};
+use trackdrop_bus::ipc::IpcBus;
+use trackdrop_bus::zenoh::ZenohBus;
+use trackdrop_bus::{FrameSubscriber, Publisher, Transport};
+use trackdrop_messages::{topics, CameraThumbnail, FrameHeader, Header, MAX_THUMBNAIL_BYTES};
+use trackdrop_runtime::{RunError, SharedCounters, StopFlag};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThumbnailConfig {
+    /// One thumbnail per this many frames (5 at 15 Hz: 3 a second).
+    pub every: u32,
+    pub width_px: u32,
+    pub jpeg_quality: i32,
+}
+
+impl Default for ThumbnailConfig {
+    fn default() -> Self {
+        Self {
+            every: 5,
+            width_px: 320,
+            jpeg_quality: 60,
+        }
+    }
+}
+
+impl ThumbnailConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.every == 0 || !(16..=1280).contains(&self.width_px) {
+            return Err("thumbnails: every must be at least 1 and width_px within 16..1280".into());
+        }
+        if !(1..=100).contains(&self.jpeg_quality) {
+            return Err("thumbnails: jpeg_quality must be within 1..100".into());
+        }
+        Ok(())
+    }
+}
+
+/// A thumbnail of one frame, or why there is none.
+fn thumbnail(
+    config: &ThumbnailConfig,
+    header: &FrameHeader,
+    pixels: &[u8],
+) -> Result<CameraThumbnail, String> {
+    let failed = |e: opencv::Error| e.to_string();
+    let rows = Mat::new_rows_cols_with_data::<u8>(
+        header.height_px as i32,
+        header.stride_bytes as i32,
+        pixels,
+    )
+    .map_err(failed)?;
+    let packed_width = (header.width_px * header.encoding.bytes_per_pixel()) as i32;
+    let packed = rows
+        .col_range(&opencv::core::Range::new(0, packed_width).map_err(failed)?)
+        .map_err(failed)?;
+    let image = packed
+        .reshape(
+            header.encoding.bytes_per_pixel() as i32,
+            header.height_px as i32,
+        )
+        .map_err(failed)?;
+    let height_px = (u64::from(config.width_px) * u64::from(header.height_px)
+        / u64::from(header.width_px).max(1))
+    .max(1) as u32;
+    let mut small = Mat::default();
+    imgproc::resize(
+        &image,
+        &mut small,
+        Size::new(config.width_px as i32, height_px as i32),
+        0.0,
+        0.0,
+        imgproc::INTER_AREA,
+    )
+    .map_err(failed)?;
+    let mut jpeg = Vector::<u8>::new();
+    let params = Vector::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, config.jpeg_quality]);
+    imgcodecs::imencode(".jpg", &small, &mut jpeg, &params).map_err(failed)?;
+    if jpeg.len() > MAX_THUMBNAIL_BYTES {
+        return Err(format!(
+            "a {} byte JPEG is over the {MAX_THUMBNAIL_BYTES} bytes a thumbnail holds: lower width_px or jpeg_quality",
+            jpeg.len()
+        ));
+    }
+    let mut out = CameraThumbnail {
+        header: Header {
+            stamp_ns: header.header.stamp_ns,
+            seq: header.header.seq,
+            ..header.header
+        },
+        width_px: config.width_px,
+        height_px,
+        ..Default::default()
+    };
+    for byte in jpeg.iter() {
+        out.jpeg.push(byte).map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// Runs on its own thread with its own iceoryx2 node until `stop`.
+pub fn run(
+    zenoh: Arc<ZenohBus>,
+    vehicle: &str,
+    name: &str,
+    config: ThumbnailConfig,
+    counters: SharedCounters,
+    stop: StopFlag,
+) -> Result<(), RunError> {
+    let bus = IpcBus::open(vehicle, name)?;
+    let mut frames = bus.frame_subscriber(topics::CAMERA_FRAME)?;
+    let mut out = zenoh.publisher(topics::CAMERA_THUMBNAIL)?;
+    let mut count = 0u64;
+    while !stop.is_requested() {
+        loop {
+            let made = frames.try_recv_with(|header, pixels| {
+                count += 1;
+                (count % u64::from(config.every) == 1 % u64::from(config.every))
+                    .then(|| thumbnail(&config, header, pixels))
+            });
+            match made {
+                Ok(Some(Some(Ok(thumb)))) => {
+                    out.send(&thumb)?;
+                    counters.published();
+                }
+                Ok(Some(Some(Err(why)))) => counters.reject(&why),
+                Ok(Some(None)) => {}
+                Ok(None) => break,
+                Err(e) if e.is_bad_message() => counters.reject(&e),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        bus.wait_any(&[frames.waker()], Duration::from_millis(100))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use trackdrop_messages::PixelEncoding;
+
+    use super::*;
+
+    #[test]
+    fn a_frame_becomes_a_small_jpeg_of_the_same_picture() {
+        let (w, h) = (640u32, 480u32);
+        let mut pixels = vec![40u8; (w * h * 3) as usize];
+        // The right half white: the thumbnail's right half must be white too.
+        for row in pixels.chunks_exact_mut((w * 3) as usize) {
+            row[(w * 3 / 2) as usize..].fill(255);
+        }
+        let header = FrameHeader::packed(
+            Header {
+                stamp_ns: 77,
+                seq: 3,
+                ..Default::default()
+            },
+            w,
+            h,
+            PixelEncoding::Bgr8,
+        );
+        let thumb = thumbnail(&ThumbnailConfig::default(), &header, &pixels).unwrap();
+        assert_eq!(
+            (thumb.width_px, thumb.height_px, thumb.header.stamp_ns),
+            (320, 240, 77)
+        );
+        let bytes: Vec<u8> = thumb.jpeg.iter().copied().collect();
+        assert!(bytes.len() < 8_000, "{} bytes", bytes.len());
+        let decoded =
+            imgcodecs::imdecode(&Vector::<u8>::from_slice(&bytes), imgcodecs::IMREAD_COLOR)
+                .unwrap();
+        let at = |x: i32| decoded.at_2d::<opencv::core::Vec3b>(120, x).unwrap()[0];
+        assert!(
+            at(40).abs_diff(40) <= 4 && at(280) >= 250,
+            "{} {}",
+            at(40),
+            at(280)
+        );
+    }
+}

@@ -20,58 +20,10 @@ const DEMO_PUBLIC_KEY: &str = "66ce1f8b190d91f6eb0425e5c797f48241cd7f9c2d012635c
 #[test]
 fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner() {
     let _serial = serial();
-    let root = env!("CARGO_MANIFEST_DIR");
     let vehicle = unique_vehicle("ground");
     let dir = tempfile::tempdir().unwrap();
-    let (zenoh, mavlink, http) = (free_port(), free_port(), free_port());
-    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).unwrap();
-    write(
-        "sim.toml",
-        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{mavlink}\"\nudp_send = \"\"\n"),
-    );
-    write(
-        "autopilot.toml",
-        format!("connection = \"tcpout:127.0.0.1:{mavlink}\"\nreconnect_s = 0.2\n"),
-    );
-    let gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
-    write(
-        "gateway.toml",
-        gateway.replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{zenoh}")),
-    );
-    let planner = format!("{root}/deploy/sil/planner.toml");
-    let services = [
-        ("sim", "trackdrop-sim", Some("sim.toml".to_owned())),
-        (
-            "autopilot",
-            "trackdrop-autopilot",
-            Some("autopilot.toml".to_owned()),
-        ),
-        ("detector", "trackdrop-detector", None),
-        ("geolocator", "trackdrop-geolocator", None),
-        ("fusion", "trackdrop-fusion", None),
-        ("gimbal", "trackdrop-gimbal", None),
-        ("planner", "trackdrop-planner", Some(planner)),
-        (
-            "gateway",
-            "trackdrop-gateway",
-            Some("gateway.toml".to_owned()),
-        ),
-    ]
-    .iter()
-    .map(|(name, binary, config)| {
-        let config = config
-            .as_ref()
-            .map(|c| format!("config = \"{c}\"\n"))
-            .unwrap_or_default();
-        format!("[[service]]\nname = \"{name}\"\nbinary = \"{binary}\"\n{config}")
-    })
-    .collect::<String>();
-    let deploy = deploy_file(
-        dir.path(),
-        &vehicle,
-        &format!("[supervisor.zenoh]\nmode = \"router\"\nlisten = [\"tcp/127.0.0.1:{zenoh}\"]\nconnect = []\nmulticast_scouting = false\n"),
-        &services,
-    );
+    let http = free_port();
+    let (deploy, zenoh) = sil_deploy(dir.path(), &vehicle, "");
     let bus = IpcBus::open(&vehicle, "test").unwrap();
     let mut commands = bus.subscriber(topics::OPERATOR_COMMAND).unwrap();
     let _stack = Running::spawn(
@@ -85,7 +37,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
             .args(["--connect", &format!("tcp/127.0.0.1:{zenoh}")])
             .args(["--listen", &format!("127.0.0.1:{http}")])
             .arg("--key")
-            .arg(format!("{root}/deploy/sil/operator-demo.key")),
+            .arg(demo_operator_key()),
     );
     let screenshot = dir.path().join("dashboard.png");
     let page = Command::new(python())
@@ -166,7 +118,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
     let abort = Command::new(bin("trackdrop"))
         .args(["abort", "--vehicle", &vehicle, "--connect", &zenoh_endpoint])
         .arg("--key")
-        .arg(format!("{root}/deploy/sil/operator-demo.key"))
+        .arg(demo_operator_key())
         .status()
         .unwrap();
     assert!(abort.success());

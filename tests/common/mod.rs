@@ -180,3 +180,67 @@ pub fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
     }
     Running::spawn(&mut command)
 }
+
+/// A SIL deploy of its own: the simulator and the pipeline under the supervisor, on `vehicle`,
+/// with free MAVLink and Zenoh ports, the SIL planner (the demo operator key) and gateway, and
+/// `extra` TOML appended (more services). Returns the deploy file and the Zenoh port.
+pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let (zenoh, mavlink) = (free_port(), free_port());
+    let write = |name: &str, text: String| std::fs::write(dir.join(name), text).unwrap();
+    write(
+        "sim.toml",
+        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{mavlink}\"\nudp_send = \"\"\n"),
+    );
+    write(
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{mavlink}\"\nreconnect_s = 0.2\n"),
+    );
+    let gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
+    write(
+        "gateway.toml",
+        gateway.replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{zenoh}")),
+    );
+    let planner = format!("{root}/deploy/sil/planner.toml");
+    let services = [
+        ("sim", "trackdrop-sim", Some("sim.toml".to_owned())),
+        (
+            "autopilot",
+            "trackdrop-autopilot",
+            Some("autopilot.toml".to_owned()),
+        ),
+        ("detector", "trackdrop-detector", None),
+        ("geolocator", "trackdrop-geolocator", None),
+        ("fusion", "trackdrop-fusion", None),
+        ("gimbal", "trackdrop-gimbal", None),
+        ("planner", "trackdrop-planner", Some(planner)),
+        (
+            "gateway",
+            "trackdrop-gateway",
+            Some("gateway.toml".to_owned()),
+        ),
+    ]
+    .iter()
+    .map(|(name, binary, config)| {
+        let config = config
+            .as_ref()
+            .map(|c| format!("config = \"{c}\"\n"))
+            .unwrap_or_default();
+        format!(
+            "[[service]]\nname = \"{name}\"\nbinary = \"{binary}\"\nrestart = \"always\"\n{config}"
+        )
+    })
+    .collect::<String>();
+    let deploy = deploy_file(
+        dir,
+        vehicle,
+        &format!("health_period_ms = 100\n[supervisor.zenoh]\nmode = \"router\"\nlisten = [\"tcp/127.0.0.1:{zenoh}\"]\nconnect = []\nmulticast_scouting = false\n"),
+        &(services + extra),
+    );
+    (deploy, zenoh)
+}
+
+/// The SIL demo operator's private key, which deploy/sil/planner.toml trusts.
+pub fn demo_operator_key() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/sil/operator-demo.key")
+}

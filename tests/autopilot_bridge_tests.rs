@@ -58,23 +58,7 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     let _serial = serial();
     let vehicle = unique_vehicle("bridge");
     let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
-    let scenario = format!(
-        "{}/deploy/scenarios/drop-20m.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let sim_config = write(
-        dir.path(),
-        "sim.toml",
-        format!("scenario = \"{scenario}\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
-    );
-    let bridge_config = write(
-        dir.path(),
-        "autopilot.toml",
-        format!(
-            "connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\nlink_timeout_s = 1.5\n"
-        ),
-    );
+    let (sim_config, bridge_config) = sim_and_bridge(dir.path(), "link_timeout_s = 1.5\n");
     let bus = IpcBus::open(&vehicle, "test").unwrap();
     let mut uav = bus.subscriber(topics::UAV_STATE).unwrap();
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();

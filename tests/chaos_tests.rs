@@ -157,15 +157,13 @@ fn every_service_killed_in_turn_is_back_within_a_second_and_nothing_is_released_
     let _serial = serial();
     let vehicle = unique_vehicle("chaos");
     let dir = tempfile::tempdir().unwrap();
-    let recorder = format!(
-        "[[service]]\nname = \"recorder\"\nbinary = \"trackdrop-recorder\"\nrestart = \"always\"\nconfig = \"recorder.toml\"\n"
-    );
+    let recorder = "[[service]]\nname = \"recorder\"\nbinary = \"trackdrop-recorder\"\nrestart = \"always\"\nconfig = \"recorder.toml\"\n";
     std::fs::write(
         dir.path().join("recorder.toml"),
         format!("dir = \"{}\"\n", dir.path().join("log").display()),
     )
     .unwrap();
-    let (deploy, _) = sil_deploy(dir.path(), &vehicle, &recorder);
+    let (deploy, _) = sil_deploy(dir.path(), &vehicle, recorder);
     let bus = IpcBus::open(&vehicle, "chaos").unwrap();
     let mut watch = Watch {
         health: bus.subscriber(topics::HEALTH).unwrap(),

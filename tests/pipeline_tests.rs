@@ -27,23 +27,7 @@ struct Outcome {
 fn run_pipeline(name: &str, with_gimbal: bool) -> Outcome {
     let vehicle = unique_vehicle(name);
     let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
-    let scenario = format!(
-        "{}/deploy/scenarios/drop-20m.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let sim_config = dir.path().join("sim.toml");
-    std::fs::write(
-        &sim_config,
-        format!("scenario = \"{scenario}\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
-    )
-    .unwrap();
-    let bridge_config = dir.path().join("autopilot.toml");
-    std::fs::write(
-        &bridge_config,
-        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n"),
-    )
-    .unwrap();
+    let (sim_config, bridge_config) = sim_and_bridge(dir.path(), "");
 
     let bus = IpcBus::open(&vehicle, "test").unwrap();
     let mut tracks = bus.subscriber(topics::TRACKS).unwrap();

@@ -42,22 +42,13 @@ fn engage(
     let _serial = serial();
     let vehicle = unique_vehicle(name);
     let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
     let key = SigningKey::from_bytes(&[7u8; 32]);
-    let root = env!("CARGO_MANIFEST_DIR");
+    let (sim, bridge) = sim_and_bridge(dir.path(), "");
     let write = |file: &str, text: String| {
         let path = dir.path().join(file);
         std::fs::write(&path, text).unwrap();
         path
     };
-    let sim = write(
-        "sim.toml",
-        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
-    );
-    let bridge = write(
-        "autopilot.toml",
-        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n"),
-    );
     let planner = write(
         "planner.toml",
         format!(

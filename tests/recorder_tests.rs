@@ -55,11 +55,7 @@ fn record_and_stop(signal: i32) -> (Vec<(String, Vec<u8>)>, Option<String>) {
         .unwrap();
     let recorder = service("trackdrop-recorder", &vehicle, Some(&config));
     // The recorder is up once its log file exists.
-    let started = wait_for(Duration::from_secs(5), || {
-        std::fs::read_dir(dir.path().join("log"))
-            .ok()
-            .and_then(|mut d| d.next())
-    });
+    let started = first_file_in(&dir.path().join("log"), Duration::from_secs(5));
     assert!(started.is_some(), "no log file");
     std::thread::sleep(Duration::from_millis(300));
     for i in 0..50 {
@@ -277,9 +273,7 @@ fn the_recorder_rotates_files_by_age_and_loses_nothing_between_them() {
         SharedCounters::default(),
     );
     let mut recorder = service("trackdrop-recorder", &vehicle, Some(&config));
-    let started = wait_for(Duration::from_secs(5), || {
-        std::fs::read_dir(&logs).ok().and_then(|mut d| d.next())
-    });
+    let started = first_file_in(&logs, Duration::from_secs(5));
     assert!(started.is_some(), "no log file");
     std::thread::sleep(Duration::from_millis(300));
     for i in 0..150 {

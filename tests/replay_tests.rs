@@ -54,9 +54,7 @@ fn record_fusion(dir: &std::path::Path) -> std::path::PathBuf {
     );
     let mut recorder = service("trackdrop-recorder", &vehicle, Some(&config));
     let _fusion = service("trackdrop-fusion", &vehicle, None);
-    let started = wait_for(Duration::from_secs(5), || {
-        std::fs::read_dir(&logs).ok().and_then(|mut d| d.next())
-    });
+    let started = first_file_in(&logs, Duration::from_secs(5));
     assert!(started.is_some(), "no log file");
     // Both up and subscribed before the first observation (fusion's inputs must be whole).
     std::thread::sleep(Duration::from_millis(800));

@@ -181,21 +181,45 @@ pub fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
     Running::spawn(&mut command)
 }
 
+/// Configs for the simulator (drop-20m, MAVLink on a free TCP port) and an autopilot bridge
+/// that connects to it, written into `dir`; `bridge_extra` is appended to the bridge's TOML.
+pub fn sim_and_bridge(dir: &Path, bridge_extra: &str) -> (PathBuf, PathBuf) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let port = free_port();
+    let sim = dir.join("sim.toml");
+    std::fs::write(
+        &sim,
+        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
+    )
+    .unwrap();
+    let bridge = dir.join("autopilot.toml");
+    std::fs::write(
+        &bridge,
+        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n{bridge_extra}"),
+    )
+    .unwrap();
+    (sim, bridge)
+}
+
+/// The first file to appear in `dir` (a service's log, say), waited for.
+pub fn first_file_in(dir: &Path, timeout: Duration) -> Option<PathBuf> {
+    wait_for(timeout, || {
+        std::fs::read_dir(dir)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+            .map(|e| e.path())
+    })
+}
+
 /// A SIL deploy of its own: the simulator and the pipeline under the supervisor, on `vehicle`,
 /// with free MAVLink and Zenoh ports, the SIL planner (the demo operator key) and gateway, and
 /// `extra` TOML appended (more services). Returns the deploy file and the Zenoh port.
 pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
     let root = env!("CARGO_MANIFEST_DIR");
-    let (zenoh, mavlink) = (free_port(), free_port());
+    let zenoh = free_port();
+    sim_and_bridge(dir, "");
     let write = |name: &str, text: String| std::fs::write(dir.join(name), text).unwrap();
-    write(
-        "sim.toml",
-        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{mavlink}\"\nudp_send = \"\"\n"),
-    );
-    write(
-        "autopilot.toml",
-        format!("connection = \"tcpout:127.0.0.1:{mavlink}\"\nreconnect_s = 0.2\n"),
-    );
     let gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
     write(
         "gateway.toml",

@@ -28,6 +28,25 @@ fn logs_in(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     logs
 }
 
+/// The recorder on `vehicle`, once its first log file exists in `logs` and it has subscribed.
+fn start_recorder(vehicle: &str, config: &std::path::Path, logs: &std::path::Path) -> Running {
+    let recorder = service("trackdrop-recorder", vehicle, Some(config));
+    assert!(
+        first_file_in(logs, Duration::from_secs(5)).is_some(),
+        "no log file"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    recorder
+}
+
+/// The i-th of the UAV states a test publishes: its north position is i.
+fn state(i: u32) -> UavState {
+    UavState {
+        position_ned_m: [f64::from(i), 0.0, -20.0],
+        ..Default::default()
+    }
+}
+
 /// Publishes 50 UAV states and 6 frames, then stops the recorder with `signal`; returns what
 /// the log holds per topic.
 fn record_and_stop(signal: i32) -> (Vec<(String, Vec<u8>)>, Option<String>) {
@@ -53,17 +72,9 @@ fn record_and_stop(signal: i32) -> (Vec<(String, Vec<u8>)>, Option<String>) {
     let mut frames = bus
         .frame_publisher(topics::CAMERA_FRAME, (w * h * 3) as usize)
         .unwrap();
-    let recorder = service("trackdrop-recorder", &vehicle, Some(&config));
-    // The recorder is up once its log file exists.
-    let started = first_file_in(&dir.path().join("log"), Duration::from_secs(5));
-    assert!(started.is_some(), "no log file");
-    std::thread::sleep(Duration::from_millis(300));
+    let recorder = start_recorder(&vehicle, &config, &dir.path().join("log"));
     for i in 0..50 {
-        let state = UavState {
-            position_ned_m: [f64::from(i), 0.0, -20.0],
-            ..Default::default()
-        };
-        states.publish(MonotonicClock.now_ns(), state).unwrap();
+        states.publish(MonotonicClock.now_ns(), state(i)).unwrap();
         if i % 8 == 0 {
             let header = FrameHeader::packed(
                 Header {
@@ -272,16 +283,9 @@ fn the_recorder_rotates_files_by_age_and_loses_nothing_between_them() {
         Name::new("autopilot").unwrap(),
         SharedCounters::default(),
     );
-    let mut recorder = service("trackdrop-recorder", &vehicle, Some(&config));
-    let started = first_file_in(&logs, Duration::from_secs(5));
-    assert!(started.is_some(), "no log file");
-    std::thread::sleep(Duration::from_millis(300));
+    let mut recorder = start_recorder(&vehicle, &config, &logs);
     for i in 0..150 {
-        let state = UavState {
-            position_ned_m: [f64::from(i), 0.0, -20.0],
-            ..Default::default()
-        };
-        states.publish(MonotonicClock.now_ns(), state).unwrap();
+        states.publish(MonotonicClock.now_ns(), state(i)).unwrap();
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(200));

@@ -131,8 +131,8 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         while states.front().is_some_and(|(at, _, _)| *at <= t) {
             let (_, u, g) = states.pop_front().expect("checked");
             // Out-of-order samples are refused by the histories, as on the bus.
-            let _ = locator.add_uav(&u);
-            let _ = locator.add_gimbal(&g);
+            let _ = locator.add_uav(&u, now);
+            let _ = locator.add_gimbal(&g, now);
             (uav, gimbal) = (Some(u), Some(g));
         }
         if let Some(index) = camera.exposure_due(t) {

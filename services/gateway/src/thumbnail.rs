@@ -4,14 +4,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use opencv::core::{Mat, Size, Vector};
-use opencv::prelude::*;
-use opencv::{imgcodecs, imgproc};
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{FrameSubscriber, Publisher, Transport};
-use trackdrop_messages::{topics, CameraThumbnail, FrameHeader, Header, MAX_THUMBNAIL_BYTES};
+use trackdrop_messages::{topics, CameraThumbnail, FrameHeader, MAX_THUMBNAIL_BYTES};
+use trackdrop_record::frame_jpeg;
 use trackdrop_runtime::{RunError, SharedCounters, StopFlag};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -51,56 +49,21 @@ fn thumbnail(
     header: &FrameHeader,
     pixels: &[u8],
 ) -> Result<CameraThumbnail, String> {
-    let failed = |e: opencv::Error| e.to_string();
-    let rows = Mat::new_rows_cols_with_data::<u8>(
-        header.height_px as i32,
-        header.stride_bytes as i32,
-        pixels,
-    )
-    .map_err(failed)?;
-    let packed_width = (header.width_px * header.encoding.bytes_per_pixel()) as i32;
-    let packed = rows
-        .col_range(&opencv::core::Range::new(0, packed_width).map_err(failed)?)
-        .map_err(failed)?;
-    let image = packed
-        .reshape(
-            header.encoding.bytes_per_pixel() as i32,
-            header.height_px as i32,
-        )
-        .map_err(failed)?;
-    let height_px = (u64::from(config.width_px) * u64::from(header.height_px)
-        / u64::from(header.width_px).max(1))
-    .max(1) as u32;
-    let mut small = Mat::default();
-    imgproc::resize(
-        &image,
-        &mut small,
-        Size::new(config.width_px as i32, height_px as i32),
-        0.0,
-        0.0,
-        imgproc::INTER_AREA,
-    )
-    .map_err(failed)?;
-    let mut jpeg = Vector::<u8>::new();
-    let params = Vector::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, config.jpeg_quality]);
-    imgcodecs::imencode(".jpg", &small, &mut jpeg, &params).map_err(failed)?;
-    if jpeg.len() > MAX_THUMBNAIL_BYTES {
+    let jpeg = frame_jpeg(header, pixels, config.jpeg_quality, Some(config.width_px))
+        .map_err(|e| e.to_string())?;
+    if jpeg.bytes.len() > MAX_THUMBNAIL_BYTES {
         return Err(format!(
             "a {} byte JPEG is over the {MAX_THUMBNAIL_BYTES} bytes a thumbnail holds: lower width_px or jpeg_quality",
-            jpeg.len()
+            jpeg.bytes.len()
         ));
     }
     let mut out = CameraThumbnail {
-        header: Header {
-            stamp_ns: header.header.stamp_ns,
-            seq: header.header.seq,
-            ..header.header
-        },
-        width_px: config.width_px,
-        height_px,
+        header: header.header,
+        width_px: jpeg.width_px,
+        height_px: jpeg.height_px,
         ..Default::default()
     };
-    for byte in jpeg.iter() {
+    for byte in jpeg.bytes {
         out.jpeg.push(byte).map_err(|e| e.to_string())?;
     }
     Ok(out)
@@ -145,7 +108,10 @@ pub fn run(
 
 #[cfg(test)]
 mod tests {
-    use trackdrop_messages::PixelEncoding;
+    use opencv::core::Vector;
+    use opencv::imgcodecs;
+    use opencv::prelude::*;
+    use trackdrop_messages::{Header, PixelEncoding};
 
     use super::*;
 

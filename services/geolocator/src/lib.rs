@@ -55,17 +55,17 @@ pub fn run<T: Transport>(
     node.set_state(ServiceState::Running)?;
     while !node.should_stop() {
         let counters = node.counters().clone();
+        let now = node.now_ns();
         node.drain(&mut uav, |s| {
-            if let Err(e) = locator.add_uav(&s) {
+            if let Err(e) = locator.add_uav(&s, now) {
                 counters.reject(&e);
             }
         })?;
         node.drain(&mut gimbal, |g| {
-            if let Err(e) = locator.add_gimbal(&g) {
+            if let Err(e) = locator.add_gimbal(&g, now) {
                 counters.reject(&e);
             }
         })?;
-        let now = node.now_ns();
         node.drain(&mut detections, |d| locator.add_detections(d, now))?;
         for result in locator.ready(now) {
             match result {

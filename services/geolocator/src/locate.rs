@@ -68,6 +68,32 @@ impl Default for LocateConfig {
     }
 }
 
+/// A platform state that does not enter the history, and why.
+#[derive(Debug, thiserror::Error)]
+pub enum StateRejected {
+    #[error("a state with a NaN or infinite field")]
+    NotFinite,
+    #[error("an attitude quaternion of norm {0:.3} is not a rotation")]
+    NotARotation(f64),
+    /// A stamp this far ahead of the clock would shut out every later state as out of order.
+    #[error("a state stamped {ahead_ms} ms in the future")]
+    FromTheFuture { ahead_ms: u64 },
+    #[error(transparent)]
+    History(#[from] HistoryError),
+}
+
+/// A state stamped further ahead of the receiver's clock than this is refused.
+const MAX_AHEAD_NS: u64 = 500_000_000;
+
+fn not_from_the_future(stamp_ns: u64, now_ns: u64) -> Result<(), StateRejected> {
+    match stamp_ns.checked_sub(now_ns) {
+        Some(ahead) if ahead > MAX_AHEAD_NS => Err(StateRejected::FromTheFuture {
+            ahead_ms: ahead / 1_000_000,
+        }),
+        _ => Ok(()),
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LocateError {
     #[error("camera: {0}")]
@@ -155,7 +181,28 @@ impl Locator {
         })
     }
 
-    pub fn add_uav(&mut self, s: &UavState) -> Result<(), HistoryError> {
+    /// A UAV state received at `now_ns`, checked before it can become a pose or the home.
+    pub fn add_uav(&mut self, s: &UavState, now_ns: u64) -> Result<(), StateRejected> {
+        let numbers = s
+            .position_ned_m
+            .iter()
+            .chain(&s.velocity_ned_m_s)
+            .chain(&s.ned_from_body_wxyz)
+            .chain(&s.body_rates_rad_s)
+            .chain([&s.latitude_deg, &s.longitude_deg, &s.altitude_amsl_m]);
+        if !numbers.into_iter().all(|v| v.is_finite()) {
+            return Err(StateRejected::NotFinite);
+        }
+        let norm = s
+            .ned_from_body_wxyz
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
+        if (norm - 1.0).abs() > 0.01 {
+            return Err(StateRejected::NotARotation(norm));
+        }
+        not_from_the_future(s.header.stamp_ns, now_ns)?;
         let [w, x, y, z] = s.ned_from_body_wxyz;
         let body = Body {
             position: s.position_ned_m.into(),
@@ -172,11 +219,17 @@ impl Locator {
             });
             self.home = Some(Home(here.to_wgs84(&-body.position)));
         }
-        self.body.push(s.header.stamp_ns, body)
+        Ok(self.body.push(s.header.stamp_ns, body)?)
     }
 
-    pub fn add_gimbal(&mut self, g: &GimbalState) -> Result<(), HistoryError> {
-        self.gimbal.push(
+    /// A gimbal state received at `now_ns`.
+    pub fn add_gimbal(&mut self, g: &GimbalState, now_ns: u64) -> Result<(), StateRejected> {
+        let numbers = [g.yaw_rad, g.tilt_rad, g.yaw_rate_rad_s, g.tilt_rate_rad_s];
+        if !numbers.iter().all(|v| v.is_finite()) {
+            return Err(StateRejected::NotFinite);
+        }
+        not_from_the_future(g.header.stamp_ns, now_ns)?;
+        Ok(self.gimbal.push(
             g.header.stamp_ns,
             Gimbal {
                 joints: GimbalJoints {
@@ -185,7 +238,7 @@ impl Locator {
                 },
                 rates: (g.yaw_rate_rad_s, g.tilt_rate_rad_s),
             },
-        )
+        )?)
     }
 
     /// Queues a frame's detections, received at `now_ns`.

@@ -9,16 +9,12 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use opencv::core::{Mat, Vector};
-use opencv::imgcodecs;
-use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{FrameSubscriber, OpenError, Subscriber, Transport};
 use trackdrop_messages::{
-    topics, visit_topic, FrameHeader, Message, ServiceState, Topic, TopicVisitor,
-    MESSAGE_TOPIC_NAMES,
+    topics, visit_topic, Message, ServiceState, Topic, TopicVisitor, MESSAGE_TOPIC_NAMES,
 };
-use trackdrop_record::{LogWriter, RecordError};
+use trackdrop_record::{frame_jpeg, LogWriter, RecordError};
 use trackdrop_runtime::{require_positive, RunError, ServiceConfig, ServiceNode, SharedCounters};
 
 pub use file_name::log_name;
@@ -209,7 +205,6 @@ pub fn run<T: Transport>(
     let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes)?;
     let period = Duration::from_secs_f64(1.0 / config.poll_hz);
     let mut frame_count = 0u64;
-    let quality = Vector::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, config.jpeg_quality]);
     node.set_state(ServiceState::Running)?;
     while !node.should_stop() {
         let counters = node.counters().clone();
@@ -221,9 +216,9 @@ pub fn run<T: Transport>(
             let result = frames.try_recv_with(|header, pixels| -> Result<(), RunError> {
                 log.frame(utc_ns(), header).map_err(failed)?;
                 if config.image_every > 0 && frame_count % u64::from(config.image_every) == 0 {
-                    let jpeg = encode_jpeg(header, pixels, &quality)
+                    let jpeg = frame_jpeg(header, pixels, config.jpeg_quality, None)
                         .map_err(|e| RunError::Failed(format!("JPEG: {e}")))?;
-                    log.jpeg(utc_ns(), header.header.stamp_ns, &jpeg)
+                    log.jpeg(utc_ns(), header.header.stamp_ns, &jpeg.bytes)
                         .map_err(failed)?;
                 }
                 Ok(())
@@ -255,23 +250,4 @@ pub fn run<T: Transport>(
         node.wait(&[], period)?;
     }
     file.close()
-}
-
-fn encode_jpeg(
-    header: &FrameHeader,
-    pixels: &[u8],
-    quality: &Vector<i32>,
-) -> Result<Vec<u8>, opencv::Error> {
-    let channels = header.encoding.bytes_per_pixel() as i32;
-    let rows = Mat::new_rows_cols_with_data::<u8>(
-        header.height_px as i32,
-        header.stride_bytes as i32,
-        pixels,
-    )?;
-    let width = (header.width_px * header.encoding.bytes_per_pixel()) as i32;
-    let packed = rows.col_range(&opencv::core::Range::new(0, width)?)?;
-    let image = packed.reshape(channels, header.height_px as i32)?;
-    let mut jpeg = Vector::<u8>::new();
-    imgcodecs::imencode(".jpg", &image, &mut jpeg, quality)?;
-    Ok(jpeg.to_vec())
 }

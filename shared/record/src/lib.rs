@@ -10,10 +10,12 @@
 //! to its last whole chunk.
 
 mod decode;
+mod jpeg;
 mod read;
 mod write;
 
 pub use decode::decode;
+pub use jpeg::{frame_jpeg, Jpeg};
 pub use read::{LogReader, ReadSummary};
 pub use write::LogWriter;
 

@@ -34,7 +34,7 @@ fn feed(locator: &mut Locator, from_s: f64, to_s: f64) {
             ..Default::default()
         };
         uav.header.stamp_ns = (t * 1e9) as u64;
-        locator.add_uav(&uav).unwrap();
+        locator.add_uav(&uav, uav.header.stamp_ns).unwrap();
         let mut g = GimbalState {
             yaw_rad: p.joints.yaw_rad,
             tilt_rad: p.joints.tilt_rad,
@@ -43,7 +43,7 @@ fn feed(locator: &mut Locator, from_s: f64, to_s: f64) {
             ..Default::default()
         };
         g.header.stamp_ns = (t * 1e9) as u64;
-        locator.add_gimbal(&g).unwrap();
+        locator.add_gimbal(&g, g.header.stamp_ns).unwrap();
         t += 0.02;
     }
 }
@@ -118,5 +118,60 @@ fn a_frame_ahead_of_the_states_waits_and_one_left_behind_is_dropped() {
     assert!(matches!(
         locator.ready(0).as_slice(),
         [Err(LocateError::NoPose(_))]
+    ));
+}
+
+#[test]
+fn hostile_states_are_refused_before_they_reach_the_history_or_the_home() {
+    let mut locator = Locator::new(&LocateConfig::default()).unwrap();
+    let now = 10_000_000_000;
+    let good = |stamp_ns: u64| {
+        let mut s = UavState {
+            position_ned_m: [0.0, 0.0, -20.0],
+            ned_from_body_wxyz: [1.0, 0.0, 0.0, 0.0],
+            latitude_deg: 47.0,
+            longitude_deg: 8.0,
+            altitude_amsl_m: 500.0,
+            ..Default::default()
+        };
+        s.header.stamp_ns = stamp_ns;
+        s
+    };
+    let nan = UavState {
+        position_ned_m: [f64::NAN, 0.0, -20.0],
+        ..good(now)
+    };
+    assert!(matches!(
+        locator.add_uav(&nan, now),
+        Err(StateRejected::NotFinite)
+    ));
+    assert!(locator.home.is_none(), "a NaN state never sets the home");
+    let zero = UavState {
+        ned_from_body_wxyz: [0.0; 4],
+        ..good(now)
+    };
+    assert!(matches!(
+        locator.add_uav(&zero, now),
+        Err(StateRejected::NotARotation(_))
+    ));
+    // A day ahead: refused, so the states that follow still get in.
+    let future = good(now + 86_400_000_000_000);
+    assert!(matches!(
+        locator.add_uav(&future, now),
+        Err(StateRejected::FromTheFuture { .. })
+    ));
+    locator.add_uav(&good(now), now).unwrap();
+    locator
+        .add_uav(&good(now + 20_000_000), now + 20_000_000)
+        .unwrap();
+    assert!(locator.home.is_some());
+    let mut g = GimbalState {
+        tilt_rad: f64::INFINITY,
+        ..Default::default()
+    };
+    g.header.stamp_ns = now;
+    assert!(matches!(
+        locator.add_gimbal(&g, now),
+        Err(StateRejected::NotFinite)
     ));
 }

@@ -269,7 +269,11 @@ impl Locator {
                 Ok(pose) => {
                     let frame = *frame;
                     self.waiting.pop_front();
-                    out.push(Ok(self.locate_all(&frame, &pose)));
+                    let (found, failed) = self.locate_all(&frame, &pose);
+                    out.push(Ok(found));
+                    // A box that cannot be cast (off the image, NaN, above the horizon) is
+                    // counted, never dropped in silence.
+                    out.extend(failed.into_iter().map(|e| Err(e.into())));
                 }
                 // Newer than the states: wait for them, unless it has waited long enough.
                 Err(HistoryError::NotCovered { latest_ns, .. }) if t > latest_ns => {
@@ -293,12 +297,21 @@ impl Locator {
         out
     }
 
-    fn locate_all(&self, frame: &Detections, pose: &Pose) -> Vec<Observation> {
-        let mut out = Vec::new();
+    /// The frame's boxes cast to the ground, and why the others could not be.
+    fn locate_all(
+        &self,
+        frame: &Detections,
+        pose: &Pose,
+    ) -> (Vec<Observation>, Vec<GeolocateError>) {
+        let (mut out, mut failed) = (Vec::new(), Vec::new());
         for d in frame.detections.iter() {
             let pixel = Vector2::new(f64::from(d.centre_px[0]), f64::from(d.centre_px[1]));
-            let Ok(fix) = self.geolocator.locate(pixel, pose) else {
-                continue;
+            let fix = match self.geolocator.locate(pixel, pose) {
+                Ok(fix) => fix,
+                Err(e) => {
+                    failed.push(e);
+                    continue;
+                }
             };
             let wgs = self.home.map(|h| h.to_wgs84(&fix.point_ned_m));
             let f = fix.features;
@@ -323,7 +336,7 @@ impl Locator {
             o.header.stamp_ns = frame.header.stamp_ns;
             out.push(o);
         }
-        out
+        (out, failed)
     }
 }
 

@@ -301,6 +301,16 @@ fn status_without_a_vehicle_says_so_instead_of_hanging_or_panicking() {
     assert!(stderr.contains("is `trackdrop run` up"), "{stderr}");
 }
 
+/// `trackdrop run --check DEPLOY`, run in the repository.
+fn check_deploy(deploy: &std::path::Path) -> std::process::Output {
+    Command::new(bin("trackdrop"))
+        .args(["run", "--check"])
+        .arg(deploy)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn an_invalid_deploy_file_is_refused_with_the_config_exit_code_and_the_reason() {
     let dir = tempfile::tempdir().unwrap();
@@ -310,11 +320,7 @@ fn an_invalid_deploy_file_is_refused_with_the_config_exit_code_and_the_reason() 
         "",
         &SERVICES.replace("after = [\"echo\"]", "after = [\"camera\"]"),
     );
-    let output = Command::new(bin("trackdrop"))
-        .args(["run", "--check"])
-        .arg(&deploy)
-        .output()
-        .unwrap();
+    let output = check_deploy(&deploy);
     assert_eq!(output.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&output.stderr).contains("camera"));
 }
@@ -352,11 +358,7 @@ fn a_valid_service_config_is_printed_with_its_defaults_filled_in() {
 #[test]
 fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() {
     for deploy in ["deploy/sil.toml", "deploy/flight.toml"] {
-        let output = Command::new(bin("trackdrop"))
-            .args(["run", "--check", deploy])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
+        let output = check_deploy(std::path::Path::new(deploy));
         assert!(
             output.status.success(),
             "{deploy}: {}",
@@ -375,11 +377,7 @@ fn a_deploy_whose_service_config_is_invalid_is_refused_naming_the_service_and_th
         "",
         "[[service]]\nname = \"tick\"\nbinary = \"trackdrop-ticker\"\nconfig = \"ticker.toml\"\n",
     );
-    let output = Command::new(bin("trackdrop"))
-        .args(["run", "--check"])
-        .arg(&deploy)
-        .output()
-        .unwrap();
+    let output = check_deploy(&deploy);
     assert_eq!(output.status.code(), Some(78));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(

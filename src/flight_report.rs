@@ -160,12 +160,8 @@ impl Flight {
     }
 }
 
-/// p-th percentile (nearest rank) of sorted values.
 fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((p / 100.0) * (sorted.len() - 1) as f64).round() as usize]
+    crate::bench::nearest_rank(sorted, p).unwrap_or(f64::NAN)
 }
 
 fn latency_row(name: &str, mut ms: Vec<f64>) -> String {

@@ -17,7 +17,7 @@ use trackdrop_messages::{
     SupervisedState, TrackStatus,
 };
 use trackdrop_planner::authorization::sign;
-use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
+use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 const VICTIMS: [&str; 8] = [
     "detector",
@@ -29,13 +29,6 @@ const VICTIMS: [&str; 8] = [
     "gateway",
     "recorder",
 ];
-
-fn unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis() as u64
-}
 
 /// What the test sees of the vehicle, and the operator it plays.
 struct Watch {

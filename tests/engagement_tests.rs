@@ -21,10 +21,7 @@ use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> OperatorCommand {
-    let unix_ms = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis() as u64;
+    let unix_ms = trackdrop_runtime::unix_ms();
     let command = OperatorCommand {
         action: OperatorAction::Authorize,
         target_track_id: track,

@@ -82,10 +82,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         }],
     )
     .unwrap();
-    let unix_ms = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis() as u64;
+    let unix_ms = trackdrop_runtime::unix_ms();
     authorizer
         .apply(&command, unix_ms)
         .expect("a valid authorization");

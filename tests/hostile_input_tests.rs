@@ -252,10 +252,7 @@ fn hostile_inputs_are_counted_nothing_is_released_and_every_service_stays_up() {
                 },
             )
         };
-        let unix_ms = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_millis() as u64;
+        let unix_ms = trackdrop_runtime::unix_ms();
         let forger = ed25519_dalek::SigningKey::from_bytes(&[66u8; 32]);
         case(
             "authorization signed by an unknown key",

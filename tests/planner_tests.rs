@@ -17,7 +17,7 @@ use trackdrop_messages::{
     ReleaseCommand, Track, TrackStatus, Tracks,
 };
 use trackdrop_planner::authorization::sign;
-use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
+use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 const TRACK: u32 = 1;
 
@@ -154,13 +154,6 @@ fn engage(
         assert!(!publishing, "the planner never armed on the line");
     }
     seen
-}
-
-fn unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis() as u64
 }
 
 #[test]

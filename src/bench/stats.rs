@@ -33,12 +33,17 @@ pub struct Row {
     pub corrupt: u64,
 }
 
+/// The p-th percentile of sorted values by nearest rank; None when there are none.
+pub fn nearest_rank<T: Copy>(sorted: &[T], p: f64) -> Option<T> {
+    let last = sorted.len().checked_sub(1)?;
+    sorted
+        .get(((p / 100.0) * last as f64).round() as usize)
+        .copied()
+}
+
+/// A percentile of latencies in ns, in microseconds.
 fn percentile(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
-    sorted[rank] as f64 / 1e3
+    nearest_rank(sorted, p).map_or(f64::NAN, |ns| ns as f64 / 1e3)
 }
 
 impl Row {

@@ -218,31 +218,25 @@ pub fn first_file_in(dir: &Path, timeout: Duration) -> Option<PathBuf> {
 pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
     let root = env!("CARGO_MANIFEST_DIR");
     let zenoh = free_port();
-    sim_and_bridge(dir, "");
-    let write = |name: &str, text: String| std::fs::write(dir.join(name), text).unwrap();
-    let gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
-    write(
-        "gateway.toml",
-        gateway.replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{zenoh}")),
-    );
+    let (sim, bridge) = sim_and_bridge(dir, "");
+    let gateway = dir.join("gateway.toml");
+    let sil_gateway = std::fs::read_to_string(format!("{root}/deploy/sil/gateway.toml")).unwrap();
+    std::fs::write(
+        &gateway,
+        sil_gateway.replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{zenoh}")),
+    )
+    .unwrap();
+    let path = |p: &Path| Some(p.display().to_string());
     let planner = format!("{root}/deploy/sil/planner.toml");
     let services = [
-        ("sim", "trackdrop-sim", Some("sim.toml".to_owned())),
-        (
-            "autopilot",
-            "trackdrop-autopilot",
-            Some("autopilot.toml".to_owned()),
-        ),
+        ("sim", "trackdrop-sim", path(&sim)),
+        ("autopilot", "trackdrop-autopilot", path(&bridge)),
         ("detector", "trackdrop-detector", None),
         ("geolocator", "trackdrop-geolocator", None),
         ("fusion", "trackdrop-fusion", None),
         ("gimbal", "trackdrop-gimbal", None),
         ("planner", "trackdrop-planner", Some(planner)),
-        (
-            "gateway",
-            "trackdrop-gateway",
-            Some("gateway.toml".to_owned()),
-        ),
+        ("gateway", "trackdrop-gateway", path(&gateway)),
     ]
     .iter()
     .map(|(name, binary, config)| {

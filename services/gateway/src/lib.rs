@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::ZenohSettings;
-use trackdrop_bus::{OpenError, Publisher, Subscriber, Transport};
+use trackdrop_bus::{drain, OpenError, Publisher, Subscriber, Transport};
 use trackdrop_messages::{visit_topic, Message, Topic, TopicVisitor, MESSAGE_TOPIC_NAMES};
 use trackdrop_runtime::{RunError, ServiceConfig, SharedCounters, StopFlag};
 
@@ -133,20 +133,14 @@ struct TypedCarry<A: Transport, B: Transport, M: Message> {
 
 impl<A: Transport, B: Transport, M: Message> Carry<A> for TypedCarry<A, B, M> {
     fn carry(&mut self, counters: &SharedCounters) -> Result<usize, RunError> {
-        let mut carried = 0;
-        loop {
-            match self.from.try_recv() {
-                Ok(Some(message)) => {
-                    counters.received();
-                    self.to.send(&message)?;
-                    counters.published();
-                    carried += 1;
-                }
-                Ok(None) => return Ok(carried),
-                Err(e) if e.is_bad_message() => counters.reject(&e),
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let to = &mut self.to;
+        let forward = |message: M| -> Result<(), RunError> {
+            counters.received();
+            to.send(&message)?;
+            counters.published();
+            Ok(())
+        };
+        drain(&mut self.from, forward, |e| counters.reject(e))
     }
 
     fn waker(&self) -> &A::Waker {

@@ -85,9 +85,9 @@ pub fn run(
     while !stop.is_requested() {
         loop {
             let made = frames.try_recv_with(|header, pixels| {
+                let due = count % u64::from(config.every) == 0;
                 count += 1;
-                (count % u64::from(config.every) == 1 % u64::from(config.every))
-                    .then(|| thumbnail(&config, header, pixels))
+                due.then(|| thumbnail(&config, header, pixels))
             });
             match made {
                 Ok(Some(Some(Ok(thumb)))) => {

@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings};
-use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_messages::topics;
+use trackdrop_bus::{drain, ReceiveError, Subscriber, Transport};
+use trackdrop_messages::{topics, Message};
 
 pub use operator::{read_key, Operator};
 pub use snapshot::Snapshot;
@@ -68,6 +68,20 @@ pub struct GroundArgs {
     pub connect_timeout_s: f64,
 }
 
+/// Applies every waiting message; one that does not decode is skipped (logged), and only a
+/// broken session ends the station.
+fn fold<M: Message, S: Subscriber<M>>(
+    subscriber: &mut S,
+    mut apply: impl FnMut(&M),
+) -> Result<usize, ReceiveError> {
+    let skip = |e: &ReceiveError| tracing::warn!(error = %e, "skipped a message");
+    let applied = |m: M| {
+        apply(&m);
+        Ok::<_, ReceiveError>(())
+    };
+    drain(subscriber, applied, skip)
+}
+
 /// Folds every message the vehicle routes to the ground into the snapshot, until `stop`.
 fn follow(
     bus: ZenohBus,
@@ -84,27 +98,14 @@ fn follow(
     let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let mut s = snapshot.lock().unwrap_or_else(|e| e.into_inner());
-        // A payload that does not decode is skipped; only a broken session ends the station.
-        macro_rules! fold {
-            ($subscriber:ident, $method:ident) => {
-                loop {
-                    match $subscriber.try_recv() {
-                        Ok(Some(m)) => s.$method(&m),
-                        Ok(None) => break,
-                        Err(e) if e.is_bad_message() => tracing::warn!(error = %e, "skipped a message"),
-                        Err(e) => return Err(e.into()),
-                    }
-                }
-            };
-        }
-        fold!(uav, uav);
-        fold!(gimbal, gimbal);
-        fold!(tracks, tracks);
-        fold!(plans, plan);
-        fold!(health, health);
-        fold!(events, event);
-        fold!(truth, truth);
-        fold!(thumbnails, thumbnail);
+        fold(&mut uav, |m| s.uav(m))?;
+        fold(&mut gimbal, |m| s.gimbal(m))?;
+        fold(&mut tracks, |m| s.tracks(m))?;
+        fold(&mut plans, |m| s.plan(m))?;
+        fold(&mut health, |m| s.health(m))?;
+        fold(&mut events, |m| s.event(m))?;
+        fold(&mut truth, |m| s.truth(m))?;
+        fold(&mut thumbnails, |m| s.thumbnail(m))?;
         drop(s);
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -2,14 +2,13 @@
 //! vehicle with a fresh nonce and an expiry (docs/security.md), published over Zenoh.
 
 use std::path::Path;
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{OpenError, SendError, Transport};
 use trackdrop_messages::{topics, Name, OperatorAction, OperatorCommand};
 use trackdrop_planner::authorization::sign;
-use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
+use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
@@ -33,12 +32,6 @@ pub fn read_key(path: &Path) -> Result<SigningKey, KeyError> {
         .and_then(|b| b.try_into().ok())
         .ok_or_else(|| KeyError::Malformed(path.to_owned()))?;
     Ok(SigningKey::from_bytes(&bytes))
-}
-
-pub fn unix_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// Signs and sends commands for one operator key to one vehicle.

@@ -103,7 +103,7 @@ pub struct Snapshot {
     /// Capture time of the newest camera thumbnail (0: none yet); the page fetches the JPEG.
     pub thumbnail_ns: u64,
     #[serde(skip)]
-    pub thumbnail_jpeg: Vec<u8>,
+    pub thumbnail_jpeg: std::sync::Arc<Vec<u8>>,
 }
 
 fn name<T: std::fmt::Debug>(value: T) -> String {
@@ -205,7 +205,7 @@ impl Snapshot {
 
     pub fn thumbnail(&mut self, t: &CameraThumbnail) {
         self.thumbnail_ns = t.header.stamp_ns;
-        self.thumbnail_jpeg = t.jpeg.iter().copied().collect();
+        self.thumbnail_jpeg = std::sync::Arc::new(t.jpeg.iter().copied().collect());
     }
 
     pub fn truth(&mut self, t: &SimTruth) {

@@ -39,13 +39,12 @@ pub fn router(app: App) -> Router {
         .with_state(app)
 }
 
-/// The snapshot without the JPEG, which the page fetches on its own.
+/// The snapshot (its JPEG is shared, not copied, and not serialised: the page fetches it).
 fn current(app: &App) -> Snapshot {
-    let s = app.snapshot.lock().unwrap_or_else(|e| e.into_inner());
-    Snapshot {
-        thumbnail_jpeg: Vec::new(),
-        ..s.clone()
-    }
+    app.snapshot
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .clone()
 }
 
 async fn snapshot(State(app): State<App>) -> Json<Snapshot> {
@@ -53,12 +52,7 @@ async fn snapshot(State(app): State<App>) -> Json<Snapshot> {
 }
 
 async fn thumbnail(State(app): State<App>) -> Response {
-    let jpeg = app
-        .snapshot
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .thumbnail_jpeg
-        .clone();
+    let jpeg = current(&app).thumbnail_jpeg;
     if jpeg.is_empty() {
         return (StatusCode::NOT_FOUND, "no thumbnail yet").into_response();
     }
@@ -67,7 +61,7 @@ async fn thumbnail(State(app): State<App>) -> Response {
             (axum::http::header::CONTENT_TYPE, "image/jpeg"),
             (axum::http::header::CACHE_CONTROL, "no-store"),
         ],
-        jpeg,
+        jpeg.as_ref().clone(),
     )
         .into_response()
 }

@@ -7,12 +7,12 @@ pub mod authorization;
 pub mod decision;
 pub mod target_fit;
 
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, PlannerState, ServiceState};
-use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{unix_ms, ConfigError, RunError, ServiceConfig, ServiceNode};
 
 use authorization::{Authorizer, OperatorKey};
 use decision::{Inputs, Planner, PlannerConfig};
@@ -44,12 +44,6 @@ impl ServiceConfig for PlannerServiceConfig {
         }
         self.planner.validate()
     }
-}
-
-fn unix_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
 }
 
 pub fn run<T: Transport>(

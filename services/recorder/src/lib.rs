@@ -7,15 +7,17 @@ mod file_name;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime};
 
 use serde::{Deserialize, Serialize};
-use trackdrop_bus::{FrameSubscriber, OpenError, Subscriber, Transport};
+use trackdrop_bus::{drain, FrameSubscriber, OpenError, Subscriber, Transport};
 use trackdrop_messages::{
     topics, visit_topic, Message, ServiceState, Topic, TopicVisitor, MESSAGE_TOPIC_NAMES,
 };
 use trackdrop_record::{frame_jpeg, LogWriter, RecordError};
-use trackdrop_runtime::{require_positive, RunError, ServiceConfig, ServiceNode, SharedCounters};
+use trackdrop_runtime::{
+    require_positive, unix_ns, RunError, ServiceConfig, ServiceNode, SharedCounters,
+};
 
 pub use file_name::log_name;
 
@@ -100,18 +102,12 @@ struct TapOf<S> {
 
 impl<M: Message, S: Subscriber<M>> Tap for (TapOf<S>, std::marker::PhantomData<M>) {
     fn drain(&mut self, log: &mut Log, counters: &SharedCounters) -> Result<(), RunError> {
-        loop {
-            match self.0.subscriber.try_recv() {
-                Ok(Some(message)) => {
-                    counters.received();
-                    log.message(self.0.name, utc_ns(), &message)
-                        .map_err(failed)?;
-                }
-                Ok(None) => return Ok(()),
-                Err(e) if e.is_bad_message() => counters.reject(&e),
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let name = self.0.name;
+        let record = |message: M| {
+            counters.received();
+            log.message(name, unix_ns(), &message).map_err(failed)
+        };
+        drain(&mut self.0.subscriber, record, |e| counters.reject(e)).map(|_| ())
     }
 }
 
@@ -133,13 +129,6 @@ impl<T: Transport> TopicVisitor for Subscribe<'_, T> {
 
 fn failed(e: RecordError) -> RunError {
     RunError::Failed(format!("cannot write the log: {e}"))
-}
-
-/// Log time is UTC, so a viewer shows when the flight was.
-fn utc_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// The open log file and when it must be flushed or replaced.
@@ -214,11 +203,11 @@ pub fn run<T: Transport>(
         loop {
             let log = file.log();
             let result = frames.try_recv_with(|header, pixels| -> Result<(), RunError> {
-                log.frame(utc_ns(), header).map_err(failed)?;
+                log.frame(unix_ns(), header).map_err(failed)?;
                 if config.image_every > 0 && frame_count % u64::from(config.image_every) == 0 {
                     let jpeg = frame_jpeg(header, pixels, config.jpeg_quality, None)
                         .map_err(|e| RunError::Failed(format!("JPEG: {e}")))?;
-                    log.jpeg(utc_ns(), header.header.stamp_ns, &jpeg.bytes)
+                    log.jpeg(unix_ns(), header.header.stamp_ns, &jpeg.bytes)
                         .map_err(failed)?;
                 }
                 Ok(())

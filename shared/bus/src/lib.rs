@@ -145,6 +145,28 @@ pub trait FrameSubscriber {
     fn waker(&self) -> &Self::Waker;
 }
 
+/// Hands every waiting message to `handle` until none is left, returning how many; a payload
+/// that does not decode goes to `bad` and reading goes on. A broken link, or `handle` failing,
+/// ends it with that error.
+pub fn drain<M: Message, S: Subscriber<M>, E: From<ReceiveError>>(
+    subscriber: &mut S,
+    mut handle: impl FnMut(M) -> Result<(), E>,
+    mut bad: impl FnMut(&ReceiveError),
+) -> Result<usize, E> {
+    let mut handled = 0;
+    loop {
+        match subscriber.try_recv() {
+            Ok(Some(message)) => {
+                handle(message)?;
+                handled += 1;
+            }
+            Ok(None) => return Ok(handled),
+            Err(e) if e.is_bad_message() => bad(&e),
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
 /// Waits on one subscriber for its next message.
 pub fn recv_timeout<T: Transport, M: Message>(
     bus: &T,

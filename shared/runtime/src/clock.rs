@@ -25,6 +25,20 @@ impl Clock for MonotonicClock {
     }
 }
 
+/// Wall-clock time (UTC) in nanoseconds since 1970, for what the ground and the vehicle must
+/// agree on without a shared monotonic clock (an authorization's expiry) and for log times.
+/// Data stamps never use it.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// [`unix_ns`] in milliseconds.
+pub fn unix_ms() -> u64 {
+    unix_ns() / 1_000_000
+}
+
 /// A clock that moves only when told to: for tests and the simulator.
 #[derive(Debug, Clone, Default)]
 pub struct ManualClock {

@@ -15,7 +15,7 @@ mod outbox;
 mod stop;
 
 pub use args::ServiceArgs;
-pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use clock::{unix_ms, unix_ns, Clock, ManualClock, MonotonicClock};
 pub use config::{load_config, require_positive, ConfigError, ServiceConfig};
 pub use counters::SharedCounters;
 pub use exit::{

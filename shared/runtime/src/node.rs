@@ -155,17 +155,12 @@ impl<T: Transport> ServiceNode<T> {
         subscriber: &mut S,
         mut handle: impl FnMut(M),
     ) -> Result<(), ReceiveError> {
-        loop {
-            match subscriber.try_recv() {
-                Ok(Some(message)) => {
-                    self.counters.received();
-                    handle(message);
-                }
-                Ok(None) => return Ok(()),
-                Err(e) if e.is_bad_message() => self.counters.reject(&e),
-                Err(e) => return Err(e),
-            }
-        }
+        let received = |m| {
+            self.counters.received();
+            handle(m);
+            Ok::<_, ReceiveError>(())
+        };
+        trackdrop_bus::drain(subscriber, received, |e| self.counters.reject(e)).map(|_| ())
     }
 }
 

@@ -1,18 +1,18 @@
 //! `trackdrop fit-error-model` and `trackdrop fuse`: the fusion core on users' own logs, as JSON
 //! lines, CSV or a recorded flight (MCAP) (docs/fusion.md).
 
-use std::io::{BufRead, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use nalgebra::Vector3;
-use serde::Deserialize;
 use serde_json::json;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
-use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
+use trackdrop_fusion::error_model::{ErrorModel, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
+use trackdrop_fusion::records::{self, Record};
 use trackdrop_fusion::tracker::{Outcome, Tracker, TrackerConfig};
-use trackdrop_fusion::{FilterSpec, Observation, TargetFilter};
+use trackdrop_fusion::{FilterSpec, TargetFilter};
 use trackdrop_messages::{topics, SimTruth};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -29,68 +29,7 @@ pub enum FilterKind {
     Aukf,
 }
 
-#[derive(Deserialize)]
-struct Line {
-    #[serde(default)]
-    stamp_ns: Option<u64>,
-    point_ned_m: Option<[f64; 3]>,
-    features: Features,
-    /// For fitting: the true position of the target at that time, or directly the error.
-    #[serde(default)]
-    camera_ned_m: Option<[f64; 3]>,
-    #[serde(default)]
-    truth_ned_m: Option<[f64; 3]>,
-    #[serde(default)]
-    error_m: Option<f64>,
-}
-
-/// One row of a CSV log: the same fields as a JSON line, flattened (`n,e,d` for the point,
-/// `camera_n,...` and `truth_n,...` where present).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CsvRow {
-    stamp_ns: Option<u64>,
-    n: Option<f64>,
-    e: Option<f64>,
-    d: Option<f64>,
-    camera_n: Option<f64>,
-    camera_e: Option<f64>,
-    camera_d: Option<f64>,
-    truth_n: Option<f64>,
-    truth_e: Option<f64>,
-    truth_d: Option<f64>,
-    error_m: Option<f64>,
-    pitch_rate_rad_s: f64,
-    gimbal_rate_rad_s: f64,
-    height_m: f64,
-    los_elevation_rad: f64,
-    ground_speed_m_s: f64,
-}
-
-fn triple(n: Option<f64>, e: Option<f64>, d: Option<f64>) -> Option<[f64; 3]> {
-    Some([n?, e?, d?])
-}
-
-impl From<CsvRow> for Line {
-    fn from(r: CsvRow) -> Self {
-        Line {
-            stamp_ns: r.stamp_ns,
-            point_ned_m: triple(r.n, r.e, r.d),
-            camera_ned_m: triple(r.camera_n, r.camera_e, r.camera_d),
-            truth_ned_m: triple(r.truth_n, r.truth_e, r.truth_d),
-            error_m: r.error_m,
-            features: Features {
-                pitch_rate_rad_s: r.pitch_rate_rad_s,
-                gimbal_rate_rad_s: r.gimbal_rate_rad_s,
-                height_m: r.height_m,
-                los_elevation_rad: r.los_elevation_rad,
-                ground_speed_m_s: r.ground_speed_m_s,
-            },
-        }
-    }
-}
-
-type Numbered = (usize, anyhow::Result<Line>);
+type Numbered = (usize, anyhow::Result<Record>);
 
 /// The observations of a flight log (MCAP from the recorder), numbered in the geolocator's
 /// order; with the simulator's truth in the log (SIL), each carries the target's true position
@@ -125,7 +64,7 @@ fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>>
         move |(number, o)| {
             let line = o.map(|o| {
                 let fused = trackdrop_fusion_service::observation(&o);
-                Line {
+                Record {
                     stamp_ns: Some(fused.stamp_ns),
                     point_ned_m: Some(fused.point_ned_m.into()),
                     camera_ned_m: fused.camera_ned_m.map(Into::into),
@@ -150,48 +89,24 @@ fn lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
     }
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let anyhow =
+        |(number, record): records::Numbered| (number, record.map_err(anyhow::Error::from));
     if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
     {
-        let reader = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .from_reader(file);
-        return Ok(Box::new(
-            reader
-                .into_deserialize::<CsvRow>()
-                .enumerate()
-                .map(|(i, row)| (i + 2, row.map(Line::from).map_err(anyhow::Error::from))),
-        ));
+        return Ok(Box::new(records::csv_rows(file).map(anyhow)));
     }
     Ok(Box::new(
-        std::io::BufReader::new(file)
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| l.as_ref().map_or(true, |l| !l.trim().is_empty()))
-            .map(|(i, l)| {
-                (
-                    i + 1,
-                    l.map_err(anyhow::Error::from)
-                        .and_then(|l| Ok(serde_json::from_str::<Line>(&l)?)),
-                )
-            }),
+        records::json_lines(std::io::BufReader::new(file)).map(anyhow),
     ))
 }
 
 pub fn fit(input: &Path, out: &Path, form: ModelForm) -> anyhow::Result<()> {
     let mut samples = Vec::new();
     for (number, line) in lines(input)? {
-        let line = line.with_context(|| format!("{}:{number}", input.display()))?;
-        let error = match (line.error_m, line.point_ned_m, line.truth_ned_m) {
-            (Some(e), _, _) => e,
-            (None, Some(p), Some(t)) => (Vector3::from(p) - Vector3::from(t)).xy().norm(),
-            _ => anyhow::bail!(
-                "{}:{number}: give `error_m`, or `point_ned_m` and `truth_ned_m`",
-                input.display()
-            ),
-        };
-        samples.push((line.features, error));
+        let sample = line.and_then(|line| Ok(line.error_sample()?));
+        samples.push(sample.with_context(|| format!("{}:{number}", input.display()))?);
     }
     let (model, quality) = ErrorModel::fit(form, &samples)?;
     std::fs::write(out, serde_json::to_string_pretty(&model)? + "\n")
@@ -253,14 +168,8 @@ pub fn fuse(
     };
     for (number, line) in lines(input)? {
         let record = line.and_then(|line| {
-            let stamp_ns = line.stamp_ns.context("missing `stamp_ns`")?;
-            let point = line.point_ned_m.context("missing `point_ned_m`")?;
-            let observation = Observation {
-                stamp_ns,
-                point_ned_m: Vector3::from(point),
-                camera_ned_m: line.camera_ned_m.map(Vector3::from),
-                features: line.features,
-            };
+            let observation = line.observation()?;
+            let stamp_ns = observation.stamp_ns;
             let outcome = tracker.observe(&observation);
             tracker.maintain(stamp_ns);
             let primary = tracker.primary(stamp_ns).map(|t| {

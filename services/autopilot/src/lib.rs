@@ -6,6 +6,7 @@
 
 pub mod boot_clock;
 pub mod convert;
+pub mod inbound;
 pub mod link;
 mod service;
 

@@ -178,20 +178,38 @@ pub const DEFAULT_GATE_NIS: f64 = 16.27;
 /// Eq 13's t_max.
 pub const DEFAULT_VELOCITY_WINDOW_S: f64 = 0.5;
 
+/// No observation is worth less than this (a 100 km sigma): beyond it, features are garbage,
+/// and the 3x3 determinants of the update would overflow.
+const MAX_VARIANCE_M2: f64 = 1e10;
+
+/// `(R, Q)` a Kalman update can use: R positive, Q not negative, both below the cap.
+fn usable((r, q): (f64, f64)) -> Result<(f64, f64), StepError> {
+    if r > 0.0 && q >= 0.0 && r <= MAX_VARIANCE_M2 && q <= MAX_VARIANCE_M2 {
+        Ok((r, q))
+    } else {
+        Err(StepError::NotFinite)
+    }
+}
+
 impl PositionFilter {
-    /// Starts at the first observation, as uncertain as that observation.
-    pub fn new(noise: Noise, first: &Observation) -> Self {
-        let (r, _) = noise.covariances(&first.features);
+    /// Starts at the first observation, as uncertain as that observation; an observation
+    /// whose point or noise is not a number (features at a grazing angle of 0, say) starts
+    /// nothing, or the filter would be NaN from its first update on.
+    pub fn new(noise: Noise, first: &Observation) -> Result<Self, StepError> {
+        if !first.point_ned_m.iter().all(|v| v.is_finite()) {
+            return Err(StepError::NotFinite);
+        }
+        let (r, _) = usable(noise.covariances(&first.features))?;
         let mut input = VelocityInput::new(DEFAULT_VELOCITY_WINDOW_S);
         input.push(first.stamp_ns, first.point_ned_m);
-        Self {
+        Ok(Self {
             noise,
             gate_nis: DEFAULT_GATE_NIS,
             position: first.point_ned_m,
             covariance: Matrix3::identity() * r,
             last_ns: first.stamp_ns,
             input,
-        }
+        })
     }
 
     pub fn with_gate(mut self, gate_nis: f64) -> Self {
@@ -234,10 +252,7 @@ impl PositionFilter {
                 last_ns: self.last_ns,
             });
         }
-        let (r, q) = self.noise.covariances(&observation.features);
-        if !(r.is_finite() && q.is_finite() && r > 0.0 && q >= 0.0) {
-            return Err(StepError::NotFinite);
-        }
+        let (r, q) = usable(self.noise.covariances(&observation.features))?;
         let predicted = self.predicted_at(observation.stamp_ns);
         let predicted_cov = self.covariance + Matrix3::identity() * q;
         let innovation = observation.point_ned_m - predicted;
@@ -252,11 +267,19 @@ impl PositionFilter {
         }
         let gain = predicted_cov * inverse;
         let identity = Matrix3::identity();
-        self.position = predicted + gain * innovation;
+        let position = predicted + gain * innovation;
         // Joseph form: stays symmetric and positive definite whatever the rounding.
         let keep = identity - gain;
-        self.covariance =
+        let covariance =
             keep * predicted_cov * keep.transpose() + gain * (identity * r) * gain.transpose();
+        if !(position
+            .iter()
+            .chain(covariance.iter())
+            .all(|v| v.is_finite()))
+        {
+            return Err(StepError::NotFinite);
+        }
+        (self.position, self.covariance) = (position, covariance);
         self.last_ns = observation.stamp_ns;
         self.input.push(observation.stamp_ns, self.position);
         Ok(Update {

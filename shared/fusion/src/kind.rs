@@ -53,7 +53,7 @@ impl FilterSpec {
 
     /// A filter started at its first observation.
     pub fn start(&self, first: &Observation) -> Result<AnyFilter, StepError> {
-        let position = |noise| Ok(AnyFilter::Position(PositionFilter::new(noise, first)));
+        let position = |noise| PositionFilter::new(noise, first).map(AnyFilter::Position);
         match *self {
             FilterSpec::DacKf { model, adaptation } => {
                 position(Noise::Adaptive { model, adaptation })

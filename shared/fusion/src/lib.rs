@@ -18,6 +18,7 @@ pub mod baselines;
 pub mod error_model;
 pub mod filter;
 mod kind;
+pub mod records;
 pub mod tracker;
 
 pub use kind::{AnyFilter, FilterSpec, TargetFilter};

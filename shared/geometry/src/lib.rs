@@ -22,6 +22,7 @@ pub mod geodesy;
 mod geolocator;
 pub mod ground;
 pub mod history;
+pub mod request;
 
 pub use camera::{CameraError, CameraModel, Distortion};
 pub use frames::{GimbalJoints, Mount};

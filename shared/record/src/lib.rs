@@ -10,11 +10,14 @@
 //! to its last whole chunk.
 
 mod decode;
+// Off for builds that only read logs (the fuzz targets), which need no OpenCV.
+#[cfg(feature = "jpeg")]
 mod jpeg;
 mod read;
 mod write;
 
 pub use decode::decode;
+#[cfg(feature = "jpeg")]
 pub use jpeg::{frame_jpeg, Jpeg};
 pub use read::{LogReader, ReadSummary};
 pub use write::LogWriter;
@@ -33,6 +36,8 @@ pub enum RecordError {
     },
     #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
+    #[error("not an MCAP file (no MCAP magic at its start)")]
+    NotMcap,
     #[error("cannot encode a {type_name} as JSON: {source}")]
     Encode {
         type_name: &'static str,

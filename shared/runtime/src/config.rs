@@ -41,21 +41,29 @@ pub fn require_positive(values: &[(&str, f64)]) -> Result<(), String> {
 /// Reads and validates a TOML config; without a path, the defaults. Config structs use
 /// `#[serde(deny_unknown_fields)]`, so a misspelt key is an error, not a silent default.
 pub fn load_config<C: ServiceConfig>(path: Option<&Path>) -> Result<C, ConfigError> {
-    let config = match path {
-        None => C::default(),
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-                path: path.to_owned(),
-                source,
-            })?;
-            toml::from_str(&text).map_err(|e| ConfigError::Parse {
-                path: path.to_owned(),
-                message: e.to_string(),
-            })?
-        }
+    let Some(path) = path else {
+        let config = C::default();
+        config.validate().map_err(|message| ConfigError::Invalid {
+            path: None,
+            message,
+        })?;
+        return Ok(config);
     };
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse_config(&text, path)
+}
+
+/// A config from the TOML text of the file at `path` (which errors name), checked.
+pub fn parse_config<C: ServiceConfig>(text: &str, path: &Path) -> Result<C, ConfigError> {
+    let config: C = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
     config.validate().map_err(|message| ConfigError::Invalid {
-        path: path.map(Path::to_owned),
+        path: Some(path.to_owned()),
         message,
     })?;
     Ok(config)

@@ -16,7 +16,7 @@ mod stop;
 
 pub use args::ServiceArgs;
 pub use clock::{unix_ms, unix_ns, Clock, ManualClock, MonotonicClock};
-pub use config::{load_config, require_positive, ConfigError, ServiceConfig};
+pub use config::{load_config, parse_config, require_positive, ConfigError, ServiceConfig};
 pub use counters::SharedCounters;
 pub use exit::{
     ipc_service_main, service_main, RunError, EXIT_CONFIG, EXIT_FAILURE, EXIT_UNAVAILABLE,

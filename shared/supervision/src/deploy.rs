@@ -129,7 +129,12 @@ impl DeployFile {
             path: path.to_owned(),
             source,
         })?;
-        let mut deploy: DeployFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        Self::parse(&text, path)
+    }
+
+    /// A deploy file from the TOML text of the file at `path`, checked and resolved.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut deploy: DeployFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_owned(),
             message: e.to_string(),
         })?;

@@ -29,8 +29,9 @@ fn the_gain_converges_to_the_analytic_steady_state() {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let n = Normal::new(0.0, r.sqrt()).unwrap();
-    let mut filter =
-        PositionFilter::new(noise, &observation(0.0, Vector3::zeros())).with_gate(f64::INFINITY);
+    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros()))
+        .unwrap()
+        .with_gate(f64::INFINITY);
     let mut last = None;
     for k in 1..400 {
         let z = Vector3::new(n.sample(&mut rng), n.sample(&mut rng), 0.0);
@@ -57,14 +58,16 @@ fn dac_kf_with_a_constant_error_estimate_is_the_kf_with_eq_20s_covariances() {
     let mut dac = PositionFilter::new(
         Noise::Adaptive { model, adaptation },
         &observation(0.0, Vector3::zeros()),
-    );
+    )
+    .unwrap();
     let mut kf = PositionFilter::new(
         Noise::Constant {
             measurement_m2: r,
             process_m2: q,
         },
         &observation(0.0, Vector3::zeros()),
-    );
+    )
+    .unwrap();
     for k in 1..50 {
         let z = Vector3::new((k as f64 * 0.7).sin(), 0.2 * k as f64, 0.0);
         assert_eq!(
@@ -95,7 +98,7 @@ fn the_velocity_input_removes_the_lag_on_a_constant_velocity_target() {
         process_m2: 0.001,
     };
     let velocity = Vector3::new(2.0, -1.0, 0.0);
-    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros()));
+    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros())).unwrap();
     for k in 1..200 {
         let t = k as f64 * 0.1;
         filter.step(&observation(t, velocity * t)).unwrap();
@@ -116,7 +119,7 @@ fn an_outlier_is_gated_out_and_changes_nothing() {
         measurement_m2: 0.25,
         process_m2: 0.01,
     };
-    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros()));
+    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros())).unwrap();
     for k in 1..20 {
         filter
             .step(&observation(k as f64 * 0.1, Vector3::zeros()))
@@ -162,7 +165,7 @@ fn stale_and_non_finite_observations_are_refused() {
         measurement_m2: 0.25,
         process_m2: 0.01,
     };
-    let mut filter = PositionFilter::new(noise, &observation(1.0, Vector3::zeros()));
+    let mut filter = PositionFilter::new(noise, &observation(1.0, Vector3::zeros())).unwrap();
     assert!(matches!(
         filter.step(&observation(1.0, Vector3::zeros())),
         Err(StepError::OutOfOrder { .. })
@@ -171,4 +174,42 @@ fn stale_and_non_finite_observations_are_refused() {
         filter.step(&observation(2.0, Vector3::new(f64::NAN, 0.0, 0.0))),
         Err(StepError::NotFinite)
     );
+}
+
+/// A first observation seen along the ground (grazing angle 0) gives the range-scaled noise an
+/// infinite R: it starts nothing, and a later one cannot update with it.
+#[test]
+fn an_observation_with_no_usable_noise_neither_starts_nor_updates_a_filter() {
+    let noise = Noise::RangeScaled {
+        sigma_at_reference_m: 1.0,
+        reference_range_m: 100.0,
+        process_m2: 0.5,
+    };
+    let mut grazing = observation(0.0, Vector3::zeros());
+    grazing.features.los_elevation_rad = 0.0;
+    assert!(matches!(
+        PositionFilter::new(noise, &grazing),
+        Err(StepError::NotFinite)
+    ));
+    let mut filter = PositionFilter::new(noise, &observation(0.0, Vector3::zeros())).unwrap();
+    grazing.stamp_ns = 100_000_000;
+    assert_eq!(filter.step(&grazing), Err(StepError::NotFinite));
+    filter
+        .step(&observation(0.2, Vector3::new(0.1, 0.0, 0.0)))
+        .unwrap();
+    assert!(filter.position().iter().all(|v| v.is_finite()));
+}
+
+/// Found by the `fuse_records` fuzz target: a height of 1e99 m gives a finite but absurd R (1e196 m^2) whose
+/// innovation covariance has no finite determinant; the update made the track NaN.
+#[test]
+fn absurd_features_are_refused_before_they_reach_the_update() {
+    let noise = Noise::RangeScaled {
+        sigma_at_reference_m: 1.0,
+        reference_range_m: 100.0,
+        process_m2: 0.5,
+    };
+    let mut absurd = observation(0.0, Vector3::zeros());
+    absurd.features.height_m = 8e99;
+    assert!(PositionFilter::new(noise, &absurd).is_err());
 }

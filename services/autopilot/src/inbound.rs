@@ -1,0 +1,211 @@
+//! What the autopilot says, one message at a time: state for the bus on the companion's clock,
+//! and the heartbeats and acknowledgements the bridge waits for. Pure, so that the receive path
+//! is tested and fuzzed without a link.
+
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, MavSeverity};
+use mavlink::MavHeader;
+use trackdrop_messages::{GimbalState, UavState};
+
+use crate::boot_clock::BootClock;
+use crate::convert::{GimbalAttitude, Rejected, StateAssembler, Target};
+
+/// What one message means for the bridge.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Inbound {
+    /// For `uav/state`, stamped on the companion's clock.
+    Uav(UavState),
+    /// For `gimbal/state`, stamped on the companion's clock.
+    Gimbal(GimbalState),
+    /// The autopilot's own heartbeat, with its flight mode.
+    Heartbeat {
+        custom_mode: u32,
+    },
+    Ack {
+        command: MavCmd,
+        result: MavResult,
+    },
+    Text {
+        severity: MavSeverity,
+        text: String,
+    },
+    /// Bad values, counted as a rejected input.
+    Rejected(Rejected),
+    /// Good, but state needs another stream first (an attitude before any position).
+    Waiting,
+    /// From our autopilot, but nothing the stack uses.
+    Unused,
+    /// From another system on the link: not ours to count.
+    Foreign,
+}
+
+pub struct Receiver {
+    target: Target,
+    gimbal_attitude: GimbalAttitude,
+    boot: BootClock,
+    assembler: StateAssembler,
+}
+
+/// How far back the least delayed message sets the boot clock's offset.
+const BOOT_WINDOW_NS: u64 = 10_000_000_000;
+/// How old a position may be when it is carried to an attitude.
+const MAX_POSITION_AGE_NS: u64 = 200_000_000;
+
+impl Receiver {
+    pub fn new(target: Target, gimbal_attitude: GimbalAttitude) -> Self {
+        Self {
+            target,
+            gimbal_attitude,
+            boot: BootClock::new(BOOT_WINDOW_NS),
+            assembler: StateAssembler::new(MAX_POSITION_AGE_NS),
+        }
+    }
+
+    /// `message` as it arrived at `arrival_ns` (companion clock).
+    pub fn receive(
+        &mut self,
+        header: &MavHeader,
+        message: &MavMessage,
+        arrival_ns: u64,
+    ) -> Inbound {
+        if header.system_id != u32::from(self.target.system) {
+            return Inbound::Foreign;
+        }
+        let state = |result: Result<Inbound, Rejected>| match result {
+            Ok(inbound) => inbound,
+            Err(Rejected::NoPosition | Rejected::NoAttitude) => Inbound::Waiting,
+            Err(e) => Inbound::Rejected(e),
+        };
+        match message {
+            MavMessage::HEARTBEAT(h) if header.component_id == self.target.component => {
+                Inbound::Heartbeat {
+                    custom_mode: h.custom_mode,
+                }
+            }
+            MavMessage::ATTITUDE(a) => {
+                let stamp = self.boot.stamp(a.time_boot_ms, arrival_ns);
+                state(self.assembler.attitude(stamp, a).map(Inbound::Uav))
+            }
+            MavMessage::LOCAL_POSITION_NED(p) => {
+                let stamp = self.boot.stamp(p.time_boot_ms, arrival_ns);
+                state(
+                    self.assembler
+                        .local_position(stamp, p)
+                        .map(|()| Inbound::Unused),
+                )
+            }
+            MavMessage::GLOBAL_POSITION_INT(g) => {
+                self.boot.stamp(g.time_boot_ms, arrival_ns);
+                self.assembler.global_position(g);
+                Inbound::Unused
+            }
+            MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) => {
+                let stamp = self.boot.stamp(g.time_boot_ms, arrival_ns);
+                state(
+                    self.assembler
+                        .gimbal(stamp, g, self.gimbal_attitude)
+                        .map(Inbound::Gimbal),
+                )
+            }
+            MavMessage::COMMAND_ACK(ack) => Inbound::Ack {
+                command: ack.command,
+                result: ack.result,
+            },
+            MavMessage::STATUSTEXT(s) => Inbound::Text {
+                severity: s.severity,
+                text: s
+                    .text
+                    .to_str()
+                    .unwrap_or("(not UTF-8)")
+                    .trim_end_matches('\0')
+                    .to_owned(),
+            },
+            _ => Inbound::Unused,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use mavlink::dialects::ardupilotmega::{
+        ATTITUDE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA,
+    };
+
+    use super::*;
+
+    const TARGET: Target = Target {
+        system: 1,
+        component: 1,
+        gimbal_device_id: 0,
+    };
+
+    fn from(system: u32, component: u8) -> MavHeader {
+        MavHeader {
+            system_id: system,
+            component_id: component,
+            sequence: 0,
+        }
+    }
+
+    fn attitude(time_boot_ms: u32, roll: f32) -> MavMessage {
+        MavMessage::ATTITUDE(ATTITUDE_DATA {
+            time_boot_ms,
+            roll,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn state_needs_a_position_first_and_is_stamped_on_the_companion_clock() {
+        let mut receiver = Receiver::new(TARGET, GimbalAttitude::Joints);
+        let ours = from(1, 1);
+        assert_eq!(
+            receiver.receive(&ours, &attitude(1_000, 0.0), 5_000_000_000),
+            Inbound::Waiting
+        );
+        let position = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: 1_010,
+            x: 3.0,
+            vx: 2.0,
+            ..Default::default()
+        });
+        let arrival = 5_012_000_000;
+        assert_eq!(receiver.receive(&ours, &position, arrival), Inbound::Unused);
+        // Boot 1000 ms arrived at 5 s: offset 4 s; the attitude 20 ms after the position.
+        let Inbound::Uav(state) = receiver.receive(&ours, &attitude(1_030, 0.0), 5_033_000_000)
+        else {
+            panic!("no state");
+        };
+        assert_eq!(state.header.stamp_ns, 5_030_000_000);
+        assert!((state.position_ned_m[0] - 3.04).abs() < 1e-9, "{state:?}");
+    }
+
+    #[test]
+    fn other_systems_bad_values_and_what_the_bridge_does_not_use_are_told_apart() {
+        let mut receiver = Receiver::new(TARGET, GimbalAttitude::Joints);
+        let beat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 4,
+            ..Default::default()
+        });
+        assert_eq!(receiver.receive(&from(2, 1), &beat, 1), Inbound::Foreign);
+        assert_eq!(
+            receiver.receive(&from(1, 1), &beat, 1),
+            Inbound::Heartbeat { custom_mode: 4 }
+        );
+        // The gimbal's own heartbeat is not the autopilot's.
+        assert_eq!(receiver.receive(&from(1, 154), &beat, 1), Inbound::Unused);
+        assert_eq!(
+            receiver.receive(&from(1, 1), &attitude(10, f32::NAN), 2),
+            Inbound::Rejected(Rejected::NotFinite)
+        );
+        let text = STATUSTEXT_DATA {
+            text: "Gripper released".into(),
+            ..Default::default()
+        };
+        let Inbound::Text { text, .. } =
+            receiver.receive(&from(1, 1), &MavMessage::STATUSTEXT(text), 3)
+        else {
+            panic!("no text");
+        };
+        assert_eq!(text, "Gripper released");
+    }
+}

@@ -39,6 +39,8 @@ struct Flight {
     /// (command stamp, capture stamp of the observation it follows), first per observation.
     commands: Vec<(u64, u64)>,
     followed: std::collections::HashSet<u64>,
+    /// Capture stamps of the frames the detector processed (it publishes for every one).
+    detected: std::collections::HashSet<u64>,
     events: Vec<(u64, &'static str, String)>,
     refusals: BTreeMap<String, u64>,
     last_plan: Option<Value>,
@@ -87,10 +89,11 @@ impl Flight {
                 self.frames.insert(stamp, (published, seq));
                 self.frame_seqs.push(seq);
             }
-            t if t == topics::DETECTIONS.name()
-                && v["detections"].as_array().is_some_and(|d| !d.is_empty()) =>
-            {
-                self.event(stamp, "first detection", String::new());
+            t if t == topics::DETECTIONS.name() => {
+                self.detected.insert(stamp);
+                if v["detections"].as_array().is_some_and(|d| !d.is_empty()) {
+                    self.event(stamp, "first detection", String::new());
+                }
             }
             t if t == topics::TRACKS.name() => {
                 let primary = v["primary_id"].clone();
@@ -294,6 +297,18 @@ fn render(flight: &Flight, log: &Path) -> String {
             "\nFrames: {} recorded of {expected} published ({} missing from the log).",
             seqs.len(),
             expected - seqs.len() as u64
+        );
+        let processed = flight
+            .frames
+            .keys()
+            .filter(|stamp| flight.detected.contains(stamp))
+            .count();
+        let recorded = flight.frames.len();
+        let _ = writeln!(
+            out,
+            "Detector: processed {processed} of the {recorded} recorded frames ({} skipped, {:.2}%).",
+            recorded - processed,
+            (recorded - processed) as f64 * 100.0 / recorded.max(1) as f64
         );
     }
 

@@ -218,7 +218,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
         "autopilot.toml",
         format!(
             "connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\nlink_timeout_s = 1.0\n\
-             command_timeout_s = 0.3\ngeo_status_rate_hz = 10.0\n"
+             command_timeout_s = 0.1\ngeo_status_rate_hz = 10.0\n"
         ),
     );
     let bus = IpcBus::open(&vehicle, "test").unwrap();
@@ -335,4 +335,156 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
         summary["gripper_attempts"], 2,
         "acknowledged on the retry, no more"
     );
+}
+
+/// The link to the autopilot flaps: four connections of 0.8 s, each followed by 0.6 s with the
+/// port closed. The bridge rejoins every time and asks for the streams again, state resumes
+/// each time, it is degraded while the link is down, and a release decided during an outage is
+/// dropped (counted) rather than sent late when the link returns; one decided while the link is
+/// up goes out once.
+#[test]
+fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_time_is_dropped() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("flapping-ap");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let cycles = 4;
+    let mut script = Running {
+        child: Command::new(python())
+            .arg(peer_script("flapping_autopilot.py"))
+            .args([
+                port.to_string(),
+                cycles.to_string(),
+                "0.8".into(),
+                "0.6".into(),
+            ])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
+    let (lines_tx, lines) = std::sync::mpsc::channel::<String>();
+    let stdout = script.child.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::BufReader::new(stdout)) {
+            let Ok(line) = line else { return };
+            if lines_tx.send(line).is_err() {
+                return;
+            }
+        }
+    });
+    let next_line = |wanted: &str| -> String {
+        let line = lines
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap_or_else(|e| panic!("waiting for `{wanted}`: {e}"));
+        assert!(
+            line.starts_with(wanted),
+            "expected `{wanted}`, got `{line}`"
+        );
+        line
+    };
+    let bridge_config = write(
+        dir.path(),
+        "autopilot.toml",
+        format!(
+            "connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.1\nlink_timeout_s = 0.3\n\
+             command_timeout_s = 0.1\nrelease_valid_s = 0.15\ngeo_status_rate_hz = 0.0\n"
+        ),
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut uav = bus.subscriber(topics::UAV_STATE).unwrap();
+    let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let mut release = Outbox::new(
+        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
+        Name::new("test").unwrap(),
+        SharedCounters::default(),
+    );
+    let bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
+    // The connections whose state reached the bus, and the bridge's states.
+    let mut norths = std::collections::BTreeSet::new();
+    let mut states = Vec::new();
+    let mut drain = |heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>| {
+        while let Some(s) = uav.try_recv().unwrap() {
+            norths.insert(s.position_ned_m[0] as i64);
+        }
+        while let Some(h) = heartbeats.try_recv().unwrap() {
+            if h.header.source.as_str() == "autopilot" {
+                states.push(h.state);
+            }
+        }
+    };
+    let mut rejected_before_outage_release = 0;
+    for number in 1..=cycles {
+        next_line(&format!("up {number}"));
+        if number == cycles {
+            // Up, with a heartbeat seen by now: this release goes out once.
+            std::thread::sleep(Duration::from_millis(200));
+            let now = MonotonicClock.now_ns();
+            release.publish(now, ReleaseCommand::default()).unwrap();
+        }
+        next_line(&format!("down {number}"));
+        drain(&mut heartbeats);
+        if number == 2 {
+            rejected_before_outage_release = last_counters(&mut heartbeats).rejected;
+            let now = MonotonicClock.now_ns();
+            release.publish(now, ReleaseCommand::default()).unwrap();
+        }
+    }
+    let summary: serde_json::Value = serde_json::from_str(&next_line("[")).unwrap();
+    assert_eq!(
+        script
+            .wait_exit(Duration::from_secs(5))
+            .map(|s| s.success()),
+        Some(true)
+    );
+    drain(&mut heartbeats);
+
+    assert_eq!(
+        norths,
+        (1..=cycles).map(i64::from).collect(),
+        "state resumed after every outage"
+    );
+    assert!(states.contains(&ServiceState::Degraded) && states.contains(&ServiceState::Running));
+    for (number, connection) in summary.as_array().unwrap().iter().enumerate() {
+        let mut streams: Vec<i64> = connection["intervals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i.as_i64().unwrap())
+            .collect();
+        streams.sort();
+        streams.dedup();
+        assert_eq!(
+            streams,
+            vec![30, 32, 33, 285],
+            "connection {}: {summary}",
+            number + 1
+        );
+        let releases = if number + 1 == cycles as usize { 1 } else { 0 };
+        assert_eq!(
+            connection["grippers"],
+            releases,
+            "connection {}: {summary}",
+            number + 1
+        );
+    }
+    assert!(alive(bridge.pid()), "the bridge survived the flapping");
+    let after = wait_for(Duration::from_secs(3), || {
+        let c = last_counters(&mut heartbeats);
+        (c.rejected > rejected_before_outage_release).then_some(c)
+    });
+    assert!(
+        after.is_some(),
+        "the release that could not go out was counted"
+    );
+}
+
+/// The bridge's counters in its latest heartbeat.
+fn last_counters(
+    heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
+) -> trackdrop_messages::Counters {
+    let beat = latest(heartbeats, Duration::from_secs(3), |h| {
+        h.header.source.as_str() == "autopilot"
+    })
+    .expect("a heartbeat from the bridge");
+    beat.counters
 }

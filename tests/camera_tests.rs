@@ -1,5 +1,6 @@
 //! The camera service as a process on the real bus: a video file becomes frames in order at
-//! the file's rate, and a missing device leaves the service up, degraded, retrying.
+//! the file's rate, a missing device leaves the service up, degraded, retrying, and a frozen
+//! camera (the same image over and over) is caught, counted and reopened.
 
 mod common;
 
@@ -15,8 +16,8 @@ use trackdrop_messages::{topics, ServiceState};
 
 const FRAMES: u8 = 30;
 
-/// Frame i of the clip is grey level 8 * i, at 25 frames per second.
-fn write_clip(path: &std::path::Path) {
+/// Frame i of the clip is grey level `level(i)`, at 25 frames per second.
+fn write_clip(path: &std::path::Path, level: impl Fn(u8) -> f64) {
     let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
     let mut writer = VideoWriter::new(
         path.to_str().unwrap(),
@@ -27,8 +28,8 @@ fn write_clip(path: &std::path::Path) {
     )
     .unwrap();
     for i in 0..FRAMES {
-        let level = f64::from(i) * 8.0;
-        let image = Mat::new_rows_cols_with_default(48, 64, CV_8UC3, Scalar::all(level)).unwrap();
+        let image =
+            Mat::new_rows_cols_with_default(48, 64, CV_8UC3, Scalar::all(level(i))).unwrap();
         writer.write(&image).unwrap();
     }
 }
@@ -39,7 +40,7 @@ fn a_video_file_is_published_frame_by_frame_at_its_rate() {
     let vehicle = unique_vehicle("camera-file");
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip.avi");
-    write_clip(&clip);
+    write_clip(&clip, |i| f64::from(i) * 8.0);
     let config = dir.path().join("camera.toml");
     std::fs::write(
         &config,
@@ -102,4 +103,59 @@ fn a_missing_device_degrades_the_service_and_it_keeps_retrying() {
     assert!(degraded.is_some(), "no degraded heartbeat");
     std::thread::sleep(Duration::from_millis(700));
     assert!(alive(camera.pid()), "the camera service gave up");
+}
+
+/// A clip of one unchanging image plays like a camera stuck on its last buffer: five frames go
+/// out, the sixth is refused and counted, the source is reopened (degraded meanwhile), and the
+/// same happens again, so at most five stale frames reach the detector per opening.
+#[test]
+fn a_frozen_camera_is_counted_and_reopened_and_its_stale_frames_stop() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("camera-frozen");
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("frozen.avi");
+    write_clip(&clip, |_| 100.0);
+    let config = dir.path().join("camera.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "retry_s = 0.3\nfrozen_after_frames = 5\n\
+             source = {{ kind = \"file\", path = \"{}\", loop = false }}\n",
+            clip.display()
+        ),
+    )
+    .unwrap();
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut frames = bus.frame_subscriber(topics::CAMERA_FRAME).unwrap();
+    let mut beats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let camera = service("trackdrop-camera", &vehicle, Some(&config));
+
+    let (mut seqs, mut degraded, mut rejected) = (Vec::new(), false, 0);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while seqs.len() < 10 && Instant::now() < deadline {
+        while let Some(seq) = frames.try_recv_with(|h, _| h.header.seq).unwrap() {
+            seqs.push((seq, Instant::now()));
+        }
+        while let Some(beat) = beats.try_recv().unwrap() {
+            degraded |= beat.state == ServiceState::Degraded;
+            rejected = rejected.max(beat.counters.rejected);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let numbers: Vec<u64> = seqs.iter().map(|(seq, _)| *seq).collect();
+    assert_eq!(numbers, (0..10).collect::<Vec<u64>>());
+    // 40 ms apart within an opening; the retry's 300 ms between the fifth and the sixth.
+    let gap = |k: usize| seqs[k + 1].1 - seqs[k].1;
+    assert!(gap(4) >= Duration::from_millis(250), "{:?}", gap(4));
+    assert!((0..4)
+        .chain(5..9)
+        .all(|k| gap(k) < Duration::from_millis(150)));
+    assert!(degraded, "no degraded heartbeat while reopening");
+    let counted = wait_for(Duration::from_secs(3), || {
+        std::iter::from_fn(|| beats.try_recv().unwrap())
+            .any(|b| b.counters.rejected >= 2)
+            .then_some(())
+    });
+    assert!(counted.is_some() || rejected >= 2, "each freeze is counted");
+    assert!(alive(camera.pid()));
 }

@@ -12,8 +12,8 @@ use opencv::prelude::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_messages::{
-    topics, FrameHeader, GimbalMode, GimbalRateCommand, Header, Name, PayloadPhase, PixelEncoding,
-    PlannerState, ReleaseCommand, ReleasePlan, SimTruth, UavState,
+    topics, Detections, FrameHeader, GimbalMode, GimbalRateCommand, Header, Name, PayloadPhase,
+    PixelEncoding, PlannerState, ReleaseCommand, ReleasePlan, SimTruth, UavState,
 };
 use trackdrop_record::{LogReader, LogWriter, FRAME_TOPIC, IMAGE_TOPIC};
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
@@ -183,6 +183,15 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
         if i != 40 {
             log.frame(0, &frame).unwrap();
         }
+        // The detector skipped every tenth frame (it was behind).
+        if i % 10 != 5 {
+            let detections = Detections {
+                header: header(capture),
+                ..Default::default()
+            };
+            log.message(topics::DETECTIONS.name(), 0, &detections)
+                .unwrap();
+        }
         let delay = if i % 2 == 0 { 4 } else { 6 };
         let command = GimbalRateCommand {
             header: header(capture + (30 + delay) * ms),
@@ -255,6 +264,10 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
     );
     assert!(
         text.contains("Frames: 99 recorded of 100 published (1 missing from the log)."),
+        "{text}"
+    );
+    assert!(
+        text.contains("Detector: processed 89 of the 99 recorded frames (10 skipped, 10.10%)."),
         "{text}"
     );
     assert!(std::fs::read_to_string(path.with_extension("md"))

@@ -9,10 +9,10 @@ use mavlink::MavHeader;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, ReleaseCommand, ServiceState, Tracks, UavState};
-use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode, SharedCounters};
 
-use crate::boot_clock::BootClock;
-use crate::convert::{self, GimbalAttitude, ReleaseMethod, StateAssembler, Target};
+use crate::convert::{self, GimbalAttitude, ReleaseMethod, Target};
+use crate::inbound::{Inbound, Receiver};
 use crate::link::{Incoming, Link};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,6 +36,10 @@ pub struct BridgeConfig {
     pub release: ReleaseMethod,
     pub command_timeout_s: f64,
     pub command_retries: u32,
+    /// A release is sent, or sent again, only this long after the planner decided it: later,
+    /// the payload would fall short of or beyond where the planner aimed (4 m/s closing makes
+    /// 0.1 s 0.4 m), so a link that was down at the moment costs the drop, not the aim.
+    pub release_valid_s: f64,
     /// Switch the autopilot to GUIDED when the planner starts sending guidance.
     pub guided_on_guidance: bool,
     /// CAMERA_TRACKING_GEO_STATUS with the primary track to the GCS; 0 sends none.
@@ -58,6 +62,7 @@ impl Default for BridgeConfig {
             release: ReleaseMethod::default(),
             command_timeout_s: 0.5,
             command_retries: 3,
+            release_valid_s: 0.15,
             guided_on_guidance: true,
             geo_status_rate_hz: 5.0,
         }
@@ -86,6 +91,7 @@ impl ServiceConfig for BridgeConfig {
             ("link_timeout_s", self.link_timeout_s),
             ("reconnect_s", self.reconnect_s),
             ("command_timeout_s", self.command_timeout_s),
+            ("release_valid_s", self.release_valid_s),
         ];
         trackdrop_runtime::require_positive(&positive)?;
         if !(self.geo_status_rate_hz.is_finite() && (0.0..=50.0).contains(&self.geo_status_rate_hz))
@@ -110,8 +116,12 @@ struct Pending {
     command: MavCmd,
     params: [f32; 7],
     sent_ns: u64,
+    /// The last attempt went out (false: there was no link to send it on).
+    delivered: bool,
     attempts: u32,
     what: &'static str,
+    /// After this the command is worth nothing and is not sent again.
+    valid_until_ns: Option<u64>,
 }
 
 /// ArduCopter's GUIDED custom mode.
@@ -147,7 +157,14 @@ impl Bridge<'_> {
         self.send(&message)
     }
 
-    fn start_command(&mut self, command: MavCmd, params: [f32; 7], what: &'static str, now: u64) {
+    fn start_command(
+        &mut self,
+        command: MavCmd,
+        params: [f32; 7],
+        what: &'static str,
+        now: u64,
+        valid_until_ns: Option<u64>,
+    ) {
         if let Some(previous) = &self.pending {
             tracing::warn!(
                 replaced = previous.what,
@@ -155,22 +172,43 @@ impl Bridge<'_> {
                 "a command was still waiting for its ACK"
             );
         }
-        self.command(command, params, 0);
+        let delivered = self.command(command, params, 0);
         self.pending = Some(Pending {
             command,
             params,
             sent_ns: now,
-            attempts: 1,
+            delivered,
+            attempts: u32::from(delivered),
             what,
+            valid_until_ns,
         });
     }
 
-    fn retry_pending(&mut self, now: u64) {
+    /// Sends the waiting command again when its ACK is overdue, or at once when the last
+    /// attempt found no link; gives up after the retries or once it is no longer valid.
+    fn retry_pending(&mut self, now: u64, counters: &SharedCounters) {
         let timeout = (self.config.command_timeout_s * 1e9) as u64;
         let Some(p) = &mut self.pending else {
             return;
         };
-        if now.saturating_sub(p.sent_ns) < timeout {
+        let expired = p.valid_until_ns.is_some_and(|t| now > t);
+        if expired && !p.delivered {
+            counters.reject(&format_args!(
+                "{}: no link to send it on within its validity ({} attempts)",
+                p.what, p.attempts
+            ));
+            self.pending = None;
+            return;
+        }
+        if p.delivered && now.saturating_sub(p.sent_ns) < timeout {
+            return;
+        }
+        if expired {
+            counters.reject(&format_args!(
+                "{}: sent {} times, not acknowledged, too late to send again",
+                p.what, p.attempts
+            ));
+            self.pending = None;
             return;
         }
         if p.attempts > self.config.command_retries {
@@ -183,9 +221,13 @@ impl Bridge<'_> {
             return;
         }
         let (command, params, confirmation) = (p.command, p.params, p.attempts.min(255) as u8);
-        p.attempts += 1;
-        p.sent_ns = now;
-        self.command(command, params, confirmation);
+        // Attempts count what went out: a link that is down does not use up the retries.
+        let delivered = self.command(command, params, confirmation);
+        if let Some(p) = &mut self.pending {
+            p.attempts += u32::from(delivered);
+            p.sent_ns = now;
+            p.delivered = delivered;
+        }
     }
 
     fn link_alive(&self, now: u64) -> bool {
@@ -225,8 +267,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     let mut tracks_in = node.subscriber(topics::TRACKS)?;
     let (mut tracks, mut uav): (Option<Tracks>, Option<UavState>) = (None, None);
     let mut next_geo_status_ns = 0;
-    let mut boot = BootClock::new(10_000_000_000);
-    let mut assembler = StateAssembler::new(200_000_000);
+    let mut receiver = Receiver::new(bridge.target, config.gimbal_attitude);
     let mut next_heartbeat_ns = 0;
     node.set_state(ServiceState::Degraded)?;
 
@@ -239,14 +280,19 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             arrival_ns,
         }) = bridge.link.inbox.try_recv()
         {
-            if header.system_id != u32::from(config.target_system) {
-                continue;
+            let inbound = receiver.receive(&header, &message, arrival_ns);
+            if inbound != Inbound::Foreign {
+                counters.received();
             }
-            counters.received();
-            match &message {
-                MavMessage::HEARTBEAT(h) if header.component_id == config.target_component => {
+            match inbound {
+                Inbound::Uav(state) => {
+                    uav = Some(state);
+                    uav_states.publish(state.header.stamp_ns, state)?
+                }
+                Inbound::Gimbal(state) => gimbal_states.publish(state.header.stamp_ns, state)?,
+                Inbound::Heartbeat { custom_mode } => {
                     bridge.last_heartbeat_ns = Some(arrival_ns);
-                    bridge.mode = Some(h.custom_mode);
+                    bridge.mode = Some(custom_mode);
                     if !bridge.streams_requested {
                         let interval_us = 1e6 / config.stream_rate_hz;
                         for id in STREAMS {
@@ -259,38 +305,9 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                         bridge.streams_requested = true;
                     }
                 }
-                MavMessage::ATTITUDE(a) => {
-                    let stamp = boot.stamp(a.time_boot_ms, arrival_ns);
-                    match assembler.attitude(stamp, a) {
-                        Ok(state) => {
-                            uav = Some(state);
-                            uav_states.publish(stamp, state)?
-                        }
-                        Err(convert::Rejected::NoPosition) => {}
-                        Err(e) => counters.reject(&e),
-                    }
-                }
-                MavMessage::LOCAL_POSITION_NED(p) => {
-                    let stamp = boot.stamp(p.time_boot_ms, arrival_ns);
-                    if let Err(e) = assembler.local_position(stamp, p) {
-                        counters.reject(&e);
-                    }
-                }
-                MavMessage::GLOBAL_POSITION_INT(g) => {
-                    boot.stamp(g.time_boot_ms, arrival_ns);
-                    assembler.global_position(g);
-                }
-                MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) => {
-                    let stamp = boot.stamp(g.time_boot_ms, arrival_ns);
-                    match assembler.gimbal(stamp, g, config.gimbal_attitude) {
-                        Ok(state) => gimbal_states.publish(stamp, state)?,
-                        Err(convert::Rejected::NoAttitude) => {}
-                        Err(e) => counters.reject(&e),
-                    }
-                }
-                MavMessage::COMMAND_ACK(ack) => {
-                    if let Some(p) = bridge.pending.as_ref().filter(|p| p.command == ack.command) {
-                        match ack.result {
+                Inbound::Ack { command, result } => {
+                    if let Some(p) = bridge.pending.as_ref().filter(|p| p.command == command) {
+                        match result {
                             MavResult::MAV_RESULT_ACCEPTED => {
                                 tracing::info!(command = p.what, "accepted by the autopilot")
                             }
@@ -303,11 +320,11 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                         bridge.pending = None;
                     }
                 }
-                MavMessage::STATUSTEXT(s) => {
-                    let text = s.text.to_str().unwrap_or("(not UTF-8)");
-                    tracing::info!(severity = ?s.severity, "autopilot: {}", text.trim_end_matches('\0'));
+                Inbound::Text { severity, text } => {
+                    tracing::info!(?severity, "autopilot: {text}")
                 }
-                _ => {}
+                Inbound::Rejected(e) => counters.reject(&e),
+                Inbound::Waiting | Inbound::Unused | Inbound::Foreign => {}
             }
         }
         let alive = bridge.link_alive(now);
@@ -340,7 +357,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 && now.saturating_sub(bridge.last_guided_request_ns) > 1_000_000_000
             {
                 let (cmd, params) = convert::set_guided();
-                bridge.start_command(cmd, params, "set GUIDED", now);
+                bridge.start_command(cmd, params, "set GUIDED", now, None);
                 bridge.last_guided_request_ns = now;
             }
             match convert::guidance(&g, bridge.target) {
@@ -352,7 +369,20 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         })?;
         let mut release: Option<ReleaseCommand> = None;
         node.drain(&mut releases, |r| release = Some(r))?;
-        if let Some(r) = release {
+        let valid_ns = (config.release_valid_s * 1e9) as u64;
+        if let Some(r) = release.filter(|r| {
+            let age_ns = now.saturating_sub(r.header.stamp_ns);
+            let valid = age_ns <= valid_ns;
+            if !valid {
+                counters.reject(&format_args!(
+                    "release for track {} is {} ms old, past its {} ms: not sent",
+                    r.track_id,
+                    age_ns / 1_000_000,
+                    valid_ns / 1_000_000
+                ));
+            }
+            valid
+        }) {
             tracing::warn!(
                 track = r.track_id,
                 plan = r.plan_seq,
@@ -360,9 +390,10 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 "releasing"
             );
             let (cmd, params) = convert::release(config.release);
-            bridge.start_command(cmd, params, "release", now);
+            let valid_until = r.header.stamp_ns + valid_ns;
+            bridge.start_command(cmd, params, "release", now, Some(valid_until));
         }
-        bridge.retry_pending(now);
+        bridge.retry_pending(now, &counters);
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         if config.geo_status_rate_hz > 0.0 && alive && now >= next_geo_status_ns {
             if let (Some(t), Some(u)) = (&tracks, &uav) {

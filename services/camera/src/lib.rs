@@ -2,6 +2,7 @@
 //! `camera/frame`, stamped with their capture time. A missing or failing source is retried,
 //! with the service degraded meanwhile, so that unplugging a camera never takes the stack down.
 
+mod freeze;
 mod source;
 
 use std::time::Duration;
@@ -11,6 +12,8 @@ use serde::{Deserialize, Serialize};
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_messages::{topics, FrameHeader, Header, PixelEncoding, ServiceState};
 use trackdrop_runtime::{require_positive, RunError, ServiceConfig, ServiceNode};
+
+use crate::freeze::FreezeWatch;
 
 pub use source::{CameraError, Capture, Grabbed, Pace, Source};
 
@@ -31,8 +34,12 @@ pub struct CameraConfig {
     pub stamp: Stamping,
     /// From exposure to arrival, for arrival stamps (measure it once: film a clock).
     pub latency_s: f64,
-    /// Wait before reopening a source that is missing or failed.
+    /// Wait before reopening a source that is missing, failed or frozen.
     pub retry_s: f64,
+    /// This many frames in a row identical to the one before mean a frozen camera: the next is
+    /// not published and the source is reopened. 0 turns the watch off (for a recording of a
+    /// still scene, which can decode to identical frames).
+    pub frozen_after_frames: u32,
 }
 
 impl Default for CameraConfig {
@@ -47,6 +54,7 @@ impl Default for CameraConfig {
             stamp: Stamping::Arrival,
             latency_s: 0.0,
             retry_s: 1.0,
+            frozen_after_frames: 10,
         }
     }
 }
@@ -133,6 +141,7 @@ fn stream<T: Transport>(
     out: &mut Option<FrameOut<T::FramePublisher>>,
 ) -> Result<Streamed, RunError> {
     let mut next_due_ns = node.now_ns();
+    let mut freeze = FreezeWatch::new(config.frozen_after_frames);
     while !node.should_stop() {
         let (image, driver_ns) = match capture.grab() {
             Ok(Grabbed::Frame { image, driver_ns }) => (image, driver_ns),
@@ -148,6 +157,16 @@ fn stream<T: Transport>(
         };
         let stamp_ns = capture_stamp(config, node.now_ns(), driver_ns);
         node.counters().received();
+        let pixels = image
+            .data_bytes()
+            .map_err(|e| RunError::Failed(e.to_string()))?;
+        if freeze.frozen(pixels) {
+            node.counters().reject(&format_args!(
+                "frozen: {} frames in a row the same as the one before; reopening",
+                config.frozen_after_frames
+            ));
+            return Ok(Streamed::Lost);
+        }
         publish(node, out, image, stamp_ns)?;
         node.set_state(ServiceState::Running)?;
         node.keep_alive()?;

@@ -179,6 +179,7 @@ pub fn fuse(
             let outcome = match outcome {
                 Outcome::Fused { track, nis } => json!({ "fused": track, "nis": nis }),
                 Outcome::Started { track } => json!({ "started": track }),
+                Outcome::Restarted { track } => json!({ "restarted": track }),
                 Outcome::Rejected(why) => json!({ "rejected": format!("{why:?}") }),
             };
             Ok(json!({ "stamp_ns": stamp_ns, "outcome": outcome, "primary": primary }))

@@ -111,8 +111,22 @@ enum Command {
     },
 }
 
+/// Commands that print and end behave like other Unix tools when their reader goes away
+/// (`trackdrop status --json | head`): they end quietly instead of panicking on the closed pipe.
+/// The supervisor and the ground station keep Rust's default (ignore), so that a closed
+/// terminal never takes the stack down with them.
+fn end_quietly_on_a_closed_pipe() {
+    // SAFETY: restores the default disposition of one signal before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Run(_) | Command::Ground(_)) {
+        end_quietly_on_a_closed_pipe();
+    }
     match cli.command {
         Command::Run(args) => {
             trackdrop_supervision::supervise_main(&args, &cli.log_level, cli.log_json)

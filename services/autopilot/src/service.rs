@@ -327,6 +327,13 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 Inbound::Waiting | Inbound::Unused | Inbound::Foreign => {}
             }
         }
+        for _ in 0..bridge
+            .link
+            .garbage
+            .swap(0, std::sync::atomic::Ordering::Relaxed)
+        {
+            counters.reject(&"bytes on the link that make no MAVLink message");
+        }
         let alive = bridge.link_alive(now);
         if !alive {
             // Ask for the streams again when the link comes back (the autopilot may have

@@ -157,7 +157,9 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Re
         node.drain(&mut observations, |o| {
             taken += 1;
             match tracker.observe(&observation(&o)) {
-                Outcome::Fused { .. } | Outcome::Started { .. } => fused = true,
+                Outcome::Fused { .. } | Outcome::Started { .. } | Outcome::Restarted { .. } => {
+                    fused = true
+                }
                 Outcome::Rejected(Rejection::Stale) => counters.stale(),
                 Outcome::Rejected(why) => counters.reject(&format!("{why:?}")),
             }

@@ -61,8 +61,17 @@ pub struct Track {
 /// What happened to one observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    Fused { track: u32, nis: f64 },
-    Started { track: u32 },
+    Fused {
+        track: u32,
+        nis: f64,
+    },
+    Started {
+        track: u32,
+    },
+    /// The observation restarted the filter of an existing track, which keeps its id.
+    Restarted {
+        track: u32,
+    },
     Rejected(Rejection),
 }
 
@@ -207,8 +216,44 @@ impl Tracker {
                     Err(StepError::NoCamera) => self.reject(Rejection::Unusable),
                 }
             }
-            None => self.start(observation),
+            None => match self.struggling_near(observation) {
+                Some(i) => self.restart(i, observation),
+                None => self.start(observation),
+            },
         }
+    }
+
+    /// A track whose last observations gated out and whose estimate lies within D_max of this
+    /// observation, though its prediction does not: a filter misled by a bad velocity (the
+    /// first observations of a target made while the gimbal slewed onto it, in SIL) predicts
+    /// away from its target, and each new observation would otherwise start a second track of
+    /// the same target, with a new id the operator has not authorized.
+    fn struggling_near(&self, observation: &Observation) -> Option<usize> {
+        self.tracks
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.gated_in_a_row > 0)
+            .map(|(i, t)| {
+                let d = (t.filter.position() - observation.point_ned_m).xy().norm();
+                (i, d)
+            })
+            .filter(|&(_, d)| d <= self.config.association_distance_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+
+    /// Starts track `i`'s filter afresh at `observation`, keeping its id and its record.
+    fn restart(&mut self, i: usize, observation: &Observation) -> Outcome {
+        let Ok(filter) = self.spec.start(observation) else {
+            return self.reject(Rejection::Unusable);
+        };
+        let track = &mut self.tracks[i];
+        track.filter = filter;
+        track.gated_in_a_row = 0;
+        track.hits += 1;
+        track.recent_hits_ns.push_back(observation.stamp_ns);
+        self.counters.reinitialised += 1;
+        Outcome::Restarted { track: track.id }
     }
 
     fn start(&mut self, observation: &Observation) -> Outcome {
@@ -391,6 +436,36 @@ mod tests {
             Outcome::Fused { track: 1, .. }
         ));
         assert!((t.tracks()[0].filter.position().x - 3.0).abs() < 0.1);
+    }
+
+    /// The SIL's first track: observations made while the gimbal slewed gave it a velocity
+    /// pointing away from the target; its prediction runs off, the target's observations gate
+    /// out and then fall beyond D_max of the prediction, yet near the track's estimate. The
+    /// track restarts on them and keeps its id instead of a second track being born.
+    #[test]
+    fn a_track_misled_by_its_velocity_restarts_in_place_instead_of_getting_a_twin() {
+        let mut t = tracker();
+        // Seen moving at -15 m/s in x for 0.4 s.
+        for k in 0..5 {
+            t.observe(&at(k as f64 * 0.1, -1.5 * k as f64, 0.0));
+        }
+        // The target is really standing near x = -6 m; the prediction leaves at 15 m/s.
+        let mut outcomes = Vec::new();
+        for k in 5..20 {
+            outcomes.push(t.observe(&at(k as f64 * 0.1, -6.2, 0.0)));
+        }
+        assert!(
+            outcomes
+                .iter()
+                .all(|o| !matches!(o, Outcome::Started { .. })),
+            "{outcomes:?}"
+        );
+        assert!(
+            outcomes.contains(&Outcome::Restarted { track: 1 }),
+            "{outcomes:?}"
+        );
+        assert_eq!(t.tracks().len(), 1);
+        assert!((t.tracks()[0].filter.position().x + 6.2).abs() < 0.2);
     }
 
     #[test]

@@ -176,15 +176,20 @@ fn stale_and_non_finite_observations_are_refused() {
     );
 }
 
+/// Improved-KF's noise: sigma grows with the range and the grazing of the line of sight.
+fn range_scaled() -> Noise {
+    Noise::RangeScaled {
+        sigma_at_reference_m: 1.0,
+        reference_range_m: 100.0,
+        process_m2: 0.5,
+    }
+}
+
 /// A first observation seen along the ground (grazing angle 0) gives the range-scaled noise an
 /// infinite R: it starts nothing, and a later one cannot update with it.
 #[test]
 fn an_observation_with_no_usable_noise_neither_starts_nor_updates_a_filter() {
-    let noise = Noise::RangeScaled {
-        sigma_at_reference_m: 1.0,
-        reference_range_m: 100.0,
-        process_m2: 0.5,
-    };
+    let noise = range_scaled();
     let mut grazing = observation(0.0, Vector3::zeros());
     grazing.features.los_elevation_rad = 0.0;
     assert!(matches!(
@@ -204,11 +209,7 @@ fn an_observation_with_no_usable_noise_neither_starts_nor_updates_a_filter() {
 /// innovation covariance has no finite determinant; the update made the track NaN.
 #[test]
 fn absurd_features_are_refused_before_they_reach_the_update() {
-    let noise = Noise::RangeScaled {
-        sigma_at_reference_m: 1.0,
-        reference_range_m: 100.0,
-        process_m2: 0.5,
-    };
+    let noise = range_scaled();
     let mut absurd = observation(0.0, Vector3::zeros());
     absurd.features.height_m = 8e99;
     assert!(PositionFilter::new(noise, &absurd).is_err());

@@ -191,21 +191,13 @@ impl Bridge<'_> {
         let Some(p) = &mut self.pending else {
             return;
         };
-        let expired = p.valid_until_ns.is_some_and(|t| now > t);
-        if expired && !p.delivered {
-            counters.reject(&format_args!(
-                "{}: no link to send it on within its validity ({} attempts)",
-                p.what, p.attempts
-            ));
-            self.pending = None;
-            return;
-        }
+        // A command that went out may still be acknowledged late, valid or not.
         if p.delivered && now.saturating_sub(p.sent_ns) < timeout {
             return;
         }
-        if expired {
+        if p.valid_until_ns.is_some_and(|t| now > t) {
             counters.reject(&format_args!(
-                "{}: sent {} times, not acknowledged, too late to send again",
+                "{}: sent {} times without an ACK, and now too late to send again",
                 p.what, p.attempts
             ));
             self.pending = None;

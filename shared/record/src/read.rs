@@ -64,13 +64,16 @@ impl<'a> Fields<'a> {
         ))
     }
 
-    /// A length-prefixed field; a length beyond the body is an error, never an allocation.
-    fn prefixed<const WIDE: bool>(&mut self) -> Result<&'a [u8], String> {
-        let len = if WIDE {
-            self.u64()?
-        } else {
-            u64::from(self.u32()?)
-        };
+    /// A field after its u32 length (strings); a length beyond the body is an error, never an
+    /// allocation.
+    fn short_prefixed(&mut self) -> Result<&'a [u8], String> {
+        let len = self.u32()?;
+        self.take(usize::try_from(len).unwrap_or(usize::MAX))
+    }
+
+    /// A field after its u64 length (records, a chunk's records).
+    fn long_prefixed(&mut self) -> Result<&'a [u8], String> {
+        let len = self.u64()?;
         self.take(usize::try_from(len).unwrap_or(usize::MAX))
     }
 }
@@ -87,7 +90,7 @@ fn records(mut bytes: &[u8]) -> impl Iterator<Item = Result<(u8, &[u8]), String>
         };
         let record = fields
             .take(1)
-            .and_then(|opcode| Ok((opcode[0], fields.prefixed::<true>()?)));
+            .and_then(|opcode| Ok((opcode[0], fields.long_prefixed()?)));
         bytes = if record.is_ok() { fields.body } else { &[] };
         Some(record)
     })
@@ -119,7 +122,7 @@ impl<V: FnMut(&str, u64, u64, &[u8])> Pass<'_, V> {
                     };
                     let id = f.u16()?;
                     f.u16()?;
-                    let topic = std::str::from_utf8(f.prefixed::<false>()?)
+                    let topic = std::str::from_utf8(f.short_prefixed()?)
                         .map_err(|_| format!("channel {id}: its topic is not UTF-8"))?;
                     self.topics.insert(id, topic.to_owned());
                 }
@@ -146,8 +149,8 @@ impl<V: FnMut(&str, u64, u64, &[u8])> Pass<'_, V> {
                     f.take(16)?; // the message time range
                     let size = usize::try_from(f.u64()?).unwrap_or(usize::MAX);
                     f.u32()?; // the CRC of the uncompressed records
-                    let compression = f.prefixed::<false>()?;
-                    let compressed = f.prefixed::<true>()?;
+                    let compression = f.short_prefixed()?;
+                    let compressed = f.long_prefixed()?;
                     let records = match compression {
                         b"" => compressed.to_vec(),
                         b"zstd" => zstd::bulk::decompress(compressed, size.min(MAX_CHUNK_BYTES))

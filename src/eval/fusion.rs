@@ -3,6 +3,8 @@
 //! 0-0.5 rad/s, 10-20 Hz), then run the five filters on three moving-target scenarios with
 //! identical inputs and report Tab. 3's mean, max and variance of the position error.
 
+use std::path::Path;
+
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -14,6 +16,8 @@ use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, TargetFilter};
 use trackdrop_sim::observations::{ObservationSim, Platform, Sensors, Simulated};
 use trackdrop_sim::target::TargetMotion;
+
+use super::plot::{line_chart, Series};
 
 const HEIGHT_M: f64 = 80.0;
 /// Gimbal scan amplitude; its frequency sets the gimbal rate.
@@ -124,22 +128,109 @@ fn stats(errors: &[f64]) -> Stats {
     }
 }
 
-/// Errors of the primary track against the truth at each observation, once there is one.
-fn filtered_errors(spec: FilterSpec, observations: &[Simulated]) -> Vec<f64> {
+/// The primary track's position at each observation, once there is one, with its truth.
+fn filtered_track(
+    spec: FilterSpec,
+    observations: &[Simulated],
+) -> Vec<(Vector3<f64>, Vector3<f64>)> {
     let mut tracker = Tracker::new(TrackerConfig::default(), spec);
-    let mut errors = Vec::new();
+    let mut track = Vec::new();
     for s in observations {
         tracker.observe(&s.observation);
         tracker.maintain(s.observation.stamp_ns);
-        if let Some(track) = tracker.primary(s.observation.stamp_ns) {
-            errors.push(
-                (track.filter.predicted_at(s.observation.stamp_ns) - s.truth_ned_m)
-                    .xy()
-                    .norm(),
-            );
+        if let Some(primary) = tracker.primary(s.observation.stamp_ns) {
+            let estimate = primary.filter.predicted_at(s.observation.stamp_ns);
+            track.push((estimate, s.truth_ned_m));
         }
     }
-    errors
+    track
+}
+
+/// Errors of the primary track against the truth at each observation, once there is one.
+fn filtered_errors(spec: FilterSpec, observations: &[Simulated]) -> Vec<f64> {
+    filtered_track(spec, observations)
+        .iter()
+        .map(|(estimate, truth)| (estimate - truth).xy().norm())
+        .collect()
+}
+
+/// Fig. 3: the model's estimated error beside the true error, observation by observation, on
+/// the first static runs of the training set.
+fn plot_error_model(
+    out: &Path,
+    model: &ErrorModel,
+    samples: &[(Features, f64)],
+) -> anyhow::Result<()> {
+    let shown = &samples[..samples.len().min(300)];
+    let series = [
+        Series {
+            name: "true error E",
+            points: (0..)
+                .zip(shown)
+                .map(|(k, (_, e))| (f64::from(k), *e))
+                .collect(),
+            dots: true,
+        },
+        Series {
+            name: "estimated error E^ (eq 15 model)",
+            points: (0..)
+                .zip(shown)
+                .map(|(k, (f, _))| (f64::from(k), model.estimate(f)))
+                .collect(),
+            dots: false,
+        },
+    ];
+    line_chart(
+        &out.join("fusion-error-model.svg"),
+        "Fig. 3: estimated and true observation error (static targets, 80 m)",
+        ("observation", "error m"),
+        &series,
+        0,
+        false,
+    )
+}
+
+/// Fig. 4: the truth, the raw observations and each filter's primary track on the ground.
+fn plot_tracks(
+    out: &Path,
+    scenario: &str,
+    observations: &[Simulated],
+    specs: &[FilterSpec],
+) -> anyhow::Result<()> {
+    let ne = |p: &Vector3<f64>| (p.y, p.x);
+    let mut series = vec![
+        Series {
+            name: "observations",
+            points: observations
+                .iter()
+                .map(|s| ne(&s.observation.point_ned_m))
+                .collect(),
+            dots: true,
+        },
+        Series {
+            name: "truth",
+            points: observations.iter().map(|s| ne(&s.truth_ned_m)).collect(),
+            dots: false,
+        },
+    ];
+    series.extend(specs.iter().map(|spec| {
+        Series {
+            name: spec.name(),
+            points: filtered_track(*spec, observations)
+                .iter()
+                .map(|(estimate, _)| ne(estimate))
+                .collect(),
+            dots: false,
+        }
+    }));
+    line_chart(
+        &out.join(format!("fusion-{}-tracks.svg", scenario.to_lowercase())),
+        &format!("Fig. 4: {scenario}, the target's track by each filter"),
+        ("east m", "north m"),
+        &series,
+        0,
+        true,
+    )
 }
 
 /// The training set's score of a filter: mean plus max error over all static runs.
@@ -256,7 +347,7 @@ fn tuned_filters(
     ]
 }
 
-pub fn run(json: bool) -> anyhow::Result<()> {
+pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
     let training = training_set(7);
     let samples: Vec<_> = training
         .iter()
@@ -268,6 +359,8 @@ pub fn run(json: bool) -> anyhow::Result<()> {
     let measurement_m2 =
         samples.iter().map(|(_, e)| e * e).sum::<f64>() / samples.len() as f64 / 2.0;
     let specs = tuned_filters(model, measurement_m2, &training);
+    std::fs::create_dir_all(out)?;
+    plot_error_model(out, &model, &samples)?;
     let mut rows = Vec::new();
     for scenario in scenarios() {
         let observations = ObservationSim::new(Sensors::default(), scenario.seed).run(
@@ -283,6 +376,7 @@ pub fn run(json: bool) -> anyhow::Result<()> {
         for spec in specs {
             filters.push((spec.name(), stats(&filtered_errors(spec, &observations))));
         }
+        plot_tracks(out, scenario.name, &observations, &specs)?;
         rows.push(Row {
             scenario: scenario.name,
             observations: observations.len(),

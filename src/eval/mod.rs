@@ -17,7 +17,11 @@ pub enum EvalCommand {
         json: bool,
     },
     /// The paper's 5.1 fusion protocol on simulated observations: error model fit and Tab. 3.
+    /// Paper 5.1 / Tab. 3 on simulated observations; writes Fig. 3 and Fig. 4 as SVG plots.
     Fusion {
+        /// Folder for the plots.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
         /// Print the tables as JSON.
         #[arg(long)]
         json: bool,
@@ -80,7 +84,7 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
     match command {
         EvalCommand::Ballistics { json } => ballistics::run(json),
         EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
-        EvalCommand::Fusion { json } => fusion::run(json),
+        EvalCommand::Fusion { out, json } => fusion::run(&out, json),
         EvalCommand::Drops { .. } => unreachable!("handled above"),
     }
 }

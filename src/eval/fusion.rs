@@ -128,11 +128,11 @@ fn stats(errors: &[f64]) -> Stats {
     }
 }
 
+/// A filter's primary track: (estimate, truth) at each observation, once there is a primary.
+type FilteredTrack = Vec<(Vector3<f64>, Vector3<f64>)>;
+
 /// The primary track's position at each observation, once there is one, with its truth.
-fn filtered_track(
-    spec: FilterSpec,
-    observations: &[Simulated],
-) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+fn filtered_track(spec: FilterSpec, observations: &[Simulated]) -> FilteredTrack {
     let mut tracker = Tracker::new(TrackerConfig::default(), spec);
     let mut track = Vec::new();
     for s in observations {
@@ -146,9 +146,9 @@ fn filtered_track(
     track
 }
 
-/// Errors of the primary track against the truth at each observation, once there is one.
-fn filtered_errors(spec: FilterSpec, observations: &[Simulated]) -> Vec<f64> {
-    filtered_track(spec, observations)
+/// Errors of a filtered track against the truth.
+fn track_errors(track: &FilteredTrack) -> Vec<f64> {
+    track
         .iter()
         .map(|(estimate, truth)| (estimate - truth).xy().norm())
         .collect()
@@ -195,7 +195,7 @@ fn plot_tracks(
     out: &Path,
     scenario: &str,
     observations: &[Simulated],
-    specs: &[FilterSpec],
+    tracks: &[(&str, FilteredTrack)],
 ) -> anyhow::Result<()> {
     let ne = |p: &Vector3<f64>| (p.y, p.x);
     let mut series = vec![
@@ -213,15 +213,10 @@ fn plot_tracks(
             dots: false,
         },
     ];
-    series.extend(specs.iter().map(|spec| {
-        Series {
-            name: spec.name(),
-            points: filtered_track(*spec, observations)
-                .iter()
-                .map(|(estimate, _)| ne(estimate))
-                .collect(),
-            dots: false,
-        }
+    series.extend(tracks.iter().map(|(name, track)| Series {
+        name,
+        points: track.iter().map(|(estimate, _)| ne(estimate)).collect(),
+        dots: false,
     }));
     line_chart(
         &out.join(format!("fusion-{}-tracks.svg", scenario.to_lowercase())),
@@ -237,7 +232,7 @@ fn plot_tracks(
 fn training_score(spec: FilterSpec, runs: &[Vec<Simulated>]) -> f64 {
     let errors: Vec<f64> = runs
         .iter()
-        .flat_map(|run| filtered_errors(spec, run))
+        .flat_map(|run| track_errors(&filtered_track(spec, run)))
         .collect();
     let s = stats(&errors);
     s.mean_m + s.max_m
@@ -373,10 +368,14 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
             "Original",
             stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>()),
         )];
-        for spec in specs {
-            filters.push((spec.name(), stats(&filtered_errors(spec, &observations))));
+        let tracks: Vec<_> = specs
+            .iter()
+            .map(|spec| (spec.name(), filtered_track(*spec, &observations)))
+            .collect();
+        for (name, track) in &tracks {
+            filters.push((*name, stats(&track_errors(track))));
         }
-        plot_tracks(out, scenario.name, &observations, &specs)?;
+        plot_tracks(out, scenario.name, &observations, &tracks)?;
         rows.push(Row {
             scenario: scenario.name,
             observations: observations.len(),

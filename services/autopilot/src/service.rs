@@ -157,6 +157,8 @@ impl Bridge<'_> {
         self.send(&message)
     }
 
+    /// Sends `command` and waits for its ACK; one that is already past `valid_until_ns` (the
+    /// planner decided it too long ago) is counted and not sent.
     fn start_command(
         &mut self,
         command: MavCmd,
@@ -164,7 +166,15 @@ impl Bridge<'_> {
         what: &'static str,
         now: u64,
         valid_until_ns: Option<u64>,
+        counters: &SharedCounters,
     ) {
+        if let Some(until) = valid_until_ns.filter(|&until| now > until) {
+            counters.reject(&format_args!(
+                "{what} arrived {} ms past its validity: not sent",
+                (now - until) / 1_000_000
+            ));
+            return;
+        }
         if let Some(previous) = &self.pending {
             tracing::warn!(
                 replaced = previous.what,
@@ -356,7 +366,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 && now.saturating_sub(bridge.last_guided_request_ns) > 1_000_000_000
             {
                 let (cmd, params) = convert::set_guided();
-                bridge.start_command(cmd, params, "set GUIDED", now, None);
+                bridge.start_command(cmd, params, "set GUIDED", now, None, &counters);
                 bridge.last_guided_request_ns = now;
             }
             match convert::guidance(&g, bridge.target) {
@@ -368,29 +378,16 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         })?;
         let mut release: Option<ReleaseCommand> = None;
         node.drain(&mut releases, |r| release = Some(r))?;
-        let valid_ns = (config.release_valid_s * 1e9) as u64;
-        if let Some(r) = release.filter(|r| {
-            let age_ns = now.saturating_sub(r.header.stamp_ns);
-            let valid = age_ns <= valid_ns;
-            if !valid {
-                counters.reject(&format_args!(
-                    "release for track {} is {} ms old, past its {} ms: not sent",
-                    r.track_id,
-                    age_ns / 1_000_000,
-                    valid_ns / 1_000_000
-                ));
-            }
-            valid
-        }) {
+        if let Some(r) = release {
             tracing::warn!(
                 track = r.track_id,
                 plan = r.plan_seq,
                 predicted_miss_m = r.predicted_miss_m,
-                "releasing"
+                "release command from the planner"
             );
             let (cmd, params) = convert::release(config.release);
-            let valid_until = r.header.stamp_ns + valid_ns;
-            bridge.start_command(cmd, params, "release", now, Some(valid_until));
+            let valid_until = r.header.stamp_ns + (config.release_valid_s * 1e9) as u64;
+            bridge.start_command(cmd, params, "release", now, Some(valid_until), &counters);
         }
         bridge.retry_pending(now, &counters);
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;

@@ -157,6 +157,7 @@ fn stream<T: Transport>(
         };
         let stamp_ns = capture_stamp(config, node.now_ns(), driver_ns);
         node.counters().received();
+        // `try_clone` in the source made the image continuous, so its bytes are the packed rows.
         let pixels = image
             .data_bytes()
             .map_err(|e| RunError::Failed(e.to_string()))?;
@@ -167,7 +168,7 @@ fn stream<T: Transport>(
             ));
             return Ok(Streamed::Lost);
         }
-        publish(node, out, image, stamp_ns)?;
+        publish(node, out, &image, pixels, stamp_ns)?;
         node.set_state(ServiceState::Running)?;
         node.keep_alive()?;
         if let Some(period_s) = capture.file_period_s() {
@@ -184,7 +185,8 @@ fn stream<T: Transport>(
 fn publish<T: Transport>(
     node: &mut ServiceNode<T>,
     out: &mut Option<FrameOut<T::FramePublisher>>,
-    image: opencv::core::Mat,
+    image: &opencv::core::Mat,
+    bytes: &[u8],
     stamp_ns: u64,
 ) -> Result<(), RunError> {
     let (w, h) = (image.cols(), image.rows());
@@ -210,10 +212,6 @@ fn publish<T: Transport>(
         });
         return Ok(());
     }
-    // `try_clone` in the source made the image continuous, so its bytes are the packed rows.
-    let bytes = image
-        .data_bytes()
-        .map_err(|e| RunError::Failed(e.to_string()))?;
     let header = FrameHeader::packed(
         Header {
             stamp_ns,

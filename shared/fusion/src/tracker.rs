@@ -204,11 +204,7 @@ impl Tracker {
                         // A filter that has drifted off its target (or become overconfident)
                         // would gate out every observation of it forever: start it afresh.
                         if track.gated_in_a_row >= REINITIALISE_AFTER_GATED {
-                            if let Ok(filter) = self.spec.start(observation) {
-                                track.filter = filter;
-                                track.gated_in_a_row = 0;
-                                self.counters.reinitialised += 1;
-                            }
+                            self.refilter(i, observation);
                         }
                         self.reject(Rejection::OutsideGate)
                     }
@@ -242,17 +238,27 @@ impl Tracker {
             .map(|(i, _)| i)
     }
 
-    /// Starts track `i`'s filter afresh at `observation`, keeping its id and its record.
-    fn restart(&mut self, i: usize, observation: &Observation) -> Outcome {
+    /// Starts track `i`'s filter afresh at `observation`, keeping its id and its record;
+    /// false if the observation cannot start a filter.
+    fn refilter(&mut self, i: usize, observation: &Observation) -> bool {
         let Ok(filter) = self.spec.start(observation) else {
-            return self.reject(Rejection::Unusable);
+            return false;
         };
         let track = &mut self.tracks[i];
         track.filter = filter;
         track.gated_in_a_row = 0;
+        self.counters.reinitialised += 1;
+        true
+    }
+
+    /// Track `i` restarted on `observation`, which counts as one of its hits.
+    fn restart(&mut self, i: usize, observation: &Observation) -> Outcome {
+        if !self.refilter(i, observation) {
+            return self.reject(Rejection::Unusable);
+        }
+        let track = &mut self.tracks[i];
         track.hits += 1;
         track.recent_hits_ns.push_back(observation.stamp_ns);
-        self.counters.reinitialised += 1;
         Outcome::Restarted { track: track.id }
     }
 

@@ -4,6 +4,7 @@
 //! reserved before it is read); the `flight_log` fuzz target found all three, and a reader of
 //! logs from crashed recorders and broken SD cards cannot have them.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -152,9 +153,11 @@ impl<V: FnMut(&str, u64, u64, &[u8])> Pass<'_, V> {
                     let compression = f.short_prefixed()?;
                     let compressed = f.long_prefixed()?;
                     let records = match compression {
-                        b"" => compressed.to_vec(),
-                        b"zstd" => zstd::bulk::decompress(compressed, size.min(MAX_CHUNK_BYTES))
-                            .map_err(|e| format!("a chunk does not decompress: {e}"))?,
+                        b"" => Cow::Borrowed(compressed),
+                        b"zstd" => Cow::Owned(
+                            zstd::bulk::decompress(compressed, size.min(MAX_CHUNK_BYTES))
+                                .map_err(|e| format!("a chunk does not decompress: {e}"))?,
+                        ),
                         other => {
                             return Err(format!(
                                 "chunks compressed with {:?} are not supported",

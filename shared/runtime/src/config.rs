@@ -42,12 +42,7 @@ pub fn require_positive(values: &[(&str, f64)]) -> Result<(), String> {
 /// `#[serde(deny_unknown_fields)]`, so a misspelt key is an error, not a silent default.
 pub fn load_config<C: ServiceConfig>(path: Option<&Path>) -> Result<C, ConfigError> {
     let Some(path) = path else {
-        let config = C::default();
-        config.validate().map_err(|message| ConfigError::Invalid {
-            path: None,
-            message,
-        })?;
-        return Ok(config);
+        return checked(C::default(), None);
     };
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
         path: path.to_owned(),
@@ -62,8 +57,12 @@ pub fn parse_config<C: ServiceConfig>(text: &str, path: &Path) -> Result<C, Conf
         path: path.to_owned(),
         message: e.to_string(),
     })?;
+    checked(config, Some(path))
+}
+
+fn checked<C: ServiceConfig>(config: C, path: Option<&Path>) -> Result<C, ConfigError> {
     config.validate().map_err(|message| ConfigError::Invalid {
-        path: Some(path.to_owned()),
+        path: path.map(Path::to_owned),
         message,
     })?;
     Ok(config)

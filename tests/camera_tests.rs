@@ -159,3 +159,74 @@ fn a_frozen_camera_is_counted_and_reopened_and_its_stale_frames_stop() {
     assert!(counted.is_some() || rejected >= 2, "each freeze is counted");
     assert!(alive(camera.pid()));
 }
+
+/// The camera service under the supervisor, SIGKILLed mid-stream (the chaos test's row for the
+/// camera, which the SIL has not: there the simulator is the camera): a new process is beating
+/// within 1 s and frames flow again.
+#[test]
+fn a_sigkilled_camera_is_restarted_and_streams_again_within_a_second() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("camera-chaos");
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.avi");
+    write_clip(&clip, |i| f64::from(i) * 8.0);
+    let config = dir.path().join("camera.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "source = {{ kind = \"file\", path = \"{}\", loop = true }}\n",
+            clip.display()
+        ),
+    )
+    .unwrap();
+    let deploy = deploy_file(
+        dir.path(),
+        &vehicle,
+        "health_period_ms = 50\nheartbeat_timeout_ms = 600\nstop_grace_ms = 2000",
+        &format!(
+            "[[service]]\nname = \"camera\"\nbinary = \"trackdrop-camera\"\nconfig = \"{}\"\nrestart = \"always\"\n",
+            config.display()
+        ),
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut frames = bus.frame_subscriber(topics::CAMERA_FRAME).unwrap();
+    let mut beats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let _supervisor = Running::spawn(
+        std::process::Command::new(bin("trackdrop"))
+            .arg("run")
+            .arg(&deploy),
+    );
+    let camera_pid =
+        |beats: &mut <IpcBus as Transport>::Subscriber<trackdrop_messages::Heartbeat>| {
+            std::iter::from_fn(|| beats.try_recv().unwrap())
+                .filter(|b| b.header.source.as_str() == "camera")
+                .last()
+                .map(|b| b.pid)
+        };
+    let old = wait_for(Duration::from_secs(10), || {
+        frames.try_recv_with(|_, _| ()).unwrap()?;
+        camera_pid(&mut beats)
+    })
+    .expect("the camera never streamed");
+
+    let killed = Instant::now();
+    kill(old, libc::SIGKILL);
+    wait_for(Duration::from_secs(3), || {
+        camera_pid(&mut beats).filter(|pid| *pid != old)
+    })
+    .expect("no new camera process");
+    let back = killed.elapsed();
+    while frames.try_recv_with(|_, _| ()).unwrap().is_some() {}
+    wait_for(Duration::from_secs(3), || {
+        frames.try_recv_with(|_, _| ()).unwrap()
+    })
+    .expect("no frame from the new camera");
+    let streaming = killed.elapsed();
+    eprintln!(
+        "camera back {} ms, streaming {} ms after SIGKILL",
+        back.as_millis(),
+        streaming.as_millis()
+    );
+    assert!(back < Duration::from_secs(1), "{back:?}");
+    assert!(streaming < Duration::from_secs(1), "{streaming:?}");
+}

@@ -41,10 +41,8 @@ pub struct AuthorizeArgs {
     follow: bool,
     #[arg(long, default_value_t = 90.0)]
     timeout_s: f64,
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    connect: String,
-    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
-    vehicle: String,
+    #[command(flatten)]
+    link: trackdrop_ground::LinkArgs,
 }
 
 pub fn keygen(out: &PathBuf) -> anyhow::Result<()> {
@@ -65,14 +63,14 @@ pub fn keygen(out: &PathBuf) -> anyhow::Result<()> {
 pub fn run(args: &AuthorizeArgs) -> anyhow::Result<()> {
     let key = trackdrop_ground::read_key(&args.key)?;
     let deadline = Instant::now() + Duration::from_secs_f64(args.timeout_s);
-    let bus = trackdrop_ground::connect_until(&args.connect, &args.vehicle, deadline)?;
+    let bus = trackdrop_ground::connect_until(&args.link.link(), deadline)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
     let track_id = match (args.abort, args.track.as_str()) {
         (true, _) => 0,
         (false, "auto") => {
             println!(
                 "waiting for a confirmed primary track from `{}`...",
-                args.vehicle
+                args.link.vehicle
             );
             loop {
                 if Instant::now() > deadline {
@@ -115,7 +113,7 @@ struct Operator<'a> {
 impl<'a> Operator<'a> {
     fn new(bus: &ZenohBus, key: SigningKey, args: &'a AuthorizeArgs) -> anyhow::Result<Self> {
         Ok(Self {
-            inner: trackdrop_ground::Operator::new(bus, key, args.key_id, &args.vehicle)?,
+            inner: trackdrop_ground::Operator::new(bus, key, args.key_id, &args.link.vehicle)?,
             args,
         })
     }
@@ -212,20 +210,21 @@ pub struct AbortArgs {
     key: PathBuf,
     #[arg(long, default_value_t = 1)]
     key_id: u32,
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    connect: String,
-    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
-    vehicle: String,
+    #[command(flatten)]
+    link: trackdrop_ground::LinkArgs,
 }
 
 /// `trackdrop abort`: withdraws every authorization on the vehicle at once. Abort always wins.
 pub fn abort(args: &AbortArgs) -> anyhow::Result<()> {
     let key = trackdrop_ground::read_key(&args.key)?;
-    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
-    let mut operator = trackdrop_ground::Operator::new(&bus, key, args.key_id, &args.vehicle)?;
+    let bus = trackdrop_ground::connect(&args.link.link())?;
+    let mut operator = trackdrop_ground::Operator::new(&bus, key, args.key_id, &args.link.vehicle)?;
     let command = operator.send(OperatorAction::Abort, 0, 10.0)?;
     // Zenoh delivers in the background: give it a moment before the session closes.
     std::thread::sleep(Duration::from_millis(300));
-    println!("abort sent to `{}` (nonce {})", args.vehicle, command.nonce);
+    println!(
+        "abort sent to `{}` (nonce {})",
+        args.link.vehicle, command.nonce
+    );
     Ok(())
 }

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod authorize;
 mod bench;
+mod certs;
 mod eval;
 mod flight_report;
 mod fusion_cli;
@@ -95,12 +96,18 @@ enum Command {
     Report(flight_report::ReportArgs),
     /// Play a recorded flight (MCAP) back onto the bus, or re-run fusion on it offline.
     Replay(replay::ReplayArgs),
-    /// The ground station: a web dashboard of the vehicle, with Authorize and Abort.
+    /// The ground station: a web dashboard of one or more vehicles, with Authorize and Abort.
     Ground(trackdrop_ground::GroundArgs),
     /// Make an operator key pair: the private key to FILE, the public key printed.
     Keygen {
         #[arg(long)]
         out: std::path::PathBuf,
+    },
+    /// Certificates for the Zenoh link's mutual TLS: the fleet's CA, and one per vehicle or
+    /// ground station.
+    Certs {
+        #[command(subcommand)]
+        certs: certs::CertsCommand,
     },
     /// Play a scenario: in real time as the simulator service, or --fast in-process.
     Sim(sim::SimArgs),
@@ -170,6 +177,7 @@ fn main() -> ExitCode {
         Command::Abort(args) => report(authorize::abort(&args)),
         Command::Tail(args) => report(tail::run(&args)),
         Command::Keygen { out } => report(authorize::keygen(&out)),
+        Command::Certs { certs } => report(certs::run(&certs)),
         Command::Report(args) => report(flight_report::run(&args)),
         Command::Ground(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);

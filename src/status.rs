@@ -8,11 +8,8 @@ use trackdrop_messages::{topics, Health, ServiceHealth, SupervisedState};
 
 #[derive(clap::Args)]
 pub struct StatusArgs {
-    /// The vehicle's Zenoh endpoint (its supervisor's router).
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    connect: String,
-    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
-    vehicle: String,
+    #[command(flatten)]
+    link: trackdrop_ground::LinkArgs,
     /// Give up when no health table arrives within this time.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -27,15 +24,15 @@ pub struct StatusArgs {
 pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
     let timeout = Duration::try_from_secs_f64(args.timeout_s)
         .with_context(|| format!("--timeout-s {}", args.timeout_s))?;
-    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
+    let bus = trackdrop_ground::connect(&args.link.link())?;
     let mut health = bus.subscriber(topics::HEALTH)?;
     loop {
         let start = Instant::now();
         let Some(table) = recv_timeout(&bus, &mut health, timeout)? else {
             bail!(
                 "no health table from vehicle `{}` at {} within {:.1} s: is `trackdrop run` up there?",
-                args.vehicle,
-                args.connect,
+                args.link.vehicle,
+                args.link.connect,
                 start.elapsed().as_secs_f64()
             );
         };

@@ -11,10 +11,8 @@ use trackdrop_messages::{visit_topic, Message, Topic, TopicVisitor};
 pub struct TailArgs {
     /// A message topic, e.g. `fusion/tracks` (docs/messages.md).
     topic: String,
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    connect: String,
-    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
-    vehicle: String,
+    #[command(flatten)]
+    link: trackdrop_ground::LinkArgs,
     /// Stop after this many messages (default: until Ctrl-C).
     #[arg(long)]
     count: Option<u64>,
@@ -44,7 +42,7 @@ impl TopicVisitor for Tail<'_> {
                 Ok(None) if last.elapsed() > silence => bail!(
                     "nothing on `{}` from `{}` for {:.0} s: is it routed to the ground (deploy/sil/gateway.toml)?",
                     topic.name(),
-                    self.args.vehicle,
+                    self.args.link.vehicle,
                     self.args.timeout_s
                 ),
                 Ok(None) => std::thread::sleep(Duration::from_millis(5)),
@@ -57,6 +55,6 @@ impl TopicVisitor for Tail<'_> {
 }
 
 pub fn run(args: &TailArgs) -> anyhow::Result<()> {
-    let bus = trackdrop_ground::connect(&args.connect, &args.vehicle)?;
+    let bus = trackdrop_ground::connect(&args.link.link())?;
     visit_topic(&args.topic, Tail { bus: &bus, args })?
 }

@@ -355,16 +355,64 @@ fn a_valid_service_config_is_printed_with_its_defaults_filled_in() {
     );
 }
 
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
 #[test]
 fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() {
-    for deploy in ["deploy/sil.toml", "deploy/flight.toml"] {
-        let output = check_deploy(std::path::Path::new(deploy));
-        assert!(
-            output.status.success(),
-            "{deploy}: {}",
-            String::from_utf8_lossy(&output.stderr)
-        );
+    let sil = check_deploy(std::path::Path::new("deploy/sil.toml"));
+    assert!(
+        sil.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sil.stderr)
+    );
+    // The flight deploy, as a user provisions it: refused until its router's TLS certificates
+    // exist (named in the refusal), then valid once `trackdrop certs` has made them.
+    let dir = tempfile::tempdir().unwrap();
+    let deploy = dir.path().join("deploy");
+    copy_dir(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy"),
+        &deploy,
+    );
+    let _ = std::fs::remove_dir_all(deploy.join("flight/tls"));
+    let flight = deploy.join("flight.toml");
+    let unprovisioned = check_deploy(&flight);
+    assert_eq!(unprovisioned.status.code(), Some(78));
+    let stderr = String::from_utf8_lossy(&unprovisioned.stderr);
+    assert!(stderr.contains("flight/tls/ca.pem"), "{stderr}");
+    let tls = deploy.join("flight/tls");
+    let tls = tls.to_str().unwrap();
+    for args in [
+        vec!["certs", "ca", "--dir", tls],
+        vec![
+            "certs",
+            "issue",
+            "--dir",
+            tls,
+            "uav1",
+            "--host",
+            "192.168.144.10",
+        ],
+    ] {
+        let out = Command::new(bin("trackdrop")).args(&args).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {out:?}");
     }
+    let provisioned = check_deploy(&flight);
+    assert!(
+        provisioned.status.success(),
+        "{}",
+        String::from_utf8_lossy(&provisioned.stderr)
+    );
 }
 
 #[test]

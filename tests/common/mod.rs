@@ -262,3 +262,37 @@ pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
 pub fn demo_operator_key() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/sil/operator-demo.key")
 }
+
+/// One HTTP/1.1 request to a server on this machine (the ground station's API): the status code
+/// and the body. Enough for JSON APIs without a client crate.
+pub fn http(method: &str, address: &str, path: &str, json: Option<&str>) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(address).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let body = json.unwrap_or("");
+    let content = json
+        .map(|_| "content-type: application/json\r\n")
+        .unwrap_or("");
+    write!(
+        stream,
+        "{method} {path} HTTP/1.1\r\nhost: {address}\r\nconnection: close\r\n{content}content-length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut response = String::new();
+    stream.read_to_string(&mut response).unwrap();
+    let (head, body) = response.split_once("\r\n\r\n").expect("an HTTP response");
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .expect("a status code");
+    (status, body.to_owned())
+}
+
+/// Runs `trackdrop ARGS...` to its end and says whether it succeeded; its output on failure.
+pub fn trackdrop(args: &[&str]) -> std::process::Output {
+    Command::new(bin("trackdrop")).args(args).output().unwrap()
+}

@@ -75,7 +75,12 @@ impl Default for GatewayConfig {
 pub const FROM_GROUND_TOPICS: &[&str] = &["ground/operator_command", "diagnostics/ping"];
 
 impl ServiceConfig for GatewayConfig {
+    fn resolve(&mut self, base: &std::path::Path) {
+        self.zenoh.resolve(base);
+    }
+
     fn validate(&self) -> Result<(), String> {
+        self.zenoh.validate()?;
         if let Some(t) = &self.thumbnails {
             t.validate()?;
         }

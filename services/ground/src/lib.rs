@@ -1,75 +1,85 @@
-//! The ground station: a Zenoh client of the vehicle's router that folds what the vehicle sends
-//! into a [`Snapshot`] and serves it as a web dashboard (plan view, target and its covariance,
-//! predicted impact and CEP, gimbal, service health, the planner's state and refusal), with
-//! Authorize and Abort signed by the operator's key on this station. No internet needed: the
-//! page and its script are embedded in the binary.
+//! The ground station: a Zenoh client of each vehicle's router that folds what the vehicle
+//! sends into a [`Snapshot`] and serves it as a web dashboard (plan view, target and its
+//! covariance, predicted impact and CEP, gimbal, service health, the planner's state and
+//! refusal), with Authorize and Abort signed by the operator's key on this station. No internet
+//! needed: the page and its script are embedded in the binary.
 
+pub mod certs;
+pub mod link;
 pub mod operator;
 pub mod snapshot;
+pub mod station;
 pub mod web;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
-use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings};
+use ed25519_dalek::SigningKey;
+use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{drain, ReceiveError, Subscriber, Transport};
 use trackdrop_messages::{topics, Message};
 
+pub use link::{connect, connect_until, LinkArgs, VehicleLink};
 pub use operator::{read_key, Operator};
-pub use snapshot::Snapshot;
-
-pub fn connect(endpoint: &str, vehicle: &str) -> anyhow::Result<ZenohBus> {
-    let settings = ZenohSettings {
-        mode: "client".into(),
-        listen: vec![],
-        connect: vec![endpoint.to_owned()],
-        multicast_scouting: false,
-    };
-    let session = settings.open().with_context(|| {
-        format!("cannot reach vehicle `{vehicle}` at {endpoint}: is `trackdrop run` up there?")
-    })?;
-    Ok(ZenohBus::new(session, vehicle))
-}
-
-/// [`connect`], trying again until `deadline`: the vehicle may still be starting.
-pub fn connect_until(endpoint: &str, vehicle: &str, deadline: Instant) -> anyhow::Result<ZenohBus> {
-    loop {
-        match connect(endpoint, vehicle) {
-            Ok(bus) => return Ok(bus),
-            Err(e) if Instant::now() >= deadline => return Err(e),
-            Err(_) => std::thread::sleep(Duration::from_millis(500)),
-        }
-    }
-}
+pub use snapshot::{Link, Snapshot};
+pub use station::{StationConfig, VehicleEntry};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct GroundArgs {
-    /// The vehicle's Zenoh router.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    pub connect: String,
-    #[arg(long, env = "TRACKDROP_VEHICLE", default_value = "uav1")]
-    pub vehicle: String,
-    /// Where the dashboard is served (keep it on loopback or a trusted network).
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    pub listen: SocketAddr,
+    /// The station file: the dashboard's address and every vehicle to follow, with its link
+    /// and operator key (deploy/ground.toml). Without it, one vehicle from the flags below.
+    #[arg(long, conflicts_with_all = ["key", "connect", "tls_ca"])]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Where the dashboard is served (keep it on loopback or a trusted network) [default:
+    /// the station file's `listen`, else 127.0.0.1:8080].
+    #[arg(long)]
+    pub listen: Option<SocketAddr>,
     /// The operator's private key (from `trackdrop keygen`); without it the page only watches.
     #[arg(long)]
     pub key: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
     pub key_id: u32,
-    /// How long an authorization from the page holds.
-    #[arg(long, default_value_t = 120.0)]
-    pub authorize_s: f64,
-    /// Give up if the vehicle cannot be reached within this time.
-    #[arg(long, default_value_t = 30.0)]
-    pub connect_timeout_s: f64,
+    /// How long an authorization from the page holds [default: 120].
+    #[arg(long)]
+    pub authorize_s: Option<f64>,
+}
+
+impl GroundArgs {
+    /// The station these arguments describe: the file's, or one vehicle from the flags.
+    pub fn station(&self) -> anyhow::Result<StationConfig> {
+        let mut station = match &self.config {
+            Some(path) => StationConfig::load(path)?,
+            None => {
+                let link = self.link.link();
+                let station = StationConfig {
+                    listen: ([127, 0, 0, 1], 8080).into(),
+                    authorize_s: 120.0,
+                    vehicles: vec![VehicleEntry {
+                        name: link.vehicle,
+                        connect: link.connect,
+                        tls: link.tls,
+                        key: self.key.clone(),
+                        key_id: self.key_id,
+                    }],
+                };
+                station.validate().map_err(anyhow::Error::msg)?;
+                station
+            }
+        };
+        station.listen = self.listen.unwrap_or(station.listen);
+        station.authorize_s = self.authorize_s.unwrap_or(station.authorize_s);
+        Ok(station)
+    }
 }
 
 /// Applies every waiting message; one that does not decode is skipped (logged), and only a
-/// broken session ends the station.
+/// broken session ends the follow.
 fn fold<M: Message, S: Subscriber<M>>(
     subscriber: &mut S,
     mut apply: impl FnMut(&M),
@@ -83,11 +93,7 @@ fn fold<M: Message, S: Subscriber<M>>(
 }
 
 /// Folds every message the vehicle routes to the ground into the snapshot, until `stop`.
-fn follow(
-    bus: ZenohBus,
-    snapshot: Arc<Mutex<Snapshot>>,
-    stop: Arc<std::sync::atomic::AtomicBool>,
-) -> anyhow::Result<()> {
+fn follow(bus: &ZenohBus, snapshot: &Mutex<Snapshot>, stop: &AtomicBool) -> anyhow::Result<()> {
     let mut uav = bus.subscriber(topics::UAV_STATE)?;
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
@@ -96,7 +102,7 @@ fn follow(
     let mut events = bus.subscriber(topics::SERVICE_EVENT)?;
     let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
     let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+    while !stop.load(Ordering::Relaxed) {
         let mut s = snapshot.lock().unwrap_or_else(|e| e.into_inner());
         fold(&mut uav, |m| s.uav(m))?;
         fold(&mut gimbal, |m| s.gimbal(m))?;
@@ -112,32 +118,102 @@ fn follow(
     Ok(())
 }
 
-pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
-    let key = args.key.as_deref().map(read_key).transpose()?;
-    let deadline = Instant::now() + Duration::from_secs_f64(args.connect_timeout_s);
-    let bus = connect_until(&args.connect, &args.vehicle, deadline)?;
-    let operator = key
-        .map(|k| Operator::new(&bus, k, args.key_id, &args.vehicle))
-        .transpose()?;
-    if operator.is_none() {
-        tracing::warn!("no --key: the dashboard watches but cannot authorize or abort");
+/// What the station holds for one vehicle: what it has seen, and the operator who signs for it
+/// (there once the link is up).
+pub struct Vehicle {
+    pub name: String,
+    pub snapshot: Mutex<Snapshot>,
+    pub operator: Mutex<Option<Operator>>,
+    pub has_key: bool,
+}
+
+impl Vehicle {
+    fn set_link(&self, link: Link) {
+        self.snapshot.lock().unwrap_or_else(|e| e.into_inner()).link = link;
     }
-    let snapshot = Arc::new(Mutex::new(Snapshot::new(&args.vehicle)));
-    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let follower = {
-        let (snapshot, stop) = (snapshot.clone(), stop.clone());
-        std::thread::spawn(move || follow(bus, snapshot, stop))
-    };
+}
+
+const RETRY: Duration = Duration::from_secs(2);
+
+/// One vehicle's side of the station, until `stop`: connect (again and again: a vehicle may be
+/// off, or out of radio range), then follow. One vehicle's trouble never stops the others.
+fn serve_vehicle(
+    vehicle: &Vehicle,
+    link: &VehicleLink,
+    key: Option<(SigningKey, u32)>,
+    stop: &AtomicBool,
+) {
+    let mut last_error = String::new();
+    while !stop.load(Ordering::Relaxed) {
+        let bus = match connect(link) {
+            Ok(bus) => bus,
+            Err(e) => {
+                let error = format!("{e:#}");
+                if error != last_error {
+                    tracing::warn!(vehicle = %link.vehicle, "{error} (trying again every {} s)", RETRY.as_secs());
+                    last_error.clone_from(&error);
+                }
+                vehicle.set_link(Link::Unreachable { error });
+                std::thread::sleep(RETRY);
+                continue;
+            }
+        };
+        last_error.clear();
+        if let Some((key, key_id)) = &key {
+            match Operator::new(&bus, key.clone(), *key_id, &link.vehicle) {
+                Ok(op) => *vehicle.operator.lock().unwrap_or_else(|e| e.into_inner()) = Some(op),
+                Err(e) => tracing::error!(vehicle = %link.vehicle, "no operator: {e}"),
+            }
+        }
+        tracing::info!(vehicle = %link.vehicle, endpoints = %link.endpoints(), "connected");
+        vehicle.set_link(Link::Connected);
+        if let Err(e) = follow(&bus, &vehicle.snapshot, stop) {
+            tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {e:#}");
+            vehicle.set_link(Link::Unreachable {
+                error: format!("{e:#}"),
+            });
+            *vehicle.operator.lock().unwrap_or_else(|e| e.into_inner()) = None;
+            std::thread::sleep(RETRY);
+        }
+    }
+}
+
+pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
+    let station = args.station()?;
+    let mut vehicles = Vec::new();
+    let mut plans = Vec::new();
+    for entry in &station.vehicles {
+        let key = entry.key.as_deref().map(read_key).transpose()?;
+        if key.is_none() {
+            tracing::warn!(vehicle = %entry.name, "no key: the dashboard watches this vehicle but cannot authorize or abort");
+        }
+        let link = entry.link();
+        vehicles.push(Arc::new(Vehicle {
+            name: entry.name.clone(),
+            snapshot: Mutex::new(Snapshot::new(&entry.name, &link.endpoints())),
+            operator: Mutex::new(None),
+            has_key: key.is_some(),
+        }));
+        plans.push((link, key.map(|k| (k, entry.key_id))));
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let followers: Vec<_> = vehicles
+        .iter()
+        .zip(plans)
+        .map(|(vehicle, (link, key))| {
+            let (vehicle, stop) = (vehicle.clone(), stop.clone());
+            std::thread::spawn(move || serve_vehicle(&vehicle, &link, key, &stop))
+        })
+        .collect();
     let app = web::App {
-        snapshot,
-        operator: Arc::new(Mutex::new(operator)),
-        authorize_s: args.authorize_s,
+        vehicles: Arc::new(vehicles),
+        authorize_s: station.authorize_s,
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()?;
-    let listen = args.listen;
+    let listen = station.listen;
     let served = runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(listen)
             .await
@@ -150,9 +226,11 @@ pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
             .await
             .context("the dashboard server failed")
     });
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let followed = follower
-        .join()
-        .unwrap_or_else(|_| Err(anyhow::anyhow!("the follower thread panicked")));
-    served.and(followed)
+    stop.store(true, Ordering::Relaxed);
+    for follower in followers {
+        if follower.join().is_err() {
+            tracing::error!("a vehicle's follower thread panicked");
+        }
+    }
+    served
 }

@@ -84,9 +84,25 @@ pub struct Truth {
     pub miss_m: Option<f64>,
 }
 
+/// The station's Zenoh session to the vehicle.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum Link {
+    #[default]
+    Connecting,
+    /// The last attempt failed; the station keeps trying.
+    Unreachable {
+        error: String,
+    },
+    Connected,
+}
+
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Snapshot {
     pub vehicle: String,
+    /// The endpoints the station dials.
+    pub endpoints: String,
+    pub link: Link,
     /// Stack time of the newest message (ns), 0 before any.
     pub latest_ns: u64,
     pub uav: Option<Uav>,
@@ -111,9 +127,10 @@ fn name<T: std::fmt::Debug>(value: T) -> String {
 }
 
 impl Snapshot {
-    pub fn new(vehicle: &str) -> Self {
+    pub fn new(vehicle: &str, endpoints: &str) -> Self {
         Self {
             vehicle: vehicle.to_owned(),
+            endpoints: endpoints.to_owned(),
             ..Default::default()
         }
     }
@@ -233,7 +250,7 @@ mod tests {
 
     #[test]
     fn messages_fold_into_what_the_page_draws() {
-        let mut s = Snapshot::new("uav1");
+        let mut s = Snapshot::new("uav1", "tcp/127.0.0.1:7447");
         // Heading 90 degrees: a quarter turn about down.
         let half = std::f64::consts::FRAC_PI_4;
         for k in 0..20u64 {

@@ -1,11 +1,13 @@
-//! The dashboard's HTTP side: the page (embedded, no CDN), the snapshot pushed over a WebSocket
-//! five times a second, and the two commands, which the station signs with the operator's key.
+//! The dashboard's HTTP side: the page (embedded, no CDN), a vehicle's snapshot pushed over a
+//! WebSocket five times a second, the fleet's summary, and the two commands, which the station
+//! signs with the operator's key for that vehicle. Every route takes `?vehicle=NAME` (absent:
+//! the first vehicle of the station).
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
@@ -13,8 +15,8 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use trackdrop_messages::OperatorAction;
 
-use crate::operator::Operator;
-use crate::snapshot::Snapshot;
+use crate::snapshot::{Link, Snapshot};
+use crate::Vehicle;
 
 const INDEX: &str = include_str!("index.html");
 const PUSH_PERIOD: Duration = Duration::from_millis(200);
@@ -23,9 +25,34 @@ const ABORT_VALID_S: f64 = 10.0;
 
 #[derive(Clone)]
 pub struct App {
-    pub snapshot: Arc<Mutex<Snapshot>>,
-    pub operator: Arc<Mutex<Option<Operator>>>,
+    pub vehicles: Arc<Vec<Arc<Vehicle>>>,
     pub authorize_s: f64,
+}
+
+#[derive(Debug, Default, Deserialize)]
+pub struct Pick {
+    pub vehicle: Option<String>,
+}
+
+impl App {
+    fn vehicle(&self, pick: &Pick) -> Result<Arc<Vehicle>, Response> {
+        let found = match &pick.vehicle {
+            None => self.vehicles.first(),
+            Some(name) => self.vehicles.iter().find(|v| &v.name == name),
+        };
+        found.cloned().ok_or_else(|| {
+            let known: Vec<&str> = self.vehicles.iter().map(|v| v.name.as_str()).collect();
+            reply(
+                StatusCode::NOT_FOUND,
+                false,
+                format!(
+                    "this station follows no vehicle `{}` (it follows {})",
+                    pick.vehicle.as_deref().unwrap_or_default(),
+                    known.join(", ")
+                ),
+            )
+        })
+    }
 }
 
 pub fn router(app: App) -> Router {
@@ -33,6 +60,7 @@ pub fn router(app: App) -> Router {
         .route("/", get(|| async { Html(INDEX) }))
         .route("/ws", get(push))
         .route("/api/snapshot", get(snapshot))
+        .route("/api/vehicles", get(fleet))
         .route("/thumbnail.jpg", get(thumbnail))
         .route("/api/authorize", post(authorize))
         .route("/api/abort", post(abort))
@@ -40,19 +68,55 @@ pub fn router(app: App) -> Router {
 }
 
 /// The snapshot (its JPEG is shared, not copied, and not serialised: the page fetches it).
-fn current(app: &App) -> Snapshot {
-    app.snapshot
+fn current(vehicle: &Vehicle) -> Snapshot {
+    vehicle
+        .snapshot
         .lock()
         .unwrap_or_else(|e| e.into_inner())
         .clone()
 }
 
-async fn snapshot(State(app): State<App>) -> Json<Snapshot> {
-    Json(current(&app))
+async fn snapshot(State(app): State<App>, Query(pick): Query<Pick>) -> Response {
+    match app.vehicle(&pick) {
+        Ok(vehicle) => Json(current(&vehicle)).into_response(),
+        Err(refused) => refused,
+    }
 }
 
-async fn thumbnail(State(app): State<App>) -> Response {
-    let jpeg = current(&app).thumbnail_jpeg;
+/// One line of the fleet: enough to choose a vehicle and see which needs attention.
+#[derive(Debug, Serialize)]
+pub struct FleetEntry {
+    pub name: String,
+    pub endpoints: String,
+    pub link: Link,
+    pub latest_ns: u64,
+    pub planner_state: Option<String>,
+    pub refusal: Option<String>,
+    pub can_command: bool,
+}
+
+async fn fleet(State(app): State<App>) -> Json<Vec<FleetEntry>> {
+    let entries = app.vehicles.iter().map(|v| {
+        let s = v.snapshot.lock().unwrap_or_else(|e| e.into_inner());
+        FleetEntry {
+            name: v.name.clone(),
+            endpoints: s.endpoints.clone(),
+            link: s.link.clone(),
+            latest_ns: s.latest_ns,
+            planner_state: s.plan.as_ref().map(|p| p.state.clone()),
+            refusal: s.plan.as_ref().map(|p| p.refusal.clone()),
+            can_command: v.has_key,
+        }
+    });
+    Json(entries.collect())
+}
+
+async fn thumbnail(State(app): State<App>, Query(pick): Query<Pick>) -> Response {
+    let vehicle = match app.vehicle(&pick) {
+        Ok(vehicle) => vehicle,
+        Err(refused) => return refused,
+    };
+    let jpeg = current(&vehicle).thumbnail_jpeg;
     if jpeg.is_empty() {
         return (StatusCode::NOT_FOUND, "no thumbnail yet").into_response();
     }
@@ -66,15 +130,18 @@ async fn thumbnail(State(app): State<App>) -> Response {
         .into_response()
 }
 
-async fn push(ws: WebSocketUpgrade, State(app): State<App>) -> Response {
-    ws.on_upgrade(move |socket| stream(socket, app))
+async fn push(ws: WebSocketUpgrade, State(app): State<App>, Query(pick): Query<Pick>) -> Response {
+    match app.vehicle(&pick) {
+        Ok(vehicle) => ws.on_upgrade(move |socket| stream(socket, vehicle)),
+        Err(refused) => refused,
+    }
 }
 
-async fn stream(mut socket: WebSocket, app: App) {
+async fn stream(mut socket: WebSocket, vehicle: Arc<Vehicle>) {
     let mut tick = tokio::time::interval(PUSH_PERIOD);
     loop {
         tick.tick().await;
-        let Ok(text) = serde_json::to_string(&current(&app)) else {
+        let Ok(text) = serde_json::to_string(&current(&vehicle)) else {
             return;
         };
         if socket.send(Message::Text(text.into())).await.is_err() {
@@ -85,8 +152,20 @@ async fn stream(mut socket: WebSocket, app: App) {
 
 #[derive(Debug, Deserialize)]
 pub struct AuthorizeRequest {
+    #[serde(default)]
+    pub vehicle: Option<String>,
     /// The track to authorize; absent: the vehicle's current primary target.
     pub track_id: Option<u32>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+pub struct AbortRequest {
+    /// Absent: the station's first vehicle.
+    #[serde(default)]
+    pub vehicle: Option<String>,
+    /// Abort every vehicle this station can command.
+    #[serde(default)]
+    pub all: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -99,16 +178,27 @@ fn reply(status: StatusCode, ok: bool, message: String) -> Response {
     (status, Json(CommandReply { ok, message })).into_response()
 }
 
-/// Signs and sends one command, and notes the outcome for the page.
-async fn command(app: App, action: OperatorAction, track_id: u32, valid_s: f64) -> Response {
-    let operator = app.operator.clone();
+/// Signs and sends one command to one vehicle, and notes the outcome on its page.
+async fn command(
+    vehicle: Arc<Vehicle>,
+    action: OperatorAction,
+    track_id: u32,
+    valid_s: f64,
+) -> Response {
+    let signer = vehicle.clone();
     let sent = tokio::task::spawn_blocking(move || {
-        let mut operator = operator.lock().unwrap_or_else(|e| e.into_inner());
+        let mut operator = signer.operator.lock().unwrap_or_else(|e| e.into_inner());
         match operator.as_mut() {
-            None => Err("this station has no operator key (start it with --key)".to_owned()),
             Some(op) => op
                 .send(action, track_id, valid_s)
                 .map_err(|e| format!("not sent: {e}")),
+            None if signer.has_key => {
+                Err(format!("not sent: vehicle `{}` is not connected", signer.name))
+            }
+            None => Err(format!(
+                "this station has no operator key for `{}` (start it with --key, or `key` in the station file)",
+                signer.name
+            )),
         }
     })
     .await
@@ -129,8 +219,9 @@ async fn command(app: App, action: OperatorAction, track_id: u32, valid_s: f64) 
         ),
         Err(e) => (StatusCode::FORBIDDEN, false, e),
     };
-    tracing::warn!(?action, track_id, ok, "{message}");
-    app.snapshot
+    tracing::warn!(vehicle = %vehicle.name, ?action, track_id, ok, "{message}");
+    vehicle
+        .snapshot
         .lock()
         .unwrap_or_else(|e| e.into_inner())
         .operator = Some(message.clone());
@@ -138,7 +229,13 @@ async fn command(app: App, action: OperatorAction, track_id: u32, valid_s: f64) 
 }
 
 async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>) -> Response {
-    let primary = current(&app).target.map(|t| t.id);
+    let vehicle = match app.vehicle(&Pick {
+        vehicle: request.vehicle,
+    }) {
+        Ok(vehicle) => vehicle,
+        Err(refused) => return refused,
+    };
+    let primary = current(&vehicle).target.map(|t| t.id);
     let Some(track_id) = request.track_id.or(primary) else {
         return reply(
             StatusCode::CONFLICT,
@@ -146,10 +243,42 @@ async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>
             "no target to authorize: the vehicle has no primary track".into(),
         );
     };
-    let valid_s = app.authorize_s;
-    command(app, OperatorAction::Authorize, track_id, valid_s).await
+    command(
+        vehicle,
+        OperatorAction::Authorize,
+        track_id,
+        app.authorize_s,
+    )
+    .await
 }
 
-async fn abort(State(app): State<App>) -> Response {
-    command(app, OperatorAction::Abort, 0, ABORT_VALID_S).await
+/// An empty body aborts the first vehicle, as the one-vehicle page always did.
+async fn abort(State(app): State<App>, body: Option<Json<AbortRequest>>) -> Response {
+    let request = body.map(|Json(r)| r).unwrap_or_default();
+    if !request.all {
+        return match app.vehicle(&Pick {
+            vehicle: request.vehicle,
+        }) {
+            Ok(vehicle) => command(vehicle, OperatorAction::Abort, 0, ABORT_VALID_S).await,
+            Err(refused) => refused,
+        };
+    }
+    let mut messages = Vec::new();
+    let mut all_ok = true;
+    for vehicle in app.vehicles.iter() {
+        let sent = command(vehicle.clone(), OperatorAction::Abort, 0, ABORT_VALID_S).await;
+        let ok = sent.status() == StatusCode::OK;
+        all_ok &= ok;
+        messages.push(format!(
+            "{}: {}",
+            vehicle.name,
+            if ok { "abort sent" } else { "NOT sent" }
+        ));
+    }
+    let status = if all_ok {
+        StatusCode::OK
+    } else {
+        StatusCode::BAD_GATEWAY
+    };
+    reply(status, all_ok, messages.join("; "))
 }

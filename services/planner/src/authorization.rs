@@ -284,6 +284,48 @@ pub(crate) mod tests {
         );
     }
 
+    /// Rotation as docs/security.md describes it: the new key is listed beside the old, the
+    /// station switches to it, then the old one is removed from the planner's config.
+    #[test]
+    fn a_rotated_key_works_beside_the_old_one_and_the_removed_one_stops_working() {
+        let (old, old_key) = operator();
+        let new = SigningKey::from_bytes(&[8u8; 32]);
+        let new_key = OperatorKey {
+            key_id: 2,
+            public_key_hex: hex::encode(new.verifying_key().to_bytes()),
+        };
+        let authorize = |signing: &SigningKey, key_id, nonce| {
+            let command = OperatorCommand {
+                action: OperatorAction::Authorize,
+                target_track_id: 3,
+                nonce,
+                expires_unix_ms: 9_000,
+                ..Default::default()
+            };
+            sign(signing, key_id, "uav1", command)
+        };
+        let mut both = Authorizer::new("uav1", &[old_key, new_key.clone()]).unwrap();
+        both.apply(&authorize(&old, 1, 50), 0).unwrap();
+        // Nonces are per key: the new key starts low without being taken for a replay.
+        both.apply(&authorize(&new, 2, 1), 0).unwrap();
+        assert_eq!(
+            both.check(3, 0).unwrap().nonce,
+            1,
+            "the new key's authorization holds"
+        );
+        assert_eq!(
+            both.apply(&authorize(&new, 1, 51), 0),
+            Err(AuthError::BadSignature),
+            "the new key cannot speak for the old key's id"
+        );
+        let mut rotated = Authorizer::new("uav1", &[new_key]).unwrap();
+        assert_eq!(
+            rotated.apply(&authorize(&old, 1, 52), 0),
+            Err(AuthError::UnknownKey(1))
+        );
+        rotated.apply(&authorize(&new, 2, 2), 0).unwrap();
+    }
+
     #[test]
     fn a_malformed_key_is_a_config_error() {
         let bad = OperatorKey {

@@ -4,9 +4,11 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
 use trackdrop_messages::{wire, FrameHeader, FrameTopic, Message, Topic};
 use zenoh::Wait;
+
+mod settings;
+pub use settings::{ZenohSettings, ZenohTls};
 
 use crate::queue::{Inbox, QueueFrameSubscriber, QueueSubscriber};
 use crate::signal::Signal;
@@ -14,62 +16,6 @@ use crate::{
     encode_filled_frame, topic_key, FramePublisher, OpenError, Publisher, SendError, Transport,
     WaitError, Wake,
 };
-
-/// How a process joins the Zenoh network. The defaults keep it on this machine: no multicast
-/// scouting (which would announce the vehicle on every interface) and loopback endpoints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ZenohSettings {
-    /// `peer`, `client` or `router`.
-    pub mode: String,
-    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
-    pub listen: Vec<String>,
-    /// Endpoints to connect to.
-    pub connect: Vec<String>,
-    pub multicast_scouting: bool,
-}
-
-impl Default for ZenohSettings {
-    fn default() -> Self {
-        Self {
-            mode: "peer".to_owned(),
-            listen: vec!["tcp/127.0.0.1:0".to_owned()],
-            connect: Vec::new(),
-            multicast_scouting: false,
-        }
-    }
-}
-
-impl ZenohSettings {
-    pub fn to_config(&self) -> Result<zenoh::Config, OpenError> {
-        let mut config = zenoh::Config::default();
-        let settings = [
-            ("mode", serde_json::json!(self.mode)),
-            ("listen/endpoints", serde_json::json!(self.listen)),
-            ("connect/endpoints", serde_json::json!(self.connect)),
-            (
-                "scouting/multicast/enabled",
-                serde_json::json!(self.multicast_scouting),
-            ),
-        ];
-        for (key, value) in settings {
-            config
-                .insert_json5(key, &value.to_string())
-                .map_err(|e| OpenError::Connect {
-                    reason: format!("zenoh setting {key} = {value}: {e}"),
-                })?;
-        }
-        Ok(config)
-    }
-
-    pub fn open(&self) -> Result<zenoh::Session, OpenError> {
-        zenoh::open(self.to_config()?)
-            .wait()
-            .map_err(|e| OpenError::Connect {
-                reason: format!("cannot open a zenoh session: {e}"),
-            })
-    }
-}
 
 /// One process's Zenoh endpoint for one vehicle's topics.
 pub struct ZenohBus {

@@ -28,6 +28,9 @@ pub trait ServiceConfig: DeserializeOwned + Serialize + Default {
     fn validate(&self) -> Result<(), String> {
         Ok(())
     }
+
+    /// Makes the file paths a config names relative to `base`, the folder of its file.
+    fn resolve(&mut self, _base: &Path) {}
 }
 
 /// The range check most config values need: each `(key, value)` finite and above zero.
@@ -53,10 +56,11 @@ pub fn load_config<C: ServiceConfig>(path: Option<&Path>) -> Result<C, ConfigErr
 
 /// A config from the TOML text of the file at `path` (which errors name), checked.
 pub fn parse_config<C: ServiceConfig>(text: &str, path: &Path) -> Result<C, ConfigError> {
-    let config: C = toml::from_str(text).map_err(|e| ConfigError::Parse {
+    let mut config: C = toml::from_str(text).map_err(|e| ConfigError::Parse {
         path: path.to_owned(),
         message: e.to_string(),
     })?;
+    config.resolve(path.parent().unwrap_or(Path::new(".")));
     checked(config, Some(path))
 }
 

@@ -143,6 +143,9 @@ impl DeployFile {
             message,
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
+        if let Some(zenoh) = &mut deploy.supervisor.zenoh {
+            zenoh.resolve(base);
+        }
         for service in &mut deploy.services {
             if let Some(config) = &service.config {
                 service.config = Some(base.join(config));
@@ -163,6 +166,11 @@ impl DeployFile {
         }
         Name::new(&self.vehicle).map_err(|e| format!("vehicle: {e}"))?;
         let supervisor = &self.supervisor;
+        if let Some(zenoh) = &supervisor.zenoh {
+            zenoh
+                .validate()
+                .map_err(|e| format!("supervisor.zenoh: {e}"))?;
+        }
         in_range(
             "supervisor.heartbeat_timeout_ms",
             supervisor.heartbeat_timeout_ms,

@@ -446,6 +446,13 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
         }
     };
     if check {
+        // The router's TLS files are read when it starts; a check finds them missing first.
+        let router = deploy.supervisor.zenoh.as_ref().map(|zenoh| {
+            zenoh
+                .to_config()
+                .map(drop)
+                .map_err(|e| format!("supervisor.zenoh: {e}"))
+        });
         let failed: Vec<String> = deploy
             .services
             .iter()
@@ -454,10 +461,11 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
                     .err()
                     .map(|e| format!("{}: {e}", spec.name))
             })
+            .chain(router.and_then(Result::err))
             .collect();
         if !failed.is_empty() {
             for failure in &failed {
-                tracing::error!("service config refused: {failure}");
+                tracing::error!("refused: {failure}");
             }
             return ExitCode::from(EXIT_CONFIG);
         }

@@ -228,8 +228,10 @@ mod tests {
         let mut half = dial(tls(true, true));
         half.tls.as_mut().unwrap().private_key = None;
         assert!(half.validate().unwrap_err().contains("go together"));
-        let mut odd = ZenohSettings::default();
-        odd.mode = "server".into();
+        let odd = ZenohSettings {
+            mode: "server".into(),
+            ..Default::default()
+        };
         assert!(odd.validate().unwrap_err().contains("zenoh mode `server`"));
     }
 

@@ -8,6 +8,7 @@ use anyhow::Context;
 use nalgebra::Vector3;
 use serde_json::json;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
+use trackdrop_fusion::dac_cv::DacCvConfig;
 use trackdrop_fusion::error_model::{ErrorModel, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::records::{self, Record};
@@ -27,6 +28,8 @@ pub enum FilterKind {
     Ekf,
     /// [16]: unscented, with Sage-Husa measurement-noise adaptation.
     Aukf,
+    /// Ours, not the paper's: DAC-KF's R'_k in a constant-velocity filter (needs --model).
+    DacCv,
 }
 
 type Numbered = (usize, anyhow::Result<Record>);
@@ -139,8 +142,15 @@ pub fn fuse(
             model: ErrorModel::load(&path)?,
             adaptation: AdaptiveNoise::default(),
         },
-        (FilterKind::DacKf, None) => {
-            anyhow::bail!("--filter dac-kf needs --model (from `trackdrop fit-error-model`)")
+        (FilterKind::DacCv, Some(path)) => FilterSpec::DacCv(DacCvConfig {
+            model: ErrorModel::load(&path)?,
+            ..DacCvConfig::default()
+        }),
+        (FilterKind::DacKf | FilterKind::DacCv, None) => {
+            let name = clap::ValueEnum::to_possible_value(&filter)
+                .map(|v| v.get_name().to_owned())
+                .unwrap_or_default();
+            anyhow::bail!("--filter {name} needs --model (from `trackdrop fit-error-model`)")
         }
         (FilterKind::Kf, _) => FilterSpec::Kf {
             measurement_m2,

@@ -91,7 +91,7 @@ fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
         command
             .args(["fuse", "--filter", filter, "--input"])
             .arg(&observations);
-        if filter == "dac-kf" {
+        if filter.starts_with("dac-") {
             command.arg("--model").arg(&model);
         }
         let fused = command.output().unwrap();
@@ -125,7 +125,7 @@ fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
         dac < 0.7 * raw_mean,
         "DAC-KF {dac:.3} m vs raw {raw_mean:.3} m"
     );
-    for filter in ["kf", "improved-kf", "ekf", "aukf"] {
+    for filter in ["kf", "improved-kf", "ekf", "aukf", "dac-cv"] {
         let fused = mean_error(filter);
         assert!(
             fused < raw_mean,

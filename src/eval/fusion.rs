@@ -1,7 +1,9 @@
 //! `trackdrop eval fusion`: the paper's 5.1 protocol on the measurement-level simulator. Fit the
 //! error model on static-target runs over the envelope of Tab. 2 (80 m, 0-5 m/s, gimbal
-//! 0-0.5 rad/s, 10-20 Hz), then run the five filters on three moving-target scenarios with
-//! identical inputs and report Tab. 3's mean, max and variance of the position error.
+//! 0-0.5 rad/s, 10-20 Hz), tune every filter's free constants on those and on moving-target
+//! runs, then run the five filters and our DAC-CV variant on three moving-target scenarios with
+//! identical inputs and report Tab. 3's mean, max and variance of the position error, beside
+//! the floor that the per-run sensor errors set for any filter.
 
 use std::path::Path;
 
@@ -10,6 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
+use trackdrop_fusion::dac_cv::DacCvConfig;
 use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
@@ -43,30 +46,83 @@ fn platform(
     }
 }
 
-/// Static targets seen over the whole envelope, one run per target: the training set of the
-/// error model and of every filter's free constants.
-fn training_set(seed: u64) -> Vec<Vec<Simulated>> {
+/// A platform over the whole envelope and a place ahead of it, drawn from `rng`.
+fn random_platform(rng: &mut ChaCha8Rng) -> (Platform, Vector3<f64>) {
+    let heading = rng.gen_range(-3.1..3.1);
+    let speed = rng.gen_range(0.0..5.0);
+    let p = platform(
+        Vector3::zeros(),
+        speed,
+        heading,
+        rng.gen_range(0.0..0.3),
+        rng.gen_range(0.0..0.5),
+    );
+    let ahead = Vector3::new(heading.cos(), heading.sin(), 0.0) * rng.gen_range(0.0..60.0);
+    let side = Vector3::new(-heading.sin(), heading.cos(), 0.0) * rng.gen_range(-20.0..20.0);
+    (p, ahead + side)
+}
+
+/// Static targets seen over the whole envelope, one run per target: the paper's training set,
+/// on which the error model is fitted.
+fn static_set(seed: u64) -> Vec<Vec<Simulated>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut all = Vec::new();
-    for run in 0..60 {
-        let heading = rng.gen_range(-3.1..3.1);
-        let speed = rng.gen_range(0.0..5.0);
-        let p = platform(
-            Vector3::zeros(),
-            speed,
-            heading,
-            rng.gen_range(0.0..0.3),
-            rng.gen_range(0.0..0.5),
-        );
-        let ahead = Vector3::new(heading.cos(), heading.sin(), 0.0) * rng.gen_range(0.0..60.0);
-        let side = Vector3::new(-heading.sin(), heading.cos(), 0.0) * rng.gen_range(-20.0..20.0);
-        let target = TargetMotion::Stopped {
-            at_ned_m: ahead + side,
-        };
-        let mut sim = ObservationSim::new(Sensors::default(), seed * 1000 + run);
-        all.push(sim.run(&p, &target, 10.0, rng.gen_range(10.0..20.0)));
+    (0..60)
+        .map(|run| {
+            let (p, at_ned_m) = random_platform(&mut rng);
+            let target = TargetMotion::Stopped { at_ned_m };
+            let mut sim = ObservationSim::new(Sensors::default(), seed * 1000 + run);
+            sim.run(&p, &target, 10.0, rng.gen_range(10.0..20.0))
+        })
+        .collect()
+}
+
+/// Moving targets of every kind the scenarios have (straight, weaving, turning), with their
+/// own seeds and parameters drawn anew: with the static runs, the set every filter's free
+/// constants are tuned on. Tuning on static targets alone favours process noise that is too
+/// low for a target that manoeuvres.
+fn moving_set(seed: u64) -> Vec<Vec<Simulated>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..30)
+        .map(|run| {
+            let (p, start_ned_m) = random_platform(&mut rng);
+            let course: f64 = rng.gen_range(-3.1..3.1);
+            let speed = rng.gen_range(0.5..3.0);
+            let velocity_ned_m_s = Vector3::new(course.cos(), course.sin(), 0.0) * speed;
+            let target = match run % 3 {
+                0 => TargetMotion::ConstantVelocity {
+                    start_ned_m,
+                    velocity_ned_m_s,
+                },
+                1 => TargetMotion::Weaving {
+                    start_ned_m,
+                    velocity_ned_m_s,
+                    amplitude_m: rng.gen_range(1.0..4.0),
+                    period_s: rng.gen_range(6.0..12.0),
+                },
+                _ => TargetMotion::Turning {
+                    start_ned_m,
+                    radius_m: rng.gen_range(10.0..25.0),
+                    speed_m_s: speed,
+                },
+            };
+            let mut sim = ObservationSim::new(Sensors::default(), seed * 1000 + run);
+            sim.run(&p, &target, 20.0, rng.gen_range(10.0..20.0))
+        })
+        .collect()
+}
+
+/// The sensors' errors that stay the same over a run (the barometer's bias, the GPS latency at
+/// constant speed), without the ones that change from observation to observation: what a filter
+/// of these observations cannot average away. The same seed draws the same bias.
+fn per_run_errors_only() -> Sensors {
+    Sensors {
+        timing_sigma_s: 0.0,
+        pixel_sigma_px: 0.0,
+        gps_sigma_m: 0.0,
+        attitude_sigma_rad: 0.0,
+        gimbal_sigma_rad: 0.0,
+        ..Sensors::default()
     }
-    all
 }
 
 struct Scenario {
@@ -228,20 +284,87 @@ fn plot_tracks(
     )
 }
 
-/// The training set's score of a filter: mean plus max error over all static runs.
-fn training_score(spec: FilterSpec, runs: &[Vec<Simulated>]) -> f64 {
-    let errors: Vec<f64> = runs
-        .iter()
-        .flat_map(|run| track_errors(&filtered_track(spec, run)))
-        .collect();
-    let s = stats(&errors);
-    s.mean_m + s.max_m
+/// Fig. 5 (ours): each observation's error, the same observation's error with only the per-run
+/// sensor errors, and the error of a few filters, over the run: where the filters sit on that
+/// floor, no filter of these observations can do better.
+fn plot_errors(
+    out: &Path,
+    scenario: &str,
+    observations: &[Simulated],
+    per_run_only: &[Simulated],
+    tracks: &[(&str, FilteredTrack)],
+) -> anyhow::Result<()> {
+    let raw = |set: &[Simulated]| -> Vec<(f64, f64)> {
+        (0..)
+            .zip(set)
+            .map(|(k, s)| (f64::from(k), s.error_m))
+            .collect()
+    };
+    let mut series = vec![
+        Series {
+            name: "observation error",
+            points: raw(observations),
+            dots: true,
+        },
+        Series {
+            name: "per-run errors only (barometer bias, GPS latency)",
+            points: raw(per_run_only),
+            dots: false,
+        },
+    ];
+    let shown = ["EKF", "DAC-KF", "DAC-CV"];
+    series.extend(
+        tracks
+            .iter()
+            .filter(|(name, _)| shown.contains(name))
+            .map(|(name, track)| {
+                // A track starts once the tracker confirms it: aligned on the last observation.
+                let offset = observations.len().saturating_sub(track.len());
+                Series {
+                    name,
+                    points: track_errors(track)
+                        .into_iter()
+                        .enumerate()
+                        .map(|(k, e)| ((k + offset) as f64, e))
+                        .collect(),
+                    dots: false,
+                }
+            }),
+    );
+    line_chart(
+        &out.join(format!("fusion-{}-errors.svg", scenario.to_lowercase())),
+        &format!("Fig. 5: {scenario}, position error per observation"),
+        ("observation", "error m"),
+        &series,
+        0,
+        false,
+    )
+}
+
+/// Sets of training runs that count the same in the tuning, however many runs each holds.
+type RunSets<'a> = [&'a [Vec<Simulated>]];
+
+/// A filter's training score: its mean plus max error per run, averaged over each set's runs
+/// (the max of all runs at once would let one unlucky run decide the tuning), then over the
+/// sets (so that 60 static runs do not outvote 30 moving ones).
+fn training_score(spec: FilterSpec, sets: &RunSets) -> f64 {
+    let set_score = |runs: &[Vec<Simulated>]| {
+        let per_run: f64 = runs
+            .iter()
+            .map(|run| {
+                let s = stats(&track_errors(&filtered_track(spec, run)));
+                s.mean_m + s.max_m
+            })
+            .sum();
+        per_run / runs.len().max(1) as f64
+    };
+    sets.iter().map(|runs| set_score(runs)).sum::<f64>() / sets.len().max(1) as f64
 }
 
 /// The spec among `candidates` that scores best on the training set.
-fn tuned(candidates: impl Iterator<Item = FilterSpec>, runs: &[Vec<Simulated>]) -> FilterSpec {
+fn tuned(candidates: impl Iterator<Item = FilterSpec>, sets: &RunSets) -> FilterSpec {
     candidates
-        .map(|spec| (training_score(spec, runs), spec))
+        .map(|spec| (training_score(spec, sets), spec))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, spec)| spec)
         .expect("at least one candidate")
@@ -275,17 +398,15 @@ struct Row {
     scenario: &'static str,
     observations: usize,
     filters: Vec<(&'static str, Stats)>,
+    /// The raw error with only the per-run sensor errors: the floor for any filter.
+    per_run_floor: Stats,
 }
 
-/// Every filter's free constants, tuned on the same static training runs by a small grid on
-/// mean + max error, so that the comparison is between models, not between tunings.
-fn tuned_filters(
-    model: ErrorModel,
-    measurement_m2: f64,
-    training: &[Vec<Simulated>],
-) -> [FilterSpec; 5] {
-    let process = [0.003, 0.01, 0.03, 0.1];
-    let accelerations = [0.1, 0.5, 2.0];
+/// Every filter's free constants, tuned on the same training runs (static and moving) by a
+/// small grid on mean + max error, so that the comparison is between models, not tunings.
+fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> [FilterSpec; 6] {
+    let process = [0.003, 0.01, 0.03, 0.1, 0.3];
+    let accelerations = [0.1, 0.5, 2.0, 5.0];
     [
         tuned(
             process.iter().map(|&q| FilterSpec::Kf {
@@ -339,11 +460,28 @@ fn tuned_filters(
             }),
             training,
         ),
+        tuned(
+            [0.5, 1.0, 2.0].iter().flat_map(|&measurement_scale| {
+                [None, Some(5.99), Some(9.21)]
+                    .iter()
+                    .flat_map(move |&robust_nis| {
+                        accelerations.map(move |acceleration_psd| {
+                            FilterSpec::DacCv(DacCvConfig {
+                                model,
+                                measurement_scale,
+                                acceleration_psd,
+                                robust_nis,
+                            })
+                        })
+                    })
+            }),
+            training,
+        ),
     ]
 }
 
 pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
-    let training = training_set(7);
+    let training = static_set(7);
     let samples: Vec<_> = training
         .iter()
         .flatten()
@@ -353,21 +491,27 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
     let deciles = decile_deviation(&model, &samples);
     let measurement_m2 =
         samples.iter().map(|(_, e)| e * e).sum::<f64>() / samples.len() as f64 / 2.0;
-    let specs = tuned_filters(model, measurement_m2, &training);
+    let moving = moving_set(8);
+    let specs = tuned_filters(model, measurement_m2, &[&training, &moving]);
     std::fs::create_dir_all(out)?;
     plot_error_model(out, &model, &samples)?;
     let mut rows = Vec::new();
     for scenario in scenarios() {
-        let observations = ObservationSim::new(Sensors::default(), scenario.seed).run(
-            &scenario.platform,
-            &scenario.target,
-            40.0,
-            15.0,
-        );
-        let mut filters = vec![(
-            "Original",
-            stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>()),
-        )];
+        let observe = |sensors| {
+            ObservationSim::new(sensors, scenario.seed).run(
+                &scenario.platform,
+                &scenario.target,
+                40.0,
+                15.0,
+            )
+        };
+        let observations = observe(Sensors::default());
+        let raw_errors = |observations: &[Simulated]| {
+            stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>())
+        };
+        let per_run_only = observe(per_run_errors_only());
+        let per_run_floor = raw_errors(&per_run_only);
+        let mut filters = vec![("Original", raw_errors(&observations))];
         let tracks: Vec<_> = specs
             .iter()
             .map(|spec| (spec.name(), filtered_track(*spec, &observations)))
@@ -376,10 +520,12 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
             filters.push((*name, stats(&track_errors(track))));
         }
         plot_tracks(out, scenario.name, &observations, &tracks)?;
+        plot_errors(out, scenario.name, &observations, &per_run_only, &tracks)?;
         rows.push(Row {
             scenario: scenario.name,
             observations: observations.len(),
             filters,
+            per_run_floor,
         });
     }
     if json {
@@ -432,23 +578,42 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
     println!();
     for row in &rows {
         let raw = row.filters[0].1;
-        let dac = row
-            .filters
-            .iter()
-            .find(|(n, _)| *n == "DAC-KF")
-            .map(|(_, s)| *s)
-            .expect("DAC-KF runs");
-        let best_max = row.filters[1..]
-            .iter()
-            .min_by(|a, b| a.1.max_m.total_cmp(&b.1.max_m))
-            .map(|(n, _)| *n)
-            .unwrap_or("-");
+        let of_raw = |name: &str| {
+            let s = row
+                .filters
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, s)| *s)
+                .expect("every filter runs");
+            format!(
+                "{name} mean {:.0}%, max {:.0}%",
+                100.0 * s.mean_m / raw.mean_m,
+                100.0 * s.max_m / raw.max_m
+            )
+        };
+        let best_max = |filters: &[(&'static str, Stats)]| {
+            filters
+                .iter()
+                .min_by(|a, b| a.1.max_m.total_cmp(&b.1.max_m))
+                .map(|(n, _)| *n)
+                .unwrap_or("-")
+        };
+        let paper = &row.filters[1..6];
         println!(
-            "{} ({} observations): DAC-KF mean {:.0}% of raw (target <= 40%), max {:.0}% of raw (target <= 45%); lowest max error: {best_max}",
+            "{} ({} observations), of raw (targets: mean <= 40%, max <= 45%): {}; {}; lowest max error of the paper's five: {}, of all six: {}",
             row.scenario,
             row.observations,
-            100.0 * dac.mean_m / raw.mean_m,
-            100.0 * dac.max_m / raw.max_m
+            of_raw("DAC-KF"),
+            of_raw("DAC-CV"),
+            best_max(paper),
+            best_max(&row.filters[1..]),
+        );
+        println!(
+            "  per-run errors alone (barometer bias, GPS latency): mean {:.4} m = {:.0}% of raw, max {:.4} m = {:.0}% of raw",
+            row.per_run_floor.mean_m,
+            100.0 * row.per_run_floor.mean_m / raw.mean_m,
+            row.per_run_floor.max_m,
+            100.0 * row.per_run_floor.max_m / raw.max_m
         );
     }
     println!("\nTuned constants: {}", serde_json::to_string(&specs)?);

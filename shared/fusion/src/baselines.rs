@@ -14,7 +14,7 @@ use crate::filter::{StepError, Update};
 use crate::Observation;
 
 /// `F(dt)` and `Q(dt)` of the constant-velocity model with acceleration noise density `q`.
-fn constant_velocity(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
+pub(crate) fn constant_velocity(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     let mut f = Matrix4::identity();
     f[(0, 2)] = dt;
     f[(1, 3)] = dt;
@@ -41,7 +41,7 @@ pub struct CvTrack {
 }
 
 impl CvTrack {
-    fn start(first: &Observation, position_var_m2: f64) -> Self {
+    pub(crate) fn start(first: &Observation, position_var_m2: f64) -> Self {
         Self {
             state: Vector4::new(first.point_ned_m.x, first.point_ned_m.y, 0.0, 0.0),
             covariance: Matrix4::from_diagonal(&Vector4::new(
@@ -55,7 +55,12 @@ impl CvTrack {
         }
     }
 
-    fn commit(&mut self, state: Vector4<f64>, covariance: Matrix4<f64>, observation: &Observation) {
+    pub(crate) fn commit(
+        &mut self,
+        state: Vector4<f64>,
+        covariance: Matrix4<f64>,
+        observation: &Observation,
+    ) {
         self.state = state;
         self.covariance = covariance;
         self.ground_down_m = observation.point_ned_m.z;
@@ -63,7 +68,7 @@ impl CvTrack {
     }
 }
 
-fn elapsed_s(observation: &Observation, last_ns: u64) -> Result<f64, StepError> {
+pub(crate) fn elapsed_s(observation: &Observation, last_ns: u64) -> Result<f64, StepError> {
     if !observation.point_ned_m.iter().all(|v| v.is_finite()) {
         return Err(StepError::NotFinite);
     }
@@ -103,8 +108,8 @@ pub struct Ekf {
     track: CvTrack,
 }
 
-/// Chi-square 99.9% for the 2 degrees of freedom a unit vector has.
-const EKF_GATE_NIS: f64 = 13.82;
+/// Chi-square 99.9% for 2 degrees of freedom (a unit vector's, a ground position's).
+pub(crate) const GATE_NIS_2DOF: f64 = 13.82;
 
 impl Ekf {
     pub fn new(config: EkfConfig, first: &Observation) -> Result<Self, StepError> {
@@ -149,10 +154,10 @@ impl Ekf {
         if !nis.is_finite() {
             return Err(StepError::NotFinite);
         }
-        if nis > EKF_GATE_NIS {
+        if nis > GATE_NIS_2DOF {
             return Err(StepError::OutsideGate {
                 nis,
-                gate: EKF_GATE_NIS,
+                gate: GATE_NIS_2DOF,
             });
         }
         let gain: SMatrix<f64, 4, 3> = predicted_cov * h.transpose() * s_inverse;
@@ -236,7 +241,6 @@ pub struct Aukf {
     updates: i32,
 }
 
-const AUKF_GATE_NIS: f64 = 13.82;
 /// The adapted R is kept at least this per axis, so one lucky streak cannot make it singular.
 const MIN_MEASUREMENT_M2: f64 = 1e-4;
 
@@ -277,10 +281,10 @@ impl Aukf {
         let s = spread + self.measurement_cov;
         let s_inverse = s.try_inverse().ok_or(StepError::NotFinite)?;
         let nis = (innovation.transpose() * s_inverse * innovation)[0];
-        if nis > AUKF_GATE_NIS {
+        if nis > GATE_NIS_2DOF {
             return Err(StepError::OutsideGate {
                 nis,
-                gate: AUKF_GATE_NIS,
+                gate: GATE_NIS_2DOF,
             });
         }
         let gain = cross * s_inverse;

@@ -1,9 +1,10 @@
-//! The five filters of Tab. 3 behind one interface, chosen by config.
+//! The five filters of Tab. 3, and our DAC-CV variant, behind one interface, chosen by config.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{Aukf, AukfConfig, CvTrack, Ekf, EkfConfig};
+use crate::dac_cv::{DacCv, DacCvConfig};
 use crate::error_model::ErrorModel;
 use crate::filter::{AdaptiveNoise, Noise, PositionFilter, StepError, Update};
 use crate::Observation;
@@ -38,6 +39,8 @@ pub enum FilterSpec {
     },
     Ekf(EkfConfig),
     Aukf(AukfConfig),
+    /// Not the paper's: DAC-KF's R'_k in a constant-velocity filter (docs/fusion.md).
+    DacCv(DacCvConfig),
 }
 
 impl FilterSpec {
@@ -48,6 +51,7 @@ impl FilterSpec {
             FilterSpec::ImprovedKf { .. } => "Improved-KF",
             FilterSpec::Ekf(_) => "EKF",
             FilterSpec::Aukf(_) => "AUKF",
+            FilterSpec::DacCv(_) => "DAC-CV",
         }
     }
 
@@ -76,6 +80,7 @@ impl FilterSpec {
             }),
             FilterSpec::Ekf(config) => Ok(AnyFilter::Ekf(Ekf::new(config, first)?)),
             FilterSpec::Aukf(config) => Ok(AnyFilter::Aukf(Aukf::new(config, first))),
+            FilterSpec::DacCv(config) => Ok(AnyFilter::DacCv(DacCv::new(config, first)?)),
         }
     }
 }
@@ -85,6 +90,7 @@ pub enum AnyFilter {
     Position(PositionFilter),
     Ekf(Ekf),
     Aukf(Aukf),
+    DacCv(DacCv),
 }
 
 impl AnyFilter {
@@ -94,6 +100,7 @@ impl AnyFilter {
             AnyFilter::Position(_) => None,
             AnyFilter::Ekf(f) => Some(f.track()),
             AnyFilter::Aukf(f) => Some(f.track()),
+            AnyFilter::DacCv(f) => Some(f.track()),
         }
     }
 }
@@ -114,6 +121,7 @@ impl TargetFilter for AnyFilter {
             AnyFilter::Position(f) => f.step(observation),
             AnyFilter::Ekf(f) => f.step(observation),
             AnyFilter::Aukf(f) => f.step(observation),
+            AnyFilter::DacCv(f) => f.step(observation),
         }
     }
 

@@ -11,10 +11,12 @@
 //! | eq 20, adaptive R'_k and Q'_k | [`filter::AdaptiveNoise::covariances`] |
 //! | eqs 21-22, DAC-KF | [`filter::PositionFilter`] with [`filter::Noise::Adaptive`] |
 //! | Algorithm 1, candidates within D_max | [`tracker::Tracker`] |
+//! | (ours) eq 20's R'_k in a constant-velocity filter | [`dac_cv::DacCv`] |
 //!
 //! Pure: time comes in with each observation, nothing reads a clock or does I/O.
 
 pub mod baselines;
+pub mod dac_cv;
 pub mod error_model;
 pub mod filter;
 mod kind;

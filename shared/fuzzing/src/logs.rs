@@ -2,6 +2,7 @@
 //! recorder's flight logs, as `report`, `replay` and `fuse` read them.
 
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
+use trackdrop_fusion::dac_cv::DacCvConfig;
 use trackdrop_fusion::error_model::{ErrorModel, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::records::{self, Numbered};
@@ -11,15 +12,20 @@ use trackdrop_geometry::request::{Cameras, Request};
 use trackdrop_messages::{topics, Message};
 
 fn filter(selector: u8) -> FilterSpec {
-    match selector % 5 {
+    let model = ErrorModel {
+        form: ModelForm::Eq15,
+        coefficients: [0.05, 0.02, 0.1, 0.5],
+        floor_m: 0.1,
+    };
+    match selector % 6 {
         0 => FilterSpec::DacKf {
-            model: ErrorModel {
-                form: ModelForm::Eq15,
-                coefficients: [0.05, 0.02, 0.1, 0.5],
-                floor_m: 0.1,
-            },
+            model,
             adaptation: AdaptiveNoise::default(),
         },
+        5 => FilterSpec::DacCv(DacCvConfig {
+            model,
+            ..DacCvConfig::default()
+        }),
         1 => FilterSpec::Kf {
             measurement_m2: 1.0,
             process_m2: 0.5,

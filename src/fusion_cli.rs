@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
 use trackdrop_fusion::dac_cv::DacCvConfig;
+use trackdrop_fusion::dac_imm::DacImmConfig;
 use trackdrop_fusion::error_model::{ErrorModel, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::records::{self, Record};
@@ -28,8 +29,11 @@ pub enum FilterKind {
     Ekf,
     /// [16]: unscented, with Sage-Husa measurement-noise adaptation.
     Aukf,
-    /// Ours, not the paper's: DAC-KF's R'_k in a constant-velocity filter (needs --model).
+    /// Ours, not the paper's: the error estimate as R in a constant-velocity filter (needs
+    /// --model).
     DacCv,
+    /// Ours: DAC-CV's R in a quiet and a manoeuvring model, an IMM (needs --model).
+    DacImm,
 }
 
 type Numbered = (usize, anyhow::Result<Record>);
@@ -146,7 +150,11 @@ pub fn fuse(
             model: ErrorModel::load(&path)?,
             ..DacCvConfig::default()
         }),
-        (FilterKind::DacKf | FilterKind::DacCv, None) => {
+        (FilterKind::DacImm, Some(path)) => FilterSpec::DacImm(DacImmConfig {
+            model: ErrorModel::load(&path)?,
+            ..DacImmConfig::default()
+        }),
+        (FilterKind::DacKf | FilterKind::DacCv | FilterKind::DacImm, None) => {
             let name = clap::ValueEnum::to_possible_value(&filter)
                 .map(|v| v.get_name().to_owned())
                 .unwrap_or_default();

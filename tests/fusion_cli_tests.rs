@@ -125,7 +125,7 @@ fn a_model_fitted_from_a_log_drives_dac_kf_over_another_log() {
         dac < 0.7 * raw_mean,
         "DAC-KF {dac:.3} m vs raw {raw_mean:.3} m"
     );
-    for filter in ["kf", "improved-kf", "ekf", "aukf", "dac-cv"] {
+    for filter in ["kf", "improved-kf", "ekf", "aukf", "dac-cv", "dac-imm"] {
         let fused = mean_error(filter);
         assert!(
             fused < raw_mean,

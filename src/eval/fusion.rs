@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
 use trackdrop_fusion::dac_cv::DacCvConfig;
+use trackdrop_fusion::dac_imm::DacImmConfig;
 use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
@@ -312,7 +313,7 @@ fn plot_errors(
             dots: false,
         },
     ];
-    let shown = ["EKF", "DAC-KF", "DAC-CV"];
+    let shown = ["EKF", "DAC-KF", "DAC-IMM"];
     series.extend(
         tracks
             .iter()
@@ -404,7 +405,7 @@ struct Row {
 
 /// Every filter's free constants, tuned on the same training runs (static and moving) by a
 /// small grid on mean + max error, so that the comparison is between models, not tunings.
-fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> [FilterSpec; 6] {
+fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> [FilterSpec; 7] {
     let process = [0.003, 0.01, 0.03, 0.1, 0.3];
     let accelerations = [0.1, 0.5, 2.0, 5.0];
     [
@@ -474,6 +475,25 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
                             })
                         })
                     })
+            }),
+            training,
+        ),
+        tuned(
+            [1.0, 2.0].iter().flat_map(|&measurement_scale| {
+                [0.02, 0.1].iter().flat_map(move |&quiet_psd| {
+                    [2.0, 5.0, 20.0].iter().flat_map(move |&manoeuvre_psd| {
+                        [None, Some(5.99)].map(move |robust_nis| {
+                            FilterSpec::DacImm(DacImmConfig {
+                                model,
+                                measurement_scale,
+                                quiet_psd,
+                                manoeuvre_psd,
+                                stay_probability: 0.97,
+                                robust_nis,
+                            })
+                        })
+                    })
+                })
             }),
             training,
         ),
@@ -600,11 +620,12 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         };
         let paper = &row.filters[1..6];
         println!(
-            "{} ({} observations), of raw (targets: mean <= 40%, max <= 45%): {}; {}; lowest max error of the paper's five: {}, of all six: {}",
+            "{} ({} observations), of raw (targets: mean <= 40%, max <= 45%): {}; {}; {}; lowest max error of the paper's five: {}, of all seven: {}",
             row.scenario,
             row.observations,
             of_raw("DAC-KF"),
             of_raw("DAC-CV"),
+            of_raw("DAC-IMM"),
             best_max(paper),
             best_max(&row.filters[1..]),
         );

@@ -10,7 +10,7 @@
 //!   by NIS / robust_nis, so one wild observation (a timing glitch at a fast slew) pulls the
 //!   track by a bounded amount instead of by its full error.
 
-use nalgebra::{Matrix2, Matrix2x4, Matrix4};
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{constant_velocity, elapsed_s, CvTrack, GATE_NIS_2DOF};
@@ -56,14 +56,93 @@ pub struct DacCv {
 /// Ground position `[n, e]` out of `[n, e, v_n, v_e]`.
 const MEASURE: Matrix2x4<f64> = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
 
+/// One constant-velocity Kalman step from `track` to an observation with per-axis noise `r`:
+/// what DAC-CV does, and each model of DAC-IMM.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CvStep {
+    pub state: Vector4<f64>,
+    pub covariance: Matrix4<f64>,
+    /// The innovation's NIS with the R given (before any Huber weighting).
+    pub nis: f64,
+    /// The Gaussian density of the innovation under this step's prediction: the likelihood an
+    /// IMM weighs its models by.
+    pub likelihood: f64,
+    pub gain: f64,
+}
+
+/// The step, or why there is none: outside the 99.9% gate, or numbers that are not finite.
+pub(crate) fn cv_step(
+    track: &CvTrack,
+    observation: &Observation,
+    r: f64,
+    acceleration_psd: f64,
+    robust_nis: Option<f64>,
+) -> Result<CvStep, StepError> {
+    let dt = elapsed_s(observation, track.last_ns)?;
+    if !(r.is_finite() && r > 0.0) {
+        return Err(StepError::NotFinite);
+    }
+    let (f, q) = constant_velocity(dt, acceleration_psd);
+    let predicted = f * track.state;
+    let predicted_cov = f * track.covariance * f.transpose() + q;
+    let innovation = observation.point_ned_m.xy() - MEASURE * predicted;
+    let projected = MEASURE * predicted_cov * MEASURE.transpose();
+    let nis_with = |r: f64| -> Result<(f64, Matrix2<f64>), StepError> {
+        let s = projected + Matrix2::identity() * r;
+        let s_inverse = s.try_inverse().ok_or(StepError::NotFinite)?;
+        let nis = (innovation.transpose() * s_inverse * innovation)[0];
+        if nis.is_finite() {
+            Ok((nis, s_inverse))
+        } else {
+            Err(StepError::NotFinite)
+        }
+    };
+    let (nis, mut s_inverse) = nis_with(r)?;
+    if nis > GATE_NIS_2DOF {
+        return Err(StepError::OutsideGate {
+            nis,
+            gate: GATE_NIS_2DOF,
+        });
+    }
+    let likelihood = (-0.5 * nis).exp()
+        / (std::f64::consts::TAU * (projected + Matrix2::identity() * r).determinant().sqrt());
+    let mut r = r;
+    if let Some(threshold) = robust_nis.filter(|&t| nis > t) {
+        r *= nis / threshold;
+        s_inverse = nis_with(r)?.1;
+    }
+    let gain = predicted_cov * MEASURE.transpose() * s_inverse;
+    let keep = Matrix4::identity() - gain * MEASURE;
+    // Joseph form: stays symmetric and positive with R changing every step.
+    let covariance =
+        keep * predicted_cov * keep.transpose() + gain * Matrix2::identity() * r * gain.transpose();
+    Ok(CvStep {
+        state: predicted + gain * innovation,
+        covariance,
+        nis,
+        likelihood,
+        gain: gain[(0, 0)],
+    })
+}
+
+/// `R_k = s (2/pi) Ê_k^2` per axis: the variance of a Rayleigh error whose mean is the
+/// model's estimate, scaled by `s`.
+pub(crate) fn measurement_m2(model: &ErrorModel, scale: f64, observation: &Observation) -> f64 {
+    let estimated = model.estimate(&observation.features);
+    scale * std::f64::consts::FRAC_2_PI * estimated * estimated
+}
+
 impl DacCv {
-    fn measurement_m2(config: &DacCvConfig, observation: &Observation) -> f64 {
-        let estimated = config.model.estimate(&observation.features);
-        config.measurement_scale * std::f64::consts::FRAC_2_PI * estimated * estimated
+    fn r(&self, observation: &Observation) -> f64 {
+        measurement_m2(
+            &self.config.model,
+            self.config.measurement_scale,
+            observation,
+        )
     }
 
     pub fn new(config: DacCvConfig, first: &Observation) -> Result<Self, StepError> {
-        let r = Self::measurement_m2(&config, first);
+        let r = measurement_m2(&config.model, config.measurement_scale, first);
         if !(r.is_finite() && r > 0.0) {
             return Err(StepError::NotFinite);
         }
@@ -74,49 +153,17 @@ impl DacCv {
     }
 
     pub fn step(&mut self, observation: &Observation) -> Result<Update, StepError> {
-        let dt = elapsed_s(observation, self.track.last_ns)?;
-        let r = Self::measurement_m2(&self.config, observation);
-        if !(r.is_finite() && r > 0.0) {
-            return Err(StepError::NotFinite);
-        }
-        let (f, q) = constant_velocity(dt, self.config.acceleration_psd);
-        let predicted = f * self.track.state;
-        let predicted_cov = f * self.track.covariance * f.transpose() + q;
-        let innovation = observation.point_ned_m.xy() - MEASURE * predicted;
-        let projected = MEASURE * predicted_cov * MEASURE.transpose();
-        let nis_with = |r: f64| -> Result<(f64, Matrix2<f64>), StepError> {
-            let s_inverse = (projected + Matrix2::identity() * r)
-                .try_inverse()
-                .ok_or(StepError::NotFinite)?;
-            let nis = (innovation.transpose() * s_inverse * innovation)[0];
-            if nis.is_finite() {
-                Ok((nis, s_inverse))
-            } else {
-                Err(StepError::NotFinite)
-            }
-        };
-        let (nis, mut s_inverse) = nis_with(r)?;
-        if nis > GATE_NIS_2DOF {
-            return Err(StepError::OutsideGate {
-                nis,
-                gate: GATE_NIS_2DOF,
-            });
-        }
-        let mut r = r;
-        if let Some(threshold) = self.config.robust_nis.filter(|&t| nis > t) {
-            r *= nis / threshold;
-            s_inverse = nis_with(r)?.1;
-        }
-        let gain = predicted_cov * MEASURE.transpose() * s_inverse;
-        let keep = Matrix4::identity() - gain * MEASURE;
-        // Joseph form: stays symmetric and positive with R'_k changing every step.
-        let covariance = keep * predicted_cov * keep.transpose()
-            + gain * Matrix2::identity() * r * gain.transpose();
-        self.track
-            .commit(predicted + gain * innovation, covariance, observation);
+        let step = cv_step(
+            &self.track,
+            observation,
+            self.r(observation),
+            self.config.acceleration_psd,
+            self.config.robust_nis,
+        )?;
+        self.track.commit(step.state, step.covariance, observation);
         Ok(Update {
-            nis,
-            gain: gain[(0, 0)],
+            nis: step.nis,
+            gain: step.gain,
         })
     }
 
@@ -127,7 +174,7 @@ impl DacCv {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Vector2, Vector3, Vector4};
+    use nalgebra::{Vector2, Vector3};
 
     use super::*;
     use crate::baselines::linear_cv_step;

@@ -1,10 +1,12 @@
-//! The five filters of Tab. 3, and our DAC-CV variant, behind one interface, chosen by config.
+//! The five filters of Tab. 3, and our DAC-CV and DAC-IMM variants, behind one interface,
+//! chosen by config.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{Aukf, AukfConfig, CvTrack, Ekf, EkfConfig};
 use crate::dac_cv::{DacCv, DacCvConfig};
+use crate::dac_imm::{DacImm, DacImmConfig};
 use crate::error_model::ErrorModel;
 use crate::filter::{AdaptiveNoise, Noise, PositionFilter, StepError, Update};
 use crate::Observation;
@@ -41,6 +43,8 @@ pub enum FilterSpec {
     Aukf(AukfConfig),
     /// Not the paper's: DAC-KF's R'_k in a constant-velocity filter (docs/fusion.md).
     DacCv(DacCvConfig),
+    /// Not the paper's: DAC-CV's R_k in a two-model IMM (docs/fusion.md).
+    DacImm(DacImmConfig),
 }
 
 impl FilterSpec {
@@ -52,6 +56,7 @@ impl FilterSpec {
             FilterSpec::Ekf(_) => "EKF",
             FilterSpec::Aukf(_) => "AUKF",
             FilterSpec::DacCv(_) => "DAC-CV",
+            FilterSpec::DacImm(_) => "DAC-IMM",
         }
     }
 
@@ -81,6 +86,9 @@ impl FilterSpec {
             FilterSpec::Ekf(config) => Ok(AnyFilter::Ekf(Ekf::new(config, first)?)),
             FilterSpec::Aukf(config) => Ok(AnyFilter::Aukf(Aukf::new(config, first))),
             FilterSpec::DacCv(config) => Ok(AnyFilter::DacCv(DacCv::new(config, first)?)),
+            FilterSpec::DacImm(config) => {
+                Ok(AnyFilter::DacImm(Box::new(DacImm::new(config, first)?)))
+            }
         }
     }
 }
@@ -91,6 +99,7 @@ pub enum AnyFilter {
     Ekf(Ekf),
     Aukf(Aukf),
     DacCv(DacCv),
+    DacImm(Box<DacImm>),
 }
 
 impl AnyFilter {
@@ -101,6 +110,7 @@ impl AnyFilter {
             AnyFilter::Ekf(f) => Some(f.track()),
             AnyFilter::Aukf(f) => Some(f.track()),
             AnyFilter::DacCv(f) => Some(f.track()),
+            AnyFilter::DacImm(f) => Some(f.track()),
         }
     }
 }
@@ -122,6 +132,7 @@ impl TargetFilter for AnyFilter {
             AnyFilter::Ekf(f) => f.step(observation),
             AnyFilter::Aukf(f) => f.step(observation),
             AnyFilter::DacCv(f) => f.step(observation),
+            AnyFilter::DacImm(f) => f.step(observation),
         }
     }
 

@@ -11,12 +11,14 @@
 //! | eq 20, adaptive R'_k and Q'_k | [`filter::AdaptiveNoise::covariances`] |
 //! | eqs 21-22, DAC-KF | [`filter::PositionFilter`] with [`filter::Noise::Adaptive`] |
 //! | Algorithm 1, candidates within D_max | [`tracker::Tracker`] |
-//! | (ours) eq 20's R'_k in a constant-velocity filter | [`dac_cv::DacCv`] |
+//! | (ours) the error estimate as R_k in a constant-velocity filter | [`dac_cv::DacCv`] |
+//! | (ours) the same R_k in a two-model IMM | [`dac_imm::DacImm`] |
 //!
 //! Pure: time comes in with each observation, nothing reads a clock or does I/O.
 
 pub mod baselines;
 pub mod dac_cv;
+pub mod dac_imm;
 pub mod error_model;
 pub mod filter;
 mod kind;

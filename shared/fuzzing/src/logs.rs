@@ -3,6 +3,7 @@
 
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
 use trackdrop_fusion::dac_cv::DacCvConfig;
+use trackdrop_fusion::dac_imm::DacImmConfig;
 use trackdrop_fusion::error_model::{ErrorModel, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::records::{self, Numbered};
@@ -17,7 +18,7 @@ fn filter(selector: u8) -> FilterSpec {
         coefficients: [0.05, 0.02, 0.1, 0.5],
         floor_m: 0.1,
     };
-    match selector % 6 {
+    match selector % 7 {
         0 => FilterSpec::DacKf {
             model,
             adaptation: AdaptiveNoise::default(),
@@ -25,6 +26,10 @@ fn filter(selector: u8) -> FilterSpec {
         5 => FilterSpec::DacCv(DacCvConfig {
             model,
             ..DacCvConfig::default()
+        }),
+        6 => FilterSpec::DacImm(DacImmConfig {
+            model,
+            ..DacImmConfig::default()
         }),
         1 => FilterSpec::Kf {
             measurement_m2: 1.0,

@@ -57,26 +57,6 @@ fn vehicle(dir: &Path, tls: &Path, label: &str) -> Vehicle {
     }
 }
 
-fn certs(tls: &Path) {
-    let dir = tls.to_str().unwrap();
-    for args in [
-        vec!["certs", "ca", "--dir", dir],
-        vec![
-            "certs",
-            "issue",
-            "--dir",
-            dir,
-            "router",
-            "--host",
-            "localhost",
-        ],
-        vec!["certs", "issue", "--dir", dir, "ground"],
-    ] {
-        let out = trackdrop(&args);
-        assert!(out.status.success(), "{args:?}: {out:?}");
-    }
-}
-
 fn json(text: &str) -> serde_json::Value {
     serde_json::from_str(text).unwrap_or_else(|e| panic!("{e}: {text}"))
 }
@@ -89,7 +69,7 @@ fn next_command<S: Subscriber<OperatorCommand>>(commands: &mut S) -> Option<Oper
 fn one_station_follows_and_commands_several_vehicles_over_mutual_tls() {
     let dir = tempfile::tempdir().unwrap();
     let tls = dir.path().join("tls");
-    certs(&tls);
+    make_certs(&tls, &[("router", &["localhost"]), ("ground", &[])]);
     let (a, b) = (
         vehicle(dir.path(), &tls, "fleet-a"),
         vehicle(dir.path(), &tls, "fleet-b"),

@@ -390,23 +390,7 @@ fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() 
     assert_eq!(unprovisioned.status.code(), Some(78));
     let stderr = String::from_utf8_lossy(&unprovisioned.stderr);
     assert!(stderr.contains("flight/tls/ca.pem"), "{stderr}");
-    let tls = deploy.join("flight/tls");
-    let tls = tls.to_str().unwrap();
-    for args in [
-        vec!["certs", "ca", "--dir", tls],
-        vec![
-            "certs",
-            "issue",
-            "--dir",
-            tls,
-            "uav1",
-            "--host",
-            "192.168.144.10",
-        ],
-    ] {
-        let out = Command::new(bin("trackdrop")).args(&args).output().unwrap();
-        assert!(out.status.success(), "{args:?}: {out:?}");
-    }
+    make_certs(&deploy.join("flight/tls"), &[("uav1", &["192.168.144.10"])]);
     let provisioned = check_deploy(&flight);
     assert!(
         provisioned.status.success(),

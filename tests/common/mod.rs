@@ -296,3 +296,19 @@ pub fn http(method: &str, address: &str, path: &str, json: Option<&str>) -> (u16
 pub fn trackdrop(args: &[&str]) -> std::process::Output {
     Command::new(bin("trackdrop")).args(args).output().unwrap()
 }
+
+/// The fleet's TLS files in `dir`, made as a user makes them: `trackdrop certs ca`, then
+/// `trackdrop certs issue NAME --host HOST...` for each `(name, hosts)`.
+pub fn make_certs(dir: &Path, issued: &[(&str, &[&str])]) {
+    let dir = dir.to_str().unwrap();
+    let ca = trackdrop(&["certs", "ca", "--dir", dir]);
+    assert!(ca.status.success(), "certs ca: {ca:?}");
+    for (name, hosts) in issued {
+        let mut args = vec!["certs", "issue", "--dir", dir, name];
+        for host in *hosts {
+            args.extend(["--host", host]);
+        }
+        let out = trackdrop(&args);
+        assert!(out.status.success(), "{args:?}: {out:?}");
+    }
+}

@@ -8,18 +8,12 @@ usage: fleet_page_check.py URL VEHICLE OFF_VEHICLE
 import json
 import sys
 
-from selenium import webdriver
-from selenium.webdriver.chrome.service import Service
+from browser import chromium
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import Select, WebDriverWait
 
 url, vehicle, off = sys.argv[1], sys.argv[2], sys.argv[3]
-options = webdriver.ChromeOptions()
-options.binary_location = "/usr/bin/chromium"
-for arg in ("--headless=new", "--no-sandbox", "--disable-gpu",
-            "--disable-background-networking", "--window-size=1400,800"):
-    options.add_argument(arg)
-driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+driver = chromium()
 try:
     driver.get(url)
     wait = WebDriverWait(driver, 30, poll_frequency=0.2)

@@ -32,17 +32,13 @@ pub struct DacCvConfig {
 }
 
 impl Default for DacCvConfig {
-    /// `eval fusion`'s tuning (docs/fusion.md), with a model that needs fitting for real use.
+    /// `eval fusion`'s tuning (docs/results.md), with a model that needs fitting for real use.
     fn default() -> Self {
         Self {
-            model: ErrorModel {
-                form: crate::error_model::ModelForm::Eq15,
-                coefficients: [0.0, 0.0, 0.0, 0.3],
-                floor_m: 0.05,
-            },
-            measurement_scale: 1.0,
-            acceleration_psd: 0.5,
-            robust_nis: Some(5.99),
+            model: ErrorModel::constant(0.3),
+            measurement_scale: 2.0,
+            acceleration_psd: 0.1,
+            robust_nis: None,
         }
     }
 }

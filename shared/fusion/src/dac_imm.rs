@@ -31,17 +31,13 @@ pub struct DacImmConfig {
 }
 
 impl Default for DacImmConfig {
-    /// `eval fusion`'s tuning (docs/fusion.md), with a model that needs fitting for real use.
+    /// `eval fusion`'s tuning (docs/results.md), with a model that needs fitting for real use.
     fn default() -> Self {
         Self {
-            model: ErrorModel {
-                form: crate::error_model::ModelForm::Eq15,
-                coefficients: [0.0, 0.0, 0.0, 0.3],
-                floor_m: 0.05,
-            },
-            measurement_scale: 1.0,
-            quiet_psd: 0.1,
-            manoeuvre_psd: 5.0,
+            model: ErrorModel::constant(0.3),
+            measurement_scale: 2.0,
+            quiet_psd: 0.02,
+            manoeuvre_psd: 2.0,
             stay_probability: 0.97,
             robust_nis: Some(5.99),
         }
@@ -181,7 +177,7 @@ mod tests {
 
     use super::*;
     use crate::dac_cv::{DacCv, DacCvConfig};
-    use crate::error_model::{Features, ModelForm};
+    use crate::error_model::Features;
 
     fn observation(t: f64, n: f64, e: f64) -> Observation {
         Observation {
@@ -197,11 +193,7 @@ mod tests {
     }
 
     fn model() -> ErrorModel {
-        ErrorModel {
-            form: ModelForm::Eq15,
-            coefficients: [0.0, 0.0, 0.0, 0.2],
-            floor_m: 0.05,
-        }
+        ErrorModel::constant(0.2)
     }
 
     fn imm(quiet_psd: f64, manoeuvre_psd: f64) -> DacImmConfig {

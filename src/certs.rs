@@ -23,6 +23,9 @@ pub enum CertsCommand {
         dir: PathBuf,
         /// The certificate's name: the vehicle id, or the station's name.
         name: String,
+        /// `router` (a vehicle's Zenoh router: answers only) or `station` (dials only).
+        #[arg(long, value_enum)]
+        role: certs::Role,
         /// An address peers dial this one at (DNS name or IP; repeat for several). A router's
         /// certificate must name the host in the ground's `tls/HOST:PORT`.
         #[arg(long = "host")]
@@ -38,11 +41,16 @@ pub fn run(command: &CertsCommand) -> anyhow::Result<()> {
         CertsCommand::Issue {
             dir,
             name,
+            role,
             hosts,
             days,
         } => {
             let ca = certs::load_ca(dir)?;
-            (dir, name.as_str(), certs::issue(&ca, name, hosts, *days)?)
+            (
+                dir,
+                name.as_str(),
+                certs::issue(&ca, name, *role, hosts, *days)?,
+            )
         }
     };
     let (certificate, key) = certs::save(dir, name, &issued)?;

@@ -69,7 +69,13 @@ fn next_command<S: Subscriber<OperatorCommand>>(commands: &mut S) -> Option<Oper
 fn one_station_follows_and_commands_several_vehicles_over_mutual_tls() {
     let dir = tempfile::tempdir().unwrap();
     let tls = dir.path().join("tls");
-    make_certs(&tls, &[("router", &["localhost"]), ("ground", &[])]);
+    make_certs(
+        &tls,
+        &[
+            ("router", "router", &["localhost"]),
+            ("ground", "station", &[]),
+        ],
+    );
     let (a, b) = (
         vehicle(dir.path(), &tls, "fleet-a"),
         vehicle(dir.path(), &tls, "fleet-b"),

@@ -390,7 +390,10 @@ fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() 
     assert_eq!(unprovisioned.status.code(), Some(78));
     let stderr = String::from_utf8_lossy(&unprovisioned.stderr);
     assert!(stderr.contains("flight/tls/ca.pem"), "{stderr}");
-    make_certs(&deploy.join("flight/tls"), &[("uav1", &["192.168.144.10"])]);
+    make_certs(
+        &deploy.join("flight/tls"),
+        &[("uav1", "router", &["192.168.144.10"])],
+    );
     let provisioned = check_deploy(&flight);
     assert!(
         provisioned.status.success(),

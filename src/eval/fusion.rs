@@ -1,9 +1,9 @@
 //! `trackdrop eval fusion`: the paper's 5.1 protocol on the measurement-level simulator. Fit the
 //! error model on static-target runs over the envelope of Tab. 2 (80 m, 0-5 m/s, gimbal
 //! 0-0.5 rad/s, 10-20 Hz), tune every filter's free constants on those and on moving-target
-//! runs, then run the five filters and our DAC-CV variant on three moving-target scenarios with
-//! identical inputs and report Tab. 3's mean, max and variance of the position error, beside
-//! the floor that the per-run sensor errors set for any filter.
+//! runs, then run the five filters and our two variants (DAC-CV, DAC-IMM) on three
+//! moving-target scenarios with identical inputs and report Tab. 3's mean, max and variance of
+//! the position error, beside the floor that the per-run sensor errors set for any filter.
 
 use std::path::Path;
 
@@ -185,19 +185,20 @@ fn stats(errors: &[f64]) -> Stats {
     }
 }
 
-/// A filter's primary track: (estimate, truth) at each observation, once there is a primary.
-type FilteredTrack = Vec<(Vector3<f64>, Vector3<f64>)>;
+/// A filter's primary track: (observation index, estimate, truth) at each observation while
+/// there is a primary.
+type FilteredTrack = Vec<(usize, Vector3<f64>, Vector3<f64>)>;
 
 /// The primary track's position at each observation, once there is one, with its truth.
 fn filtered_track(spec: FilterSpec, observations: &[Simulated]) -> FilteredTrack {
     let mut tracker = Tracker::new(TrackerConfig::default(), spec);
     let mut track = Vec::new();
-    for s in observations {
+    for (k, s) in observations.iter().enumerate() {
         tracker.observe(&s.observation);
         tracker.maintain(s.observation.stamp_ns);
         if let Some(primary) = tracker.primary(s.observation.stamp_ns) {
             let estimate = primary.filter.predicted_at(s.observation.stamp_ns);
-            track.push((estimate, s.truth_ned_m));
+            track.push((k, estimate, s.truth_ned_m));
         }
     }
     track
@@ -207,8 +208,18 @@ fn filtered_track(spec: FilterSpec, observations: &[Simulated]) -> FilteredTrack
 fn track_errors(track: &FilteredTrack) -> Vec<f64> {
     track
         .iter()
-        .map(|(estimate, truth)| (estimate - truth).xy().norm())
+        .map(|(_, estimate, truth)| (estimate - truth).xy().norm())
         .collect()
+}
+
+/// What a filter is scored by in the tuning: its error where it has a primary track, and the
+/// raw observation's error where it has none, so that losing the track never pays.
+fn scored_errors(track: &FilteredTrack, observations: &[Simulated]) -> Vec<f64> {
+    let mut errors: Vec<f64> = observations.iter().map(|s| s.error_m).collect();
+    for ((k, _, _), e) in track.iter().zip(track_errors(track)) {
+        errors[*k] = e;
+    }
+    errors
 }
 
 /// Fig. 3: the model's estimated error beside the true error, observation by observation, on
@@ -272,7 +283,7 @@ fn plot_tracks(
     ];
     series.extend(tracks.iter().map(|(name, track)| Series {
         name,
-        points: track.iter().map(|(estimate, _)| ne(estimate)).collect(),
+        points: track.iter().map(|(_, estimate, _)| ne(estimate)).collect(),
         dots: false,
     }));
     line_chart(
@@ -287,7 +298,9 @@ fn plot_tracks(
 
 /// Fig. 5 (ours): each observation's error, the same observation's error with only the per-run
 /// sensor errors, and the error of a few filters, over the run: where the filters sit on that
-/// floor, no filter of these observations can do better.
+/// floor, no filter of these observations can do better. The two runs share their seed, so
+/// their observations pair up by number unless a geolocation is refused in one and not the
+/// other (rare; the floor's statistics do not depend on the pairing).
 fn plot_errors(
     out: &Path,
     scenario: &str,
@@ -318,18 +331,14 @@ fn plot_errors(
         tracks
             .iter()
             .filter(|(name, _)| shown.contains(name))
-            .map(|(name, track)| {
-                // A track starts once the tracker confirms it: aligned on the last observation.
-                let offset = observations.len().saturating_sub(track.len());
-                Series {
-                    name,
-                    points: track_errors(track)
-                        .into_iter()
-                        .enumerate()
-                        .map(|(k, e)| ((k + offset) as f64, e))
-                        .collect(),
-                    dots: false,
-                }
+            .map(|(name, track)| Series {
+                name,
+                points: track
+                    .iter()
+                    .zip(track_errors(track))
+                    .map(|((k, _, _), e)| (*k as f64, e))
+                    .collect(),
+                dots: false,
             }),
     );
     line_chart(
@@ -353,7 +362,7 @@ fn training_score(spec: FilterSpec, sets: &RunSets) -> f64 {
         let per_run: f64 = runs
             .iter()
             .map(|run| {
-                let s = stats(&track_errors(&filtered_track(spec, run)));
+                let s = stats(&scored_errors(&filtered_track(spec, run), run));
                 s.mean_m + s.max_m
             })
             .sum();

@@ -298,13 +298,13 @@ pub fn trackdrop(args: &[&str]) -> std::process::Output {
 }
 
 /// The fleet's TLS files in `dir`, made as a user makes them: `trackdrop certs ca`, then
-/// `trackdrop certs issue NAME --host HOST...` for each `(name, hosts)`.
-pub fn make_certs(dir: &Path, issued: &[(&str, &[&str])]) {
+/// `trackdrop certs issue NAME --role ROLE --host HOST...` for each `(name, role, hosts)`.
+pub fn make_certs(dir: &Path, issued: &[(&str, &str, &[&str])]) {
     let dir = dir.to_str().unwrap();
     let ca = trackdrop(&["certs", "ca", "--dir", dir]);
     assert!(ca.status.success(), "certs ca: {ca:?}");
-    for (name, hosts) in issued {
-        let mut args = vec!["certs", "issue", "--dir", dir, name];
+    for (name, role, hosts) in issued {
+        let mut args = vec!["certs", "issue", "--dir", dir, name, "--role", role];
         for host in *hosts {
             args.extend(["--host", host]);
         }

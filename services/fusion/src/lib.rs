@@ -47,6 +47,7 @@ impl ServiceConfig for FusionConfig {
                 self.publish_rate_hz
             ));
         }
+        self.filter.validate()?;
         let t = &self.tracker;
         if !(t.association_distance_m > 0.0
             && t.delete_after_s > t.coast_after_s

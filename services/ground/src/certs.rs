@@ -26,8 +26,18 @@ pub enum CertError {
     },
     #[error("`{0}` is not a usable certificate name: use letters, digits, '-' and '.'")]
     BadName(String),
+    #[error("a router's certificate must name the address stations dial: give `{0}` a --host")]
+    NoHost(String),
     #[error("certificate: {0}")]
     Rcgen(#[from] rcgen::Error),
+}
+
+/// What a certificate may be used for: a router only answers (TLS server), a station only
+/// dials (TLS client), so that one vehicle's certificate never gets into another's router.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    Router,
+    Station,
 }
 
 /// A certificate and its private key, as PEM.
@@ -70,9 +80,18 @@ pub fn new_ca(name: &str, days: u32) -> Result<Issued, CertError> {
     })
 }
 
-/// A certificate for `name`, signed by `ca`, valid for the addresses in `hosts` (what peers
-/// dial: a DNS name or an IP address) and for both ends of a link (server and client).
-pub fn issue(ca: &Issued, name: &str, hosts: &[String], days: u32) -> Result<Issued, CertError> {
+/// A certificate for `name` in `role`, signed by `ca`, valid for the addresses in `hosts` (what
+/// peers dial: a DNS name or an IP address; a router needs at least one).
+pub fn issue(
+    ca: &Issued,
+    name: &str,
+    role: Role,
+    hosts: &[String],
+    days: u32,
+) -> Result<Issued, CertError> {
+    if role == Role::Router && hosts.is_empty() {
+        return Err(CertError::NoHost(name.to_owned()));
+    }
     check_name(name)?;
     let ca_key = KeyPair::from_pem(&ca.private_key_pem)?;
     let issuer = Issuer::from_ca_cert_pem(&ca.certificate_pem, ca_key)?;
@@ -81,10 +100,10 @@ pub fn issue(ca: &Issued, name: &str, hosts: &[String], days: u32) -> Result<Iss
     let mut params = CertificateParams::new(names)?;
     params.distinguished_name.push(DnType::CommonName, name);
     params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
-    params.extended_key_usages = vec![
-        ExtendedKeyUsagePurpose::ServerAuth,
-        ExtendedKeyUsagePurpose::ClientAuth,
-    ];
+    params.extended_key_usages = vec![match role {
+        Role::Router => ExtendedKeyUsagePurpose::ServerAuth,
+        Role::Station => ExtendedKeyUsagePurpose::ClientAuth,
+    }];
     validity(&mut params, days);
     let key = KeyPair::generate()?;
     let certificate = params.signed_by(&key, &issuer)?;
@@ -160,7 +179,7 @@ mod tests {
     fn an_issued_certificate_chains_to_its_ca_and_names_its_hosts() {
         let ca = new_ca("fleet", 30).unwrap();
         let hosts = ["localhost".to_owned(), "127.0.0.1".to_owned()];
-        let leaf = issue(&ca, "uav1", &hosts, 30).unwrap();
+        let leaf = issue(&ca, "uav1", Role::Router, &hosts, 30).unwrap();
         let (_, parsed) =
             x509_parser::pem::parse_x509_pem(leaf.certificate_pem.as_bytes()).unwrap();
         let cert = parsed.parse_x509().unwrap();
@@ -206,6 +225,26 @@ mod tests {
             load_ca(dir.path()).unwrap().private_key_pem,
             ca.private_key_pem
         );
+    }
+
+    #[test]
+    fn a_router_only_answers_and_a_station_only_dials() {
+        let ca = new_ca("fleet", 30).unwrap();
+        let usage = |issued: &Issued| {
+            let (_, pem) =
+                x509_parser::pem::parse_x509_pem(issued.certificate_pem.as_bytes()).unwrap();
+            let cert = pem.parse_x509().unwrap();
+            let eku = cert.extended_key_usage().unwrap().unwrap().value.clone();
+            (eku.server_auth, eku.client_auth)
+        };
+        let router = issue(&ca, "uav1", Role::Router, &["uav1.local".into()], 30).unwrap();
+        assert_eq!(usage(&router), (true, false));
+        let station = issue(&ca, "ground", Role::Station, &[], 30).unwrap();
+        assert_eq!(usage(&station), (false, true));
+        assert!(matches!(
+            issue(&ca, "uav2", Role::Router, &[], 30),
+            Err(CertError::NoHost(_))
+        ));
     }
 
     #[test]

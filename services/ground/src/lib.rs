@@ -15,7 +15,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ed25519_dalek::SigningKey;
@@ -32,7 +32,7 @@ pub use station::{StationConfig, VehicleEntry};
 pub struct GroundArgs {
     /// The station file: the dashboard's address and every vehicle to follow, with its link
     /// and operator key (deploy/ground.toml). Without it, one vehicle from the flags below.
-    #[arg(long, conflicts_with_all = ["key", "connect", "tls_ca"])]
+    #[arg(long, conflicts_with_all = ["key", "key_id", "connect", "tls_ca", "tls_cert", "tls_key"])]
     pub config: Option<PathBuf>,
     #[command(flatten)]
     pub link: LinkArgs,
@@ -57,7 +57,7 @@ impl GroundArgs {
             Some(path) => StationConfig::load(path)?,
             None => {
                 let link = self.link.link();
-                let station = StationConfig {
+                StationConfig {
                     listen: ([127, 0, 0, 1], 8080).into(),
                     authorize_s: 120.0,
                     vehicles: vec![VehicleEntry {
@@ -67,13 +67,12 @@ impl GroundArgs {
                         key: self.key.clone(),
                         key_id: self.key_id,
                     }],
-                };
-                station.validate().map_err(anyhow::Error::msg)?;
-                station
+                }
             }
         };
         station.listen = self.listen.unwrap_or(station.listen);
         station.authorize_s = self.authorize_s.unwrap_or(station.authorize_s);
+        station.validate().map_err(anyhow::Error::msg)?;
         Ok(station)
     }
 }
@@ -92,8 +91,8 @@ fn fold<M: Message, S: Subscriber<M>>(
     drain(subscriber, applied, skip)
 }
 
-/// Folds every message the vehicle routes to the ground into the snapshot, until `stop`.
-fn follow(bus: &ZenohBus, snapshot: &Mutex<Snapshot>, stop: &AtomicBool) -> anyhow::Result<()> {
+/// Folds every message the vehicle routes to the ground into its snapshot, until `stop`.
+fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Result<()> {
     let mut uav = bus.subscriber(topics::UAV_STATE)?;
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
@@ -103,16 +102,19 @@ fn follow(bus: &ZenohBus, snapshot: &Mutex<Snapshot>, stop: &AtomicBool) -> anyh
     let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
     let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
     while !stop.load(Ordering::Relaxed) {
-        let mut s = snapshot.lock().unwrap_or_else(|e| e.into_inner());
-        fold(&mut uav, |m| s.uav(m))?;
-        fold(&mut gimbal, |m| s.gimbal(m))?;
-        fold(&mut tracks, |m| s.tracks(m))?;
-        fold(&mut plans, |m| s.plan(m))?;
-        fold(&mut health, |m| s.health(m))?;
-        fold(&mut events, |m| s.event(m))?;
-        fold(&mut truth, |m| s.truth(m))?;
-        fold(&mut thumbnails, |m| s.thumbnail(m))?;
+        let mut s = vehicle.snapshot.lock().unwrap_or_else(|e| e.into_inner());
+        let applied = fold(&mut uav, |m| s.uav(m))?
+            + fold(&mut gimbal, |m| s.gimbal(m))?
+            + fold(&mut tracks, |m| s.tracks(m))?
+            + fold(&mut plans, |m| s.plan(m))?
+            + fold(&mut health, |m| s.health(m))?
+            + fold(&mut events, |m| s.event(m))?
+            + fold(&mut truth, |m| s.truth(m))?
+            + fold(&mut thumbnails, |m| s.thumbnail(m))?;
         drop(s);
+        if applied > 0 {
+            *vehicle.heard.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(())
@@ -125,9 +127,17 @@ pub struct Vehicle {
     pub snapshot: Mutex<Snapshot>,
     pub operator: Mutex<Option<Operator>>,
     pub has_key: bool,
+    /// When the station last heard anything from it: Zenoh keeps a session "connected" for a
+    /// while after the radio is gone, so silence is what tells.
+    pub heard: Mutex<Option<Instant>>,
 }
 
 impl Vehicle {
+    pub fn silent_s(&self) -> Option<f64> {
+        let heard = *self.heard.lock().unwrap_or_else(|e| e.into_inner());
+        heard.map(|at| at.elapsed().as_secs_f64())
+    }
+
     fn set_link(&self, link: Link) {
         self.snapshot.lock().unwrap_or_else(|e| e.into_inner()).link = link;
     }
@@ -167,7 +177,7 @@ fn serve_vehicle(
         }
         tracing::info!(vehicle = %link.vehicle, endpoints = %link.endpoints(), "connected");
         vehicle.set_link(Link::Connected);
-        if let Err(e) = follow(&bus, &vehicle.snapshot, stop) {
+        if let Err(e) = follow(&bus, vehicle, stop) {
             tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {e:#}");
             vehicle.set_link(Link::Unreachable {
                 error: format!("{e:#}"),
@@ -193,6 +203,7 @@ pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
             snapshot: Mutex::new(Snapshot::new(&entry.name, &link.endpoints())),
             operator: Mutex::new(None),
             has_key: key.is_some(),
+            heard: Mutex::new(None),
         }));
         plans.push((link, key.map(|k| (k, entry.key_id))));
     }

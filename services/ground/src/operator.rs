@@ -81,7 +81,8 @@ impl Operator {
                 action,
                 target_track_id: track_id,
                 nonce,
-                expires_unix_ms: unix_ms() + (valid_s * 1e3) as u64,
+                // Saturating: an absurd validity (the caller's to refuse) must not wrap around.
+                expires_unix_ms: unix_ms().saturating_add((valid_s.max(0.0) * 1e3) as u64),
                 ..Default::default()
             },
         );

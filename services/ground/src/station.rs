@@ -62,6 +62,9 @@ pub struct StationConfig {
     pub vehicles: Vec<VehicleEntry>,
 }
 
+/// An authorization is for an engagement, not a shift.
+const MAX_AUTHORIZE_S: f64 = 3600.0;
+
 impl StationConfig {
     /// Reads and checks a station file; key and certificate paths become relative to it.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -91,16 +94,16 @@ impl StationConfig {
         if self.vehicles.is_empty() {
             return Err("no [[vehicle]] entries".into());
         }
-        if !(self.authorize_s.is_finite() && self.authorize_s > 0.0) {
+        if !(self.authorize_s > 0.0 && self.authorize_s <= MAX_AUTHORIZE_S) {
             return Err(format!(
-                "authorize_s = {} must be positive",
+                "authorize_s = {} is outside (0, {MAX_AUTHORIZE_S}]",
                 self.authorize_s
             ));
         }
         let mut names = HashSet::new();
         for vehicle in &self.vehicles {
             let name = &vehicle.name;
-            Name::new(name).map_err(|e| format!("vehicle name: {e}"))?;
+            Name::identifier(name).map_err(|e| format!("vehicle name {e}"))?;
             if !names.insert(name) {
                 return Err(format!("vehicle `{name}` is listed twice"));
             }

@@ -93,6 +93,8 @@ pub struct FleetEntry {
     pub planner_state: Option<String>,
     pub refusal: Option<String>,
     pub can_command: bool,
+    /// Seconds since the station last heard from the vehicle; `None` before anything came.
+    pub silent_s: Option<f64>,
 }
 
 async fn fleet(State(app): State<App>) -> Json<Vec<FleetEntry>> {
@@ -106,6 +108,7 @@ async fn fleet(State(app): State<App>) -> Json<Vec<FleetEntry>> {
             planner_state: s.plan.as_ref().map(|p| p.state.clone()),
             refusal: s.plan.as_ref().map(|p| p.refusal.clone()),
             can_command: v.has_key,
+            silent_s: v.silent_s(),
         }
     });
     Json(entries.collect())
@@ -178,13 +181,26 @@ fn reply(status: StatusCode, ok: bool, message: String) -> Response {
     (status, Json(CommandReply { ok, message })).into_response()
 }
 
-/// Signs and sends one command to one vehicle, and notes the outcome on its page.
-async fn command(
+/// How long a vehicle may be silent before a command to it is reported as unconfirmed: it
+/// publishes its health twice a second, so two seconds of nothing is a link in trouble.
+const SILENT_AFTER_S: f64 = 2.0;
+
+/// What came of one command: whether it went out, and what the operator should read.
+struct Outcome {
+    status: StatusCode,
+    ok: bool,
+    message: String,
+}
+
+/// Signs and publishes one command to one vehicle, and notes the outcome on its page. Zenoh
+/// publishing does not wait for the vehicle: a vehicle the station has not heard from lately
+/// gets its command, and the operator is told that it may not arrive.
+async fn send(
     vehicle: Arc<Vehicle>,
     action: OperatorAction,
     track_id: u32,
     valid_s: f64,
-) -> Response {
+) -> Outcome {
     let signer = vehicle.clone();
     let sent = tokio::task::spawn_blocking(move || {
         let mut operator = signer.operator.lock().unwrap_or_else(|e| e.into_inner());
@@ -203,29 +219,51 @@ async fn command(
     })
     .await
     .unwrap_or_else(|e| Err(format!("not sent: {e}")));
-    let (status, ok, message) = match sent {
-        Ok(c) if action == OperatorAction::Abort => (
-            StatusCode::OK,
-            true,
-            format!("abort sent (nonce {})", c.nonce),
+    let silent_s = vehicle.silent_s();
+    let caveat = match silent_s {
+        Some(s) if s > SILENT_AFTER_S => format!(
+            "; nothing heard from `{}` for {s:.0} s, so it may not arrive",
+            vehicle.name
         ),
-        Ok(c) => (
-            StatusCode::OK,
-            true,
-            format!(
-                "authorization sent for track {track_id}, valid {valid_s:.0} s (nonce {})",
+        _ => String::new(),
+    };
+    let outcome = match sent {
+        Ok(c) if action == OperatorAction::Abort => Outcome {
+            status: StatusCode::OK,
+            ok: caveat.is_empty(),
+            message: format!("abort sent (nonce {}){caveat}", c.nonce),
+        },
+        Ok(c) => Outcome {
+            status: StatusCode::OK,
+            ok: caveat.is_empty(),
+            message: format!(
+                "authorization sent for track {track_id}, valid {valid_s:.0} s (nonce {}){caveat}",
                 c.nonce
             ),
-        ),
-        Err(e) => (StatusCode::FORBIDDEN, false, e),
+        },
+        Err(e) => Outcome {
+            status: StatusCode::FORBIDDEN,
+            ok: false,
+            message: e,
+        },
     };
-    tracing::warn!(vehicle = %vehicle.name, ?action, track_id, ok, "{message}");
+    tracing::warn!(vehicle = %vehicle.name, ?action, track_id, ok = outcome.ok, "{}", outcome.message);
     vehicle
         .snapshot
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .operator = Some(message.clone());
-    reply(status, ok, message)
+        .operator = Some(outcome.message.clone());
+    outcome
+}
+
+async fn command(
+    vehicle: Arc<Vehicle>,
+    action: OperatorAction,
+    track_id: u32,
+    valid_s: f64,
+) -> Response {
+    let o = send(vehicle, action, track_id, valid_s).await;
+    reply(o.status, o.ok, o.message)
 }
 
 async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>) -> Response {
@@ -252,9 +290,21 @@ async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>
     .await
 }
 
-/// An empty body aborts the first vehicle, as the one-vehicle page always did.
-async fn abort(State(app): State<App>, body: Option<Json<AbortRequest>>) -> Response {
-    let request = body.map(|Json(r)| r).unwrap_or_default();
+/// An empty body (whatever its content type) is the default request: `curl -X POST` aborts.
+pub fn abort_request(body: &[u8]) -> Result<AbortRequest, String> {
+    if body.iter().all(u8::is_ascii_whitespace) {
+        return Ok(AbortRequest::default());
+    }
+    serde_json::from_slice(body).map_err(|e| format!("not an abort request: {e}"))
+}
+
+/// An empty body aborts the first vehicle, as the one-vehicle page always did; a body that is
+/// not an abort request is refused in JSON like every other answer, so the page can show it.
+async fn abort(State(app): State<App>, body: axum::body::Bytes) -> Response {
+    let request = match abort_request(&body) {
+        Ok(request) => request,
+        Err(refused) => return reply(StatusCode::BAD_REQUEST, false, refused),
+    };
     if !request.all {
         return match app.vehicle(&Pick {
             vehicle: request.vehicle,
@@ -263,17 +313,25 @@ async fn abort(State(app): State<App>, body: Option<Json<AbortRequest>>) -> Resp
             Err(refused) => refused,
         };
     }
+    // Every vehicle this station can command; the ones it only watches are not its to abort.
     let mut messages = Vec::new();
     let mut all_ok = true;
-    for vehicle in app.vehicles.iter() {
-        let sent = command(vehicle.clone(), OperatorAction::Abort, 0, ABORT_VALID_S).await;
-        let ok = sent.status() == StatusCode::OK;
-        all_ok &= ok;
-        messages.push(format!(
-            "{}: {}",
-            vehicle.name,
-            if ok { "abort sent" } else { "NOT sent" }
-        ));
+    for vehicle in app.vehicles.iter().filter(|v| v.has_key) {
+        let o = send(vehicle.clone(), OperatorAction::Abort, 0, ABORT_VALID_S).await;
+        all_ok &= o.ok;
+        messages.push(if o.status == StatusCode::OK {
+            format!("{}: {}", vehicle.name, o.message)
+        } else {
+            let reason = o.message.strip_prefix("not sent: ").unwrap_or(&o.message);
+            format!("{}: NOT sent: {reason}", vehicle.name)
+        });
+    }
+    if messages.is_empty() {
+        return reply(
+            StatusCode::FORBIDDEN,
+            false,
+            "this station has no operator key for any vehicle".into(),
+        );
     }
     let status = if all_ok {
         StatusCode::OK
@@ -281,4 +339,23 @@ async fn abort(State(app): State<App>, body: Option<Json<AbortRequest>>) -> Resp
         StatusCode::BAD_GATEWAY
     };
     reply(status, all_ok, messages.join("; "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn any_empty_body_aborts_the_first_vehicle_and_a_bad_one_is_named() {
+        for empty in [&b""[..], b"  \n"] {
+            let request = abort_request(empty).unwrap();
+            assert!(!request.all && request.vehicle.is_none());
+        }
+        let all = abort_request(br#"{"all": true}"#).unwrap();
+        assert!(all.all);
+        let one = abort_request(br#"{"vehicle": "uav2"}"#).unwrap();
+        assert_eq!(one.vehicle.as_deref(), Some("uav2"));
+        let bad = abort_request(b"abort!").unwrap_err();
+        assert!(bad.starts_with("not an abort request"), "{bad}");
+    }
 }

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings, ZenohTls};
 use trackdrop_bus::{recv_timeout, Publisher, Transport};
-use trackdrop_ground::certs;
+use trackdrop_ground::certs::{self, Role};
 use trackdrop_messages::{topics, Header, Ping};
 
 fn free_port() -> u16 {
@@ -18,13 +18,16 @@ fn free_port() -> u16 {
         .port()
 }
 
-/// A fleet in `dir`: its CA, a router certificate for `localhost`, a station certificate.
+/// A fleet in `dir`: its CA, router certificates for `localhost`, a station certificate.
 fn fleet(dir: &Path) {
     let ca = certs::new_ca("test-fleet", 1).unwrap();
     certs::save(dir, certs::CA_NAME, &ca).unwrap();
-    let router = certs::issue(&ca, "uav1", &["localhost".to_owned()], 1).unwrap();
-    certs::save(dir, "uav1", &router).unwrap();
-    certs::save(dir, "ground", &certs::issue(&ca, "ground", &[], 1).unwrap()).unwrap();
+    for router in ["uav1", "uav2"] {
+        let issued = certs::issue(&ca, router, Role::Router, &["localhost".to_owned()], 1);
+        certs::save(dir, router, &issued.unwrap()).unwrap();
+    }
+    let station = certs::issue(&ca, "ground", Role::Station, &[], 1).unwrap();
+    certs::save(dir, "ground", &station).unwrap();
 }
 
 fn tls(ca_dir: &Path, identity: Option<(&Path, &str)>) -> ZenohTls {
@@ -114,6 +117,10 @@ fn a_station_without_a_certificate_from_the_fleet_gets_nothing() {
         (
             "trusting another fleet's CA",
             tls(other.path(), Some((other.path(), "ground"))),
+        ),
+        (
+            "another vehicle's router certificate",
+            tls(dir.path(), Some((dir.path(), "uav2"))),
         ),
     ];
     for (case, tls) in cases {

@@ -7,8 +7,8 @@
 //!   so R_k = s (2/pi) Ê_k^2 per axis (a Rayleigh error of mean Ê has that variance per
 //!   axis), in place of eq 20's uncalibrated λ shape;
 //! - a Huber-weighted update: an innovation beyond `robust_nis` inflates that observation's R
-//!   by NIS / robust_nis, so one wild observation (a timing glitch at a fast slew) pulls the
-//!   track by a bounded amount instead of by its full error.
+//!   by sqrt(NIS / robust_nis) (Huber's weight on the normalised residual), so one wild
+//!   observation (a timing glitch at a fast slew) pulls the track less than its full error.
 
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
@@ -38,7 +38,7 @@ impl Default for DacCvConfig {
             model: ErrorModel::constant(0.3),
             measurement_scale: 2.0,
             acceleration_psd: 0.1,
-            robust_nis: None,
+            robust_nis: Some(9.21),
         }
     }
 }
@@ -104,7 +104,8 @@ pub(crate) fn cv_step(
         / (std::f64::consts::TAU * (projected + Matrix2::identity() * r).determinant().sqrt());
     let mut r = r;
     if let Some(threshold) = robust_nis.filter(|&t| nis > t) {
-        r *= nis / threshold;
+        // Huber's weight k/|d| on the normalised residual d = sqrt(NIS), k = sqrt(t).
+        r *= (nis / threshold).sqrt();
         s_inverse = nis_with(r)?.1;
     }
     let gain = predicted_cov * MEASURE.transpose() * s_inverse;
@@ -250,7 +251,7 @@ mod tests {
         assert!(calm > 1.2 * slewing, "calm {calm}, slewing {slewing}");
     }
 
-    /// The Huber weight: an innovation of NIS n beyond the threshold t sees R n/t times larger,
+    /// The Huber weight: an innovation of NIS n beyond the threshold t sees R sqrt(n/t) larger,
     /// checked against the plain update with that R done by hand.
     #[test]
     fn a_wild_observation_pulls_a_robust_filter_by_a_bounded_amount() {
@@ -262,7 +263,7 @@ mod tests {
         let (pulled_plain, pulled_robust) =
             (pulled_by(plain, 0.0, 1.0), pulled_by(robust, 0.0, 1.0));
         assert!(
-            pulled_robust < 0.7 * pulled_plain,
+            pulled_robust < 0.9 * pulled_plain,
             "{pulled_robust} vs {pulled_plain}"
         );
         // The same step by hand: the converged covariance, the innovation (1, 0), R inflated.
@@ -280,7 +281,7 @@ mod tests {
         let innovation = Vector2::new(1.0, 0.0) - x.fixed_rows::<2>(0);
         let nis = (innovation.transpose() * s.try_inverse().unwrap() * innovation)[0];
         assert!(nis > 5.99 && nis < GATE_NIS_2DOF, "nis {nis}");
-        let inflated = p.fixed_view::<2, 2>(0, 0) + Matrix2::identity() * (r * nis / 5.99);
+        let inflated = p.fixed_view::<2, 2>(0, 0) + Matrix2::identity() * (r * (nis / 5.99).sqrt());
         let gain = p * MEASURE.transpose() * inflated.try_inverse().unwrap();
         let expected = (gain * innovation)[0];
         assert!(

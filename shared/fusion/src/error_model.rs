@@ -145,7 +145,6 @@ impl ErrorModel {
         Ok((model, quality))
     }
 
-    /// Eq 15 (or 16): the expected error of an observation, never below the floor.
     /// The same estimate `error_m` for every observation: what a filter that needs a model
     /// runs with before one is fitted.
     pub fn constant(error_m: f64) -> Self {
@@ -156,6 +155,7 @@ impl ErrorModel {
         }
     }
 
+    /// Eq 15 (or 16): the expected error of an observation, never below the floor.
     pub fn estimate(&self, features: &Features) -> f64 {
         let r = self.form.regressors(features);
         let e: f64 = r.iter().zip(&self.coefficients).map(|(x, a)| x * a).sum();

@@ -41,13 +41,118 @@ pub enum FilterSpec {
     },
     Ekf(EkfConfig),
     Aukf(AukfConfig),
-    /// Not the paper's: DAC-KF's R'_k in a constant-velocity filter (docs/fusion.md).
+    /// Not the paper's: the error estimate as R in a constant-velocity filter (docs/fusion.md).
     DacCv(DacCvConfig),
     /// Not the paper's: DAC-CV's R_k in a two-model IMM (docs/fusion.md).
     DacImm(DacImmConfig),
 }
 
+/// Each `(key, value)` finite and above zero, or the first that is not, named.
+fn positive(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((key, v)) => Err(format!("filter: {key} = {v} must be a positive number")),
+        None => Ok(()),
+    }
+}
+
+fn probability(key: &str, p: f64) -> Result<(), String> {
+    if p > 0.0 && p < 1.0 {
+        Ok(())
+    } else {
+        Err(format!("filter: {key} = {p} must be between 0 and 1"))
+    }
+}
+
+fn model(model: &ErrorModel) -> Result<(), String> {
+    if !model.coefficients.iter().all(|c| c.is_finite()) {
+        return Err(format!(
+            "filter: model coefficients {:?} must be finite",
+            model.coefficients
+        ));
+    }
+    positive(&[("model.floor_m", model.floor_m)])
+}
+
 impl FilterSpec {
+    /// Says which setting makes no sense (a negative noise, a probability above 1...), before
+    /// the filter would refuse every observation as not finite.
+    pub fn validate(&self) -> Result<(), String> {
+        let robust = |t: Option<f64>| t.map_or(Ok(()), |t| positive(&[("robust_nis", t)]));
+        match self {
+            FilterSpec::DacKf {
+                model: m,
+                adaptation: a,
+            } => {
+                model(m)?;
+                positive(&[
+                    ("adaptation.alpha", a.alpha),
+                    ("adaptation.max_error_m", a.max_error_m),
+                    ("adaptation.epsilon1_m2", a.epsilon1_m2),
+                    ("adaptation.epsilon2_m", a.epsilon2_m),
+                ])?;
+                let non_negative = [
+                    ("adaptation.lambda1_m2", a.lambda1_m2),
+                    ("adaptation.lambda2_m", a.lambda2_m),
+                    ("adaptation.lambda3_m3", a.lambda3_m3),
+                    ("adaptation.lambda4_m_half", a.lambda4_m_half),
+                ];
+                match non_negative
+                    .iter()
+                    .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
+                {
+                    Some((key, v)) => Err(format!("filter: {key} = {v} must be 0 or more")),
+                    None => Ok(()),
+                }
+            }
+            FilterSpec::Kf {
+                measurement_m2,
+                process_m2,
+            } => positive(&[
+                ("measurement_m2", *measurement_m2),
+                ("process_m2", *process_m2),
+            ]),
+            FilterSpec::ImprovedKf {
+                sigma_at_reference_m,
+                reference_range_m,
+                process_m2,
+            } => positive(&[
+                ("sigma_at_reference_m", *sigma_at_reference_m),
+                ("reference_range_m", *reference_range_m),
+                ("process_m2", *process_m2),
+            ]),
+            FilterSpec::Ekf(c) => positive(&[
+                ("los_sigma_rad", c.los_sigma_rad),
+                ("acceleration_psd", c.acceleration_psd),
+            ]),
+            FilterSpec::Aukf(c) => {
+                positive(&[
+                    ("initial_measurement_m2", c.initial_measurement_m2),
+                    ("acceleration_psd", c.acceleration_psd),
+                ])?;
+                c.forgetting
+                    .map_or(Ok(()), |b| probability("forgetting", b))
+            }
+            FilterSpec::DacCv(c) => {
+                model(&c.model)?;
+                positive(&[
+                    ("measurement_scale", c.measurement_scale),
+                    ("acceleration_psd", c.acceleration_psd),
+                ])?;
+                robust(c.robust_nis)
+            }
+            FilterSpec::DacImm(c) => {
+                model(&c.model)?;
+                positive(&[
+                    ("measurement_scale", c.measurement_scale),
+                    ("quiet_psd", c.quiet_psd),
+                    ("manoeuvre_psd", c.manoeuvre_psd),
+                ])?;
+                probability("stay_probability", c.stay_probability)?;
+                robust(c.robust_nis)
+            }
+        }
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             FilterSpec::DacKf { .. } => "DAC-KF",
@@ -174,6 +279,57 @@ impl TargetFilter for AnyFilter {
             (AnyFilter::Position(f), _) => f.last_ns(),
             (_, Some(cv)) => cv.last_ns,
             _ => unreachable!("every other filter has a constant-velocity state"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dac_imm::DacImmConfig;
+
+    #[test]
+    fn settings_that_make_no_sense_are_named() {
+        let cases = [
+            (
+                FilterSpec::Kf {
+                    measurement_m2: -1.0,
+                    process_m2: 0.1,
+                },
+                "measurement_m2 = -1",
+            ),
+            (
+                FilterSpec::DacImm(DacImmConfig {
+                    stay_probability: 1.5,
+                    ..Default::default()
+                }),
+                "stay_probability = 1.5",
+            ),
+            (
+                FilterSpec::DacCv(DacCvConfig {
+                    robust_nis: Some(0.0),
+                    ..Default::default()
+                }),
+                "robust_nis = 0",
+            ),
+            (
+                FilterSpec::Aukf(AukfConfig {
+                    acceleration_psd: f64::NAN,
+                    ..Default::default()
+                }),
+                "acceleration_psd = NaN",
+            ),
+        ];
+        for (spec, expected) in cases {
+            let error = spec.validate().unwrap_err();
+            assert!(error.contains(expected), "{error}");
+        }
+        for good in [
+            FilterSpec::DacCv(DacCvConfig::default()),
+            FilterSpec::DacImm(DacImmConfig::default()),
+            FilterSpec::Ekf(EkfConfig::default()),
+        ] {
+            good.validate().unwrap();
         }
     }
 }

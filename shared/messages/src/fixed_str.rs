@@ -23,10 +23,26 @@ pub enum FixedStrError {
         len: usize,
         capacity: usize,
     },
+    #[error("`{0}`: use letters, digits, '-' and '_'")]
+    NotAnIdentifier(String),
 }
 
 impl<const N: usize> FixedStr<N> {
     const CAPACITY_FITS_U8: () = assert!(N <= u8::MAX as usize);
+
+    /// A name that is also safe as a part of a Zenoh key expression or an iceoryx2 service
+    /// name (vehicle and service ids): letters, digits, '-' and '_', not empty. Wildcards such
+    /// as `*` or a `/` would let one vehicle's topics match another's.
+    pub fn identifier(text: &str) -> Result<Self, FixedStrError> {
+        let usable = !text.is_empty()
+            && text
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !usable {
+            return Err(FixedStrError::NotAnIdentifier(text.to_owned()));
+        }
+        Self::new(text)
+    }
 
     pub fn new(text: &str) -> Result<Self, FixedStrError> {
         let () = Self::CAPACITY_FITS_U8;
@@ -99,6 +115,22 @@ impl<'de, const N: usize> Deserialize<'de> for FixedStr<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_identifier_is_safe_in_a_key_expression() {
+        assert!(Name::identifier("uav-1_b").is_ok());
+        for bad in ["", "uav/1", "uav*", "$uav", "a b"] {
+            assert_eq!(
+                Name::identifier(bad),
+                Err(FixedStrError::NotAnIdentifier(bad.to_owned())),
+                "{bad}"
+            );
+        }
+        assert!(matches!(
+            Name::identifier(&"a".repeat(25)),
+            Err(FixedStrError::TooLong { .. })
+        ));
+    }
 
     #[test]
     fn text_that_fits_round_trips() {

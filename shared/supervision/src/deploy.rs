@@ -164,7 +164,7 @@ impl DeployFile {
                 self.services.len()
             ));
         }
-        Name::new(&self.vehicle).map_err(|e| format!("vehicle: {e}"))?;
+        Name::identifier(&self.vehicle).map_err(|e| format!("vehicle {e}"))?;
         let supervisor = &self.supervisor;
         if let Some(zenoh) = &supervisor.zenoh {
             zenoh
@@ -198,16 +198,7 @@ impl DeployFile {
                 1..=3_600_000,
             )?;
             let name = &service.name;
-            Name::new(name).map_err(|e| format!("service name: {e}"))?;
-            if name.is_empty()
-                || !name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-            {
-                return Err(format!(
-                    "service name `{name}`: use letters, digits, '-' and '_'"
-                ));
-            }
+            Name::identifier(name).map_err(|e| format!("service name {e}"))?;
             if !names.insert(name.as_str()) {
                 return Err(format!("service `{name}` is listed twice"));
             }
@@ -328,6 +319,12 @@ mod tests {
             err.contains("heartbeat_timeout_ms = 100 is outside"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_vehicle_id_that_would_be_a_key_expression_wildcard_is_refused() {
+        let err = parse(&TWO.replace("\"uav7\"", "\"uav*\"")).unwrap_err();
+        assert!(err.contains("vehicle `uav*`: use letters"), "{err}");
     }
 
     #[test]

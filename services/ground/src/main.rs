@@ -2,7 +2,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-/// The trackdrop ground station: a web dashboard of one vehicle over Zenoh.
+/// The trackdrop ground station: a web dashboard of one or more vehicles over Zenoh.
 #[derive(Parser)]
 #[command(version)]
 struct Cli {

@@ -14,12 +14,12 @@ use rcgen::{
 pub enum CertError {
     #[error("{0} exists: remove it first (a new one would not match what was issued before)")]
     Exists(PathBuf),
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("cannot read {path}: {source} (make the CA first: `trackdrop certs ca`)")]
+    #[error("cannot read {path} (make the CA first: `trackdrop certs ca`)")]
     Read {
         path: PathBuf,
         source: std::io::Error,

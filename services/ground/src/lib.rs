@@ -14,7 +14,7 @@ pub mod web;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -22,6 +22,7 @@ use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{drain, ReceiveError, Subscriber, Transport};
 use trackdrop_messages::{topics, Message};
+use trackdrop_runtime::ServiceConfig;
 
 pub use link::{connect, connect_until, LinkArgs, VehicleLink};
 pub use operator::{read_key, Operator};
@@ -102,7 +103,7 @@ fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Resul
     let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
     let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
     while !stop.load(Ordering::Relaxed) {
-        let mut s = vehicle.snapshot.lock().unwrap_or_else(|e| e.into_inner());
+        let mut s = vehicle.snapshot();
         let applied = fold(&mut uav, |m| s.uav(m))?
             + fold(&mut gimbal, |m| s.gimbal(m))?
             + fold(&mut tracks, |m| s.tracks(m))?
@@ -124,7 +125,7 @@ fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Resul
 /// (there once the link is up).
 pub struct Vehicle {
     pub name: String,
-    pub snapshot: Mutex<Snapshot>,
+    seen: Mutex<Snapshot>,
     pub operator: Mutex<Option<Operator>>,
     pub has_key: bool,
     /// When the station last heard anything from it: Zenoh keeps a session "connected" for a
@@ -133,13 +134,18 @@ pub struct Vehicle {
 }
 
 impl Vehicle {
+    /// What the station has seen of it (a panicked holder leaves it as it was: still shown).
+    pub fn snapshot(&self) -> MutexGuard<'_, Snapshot> {
+        self.seen.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     pub fn silent_s(&self) -> Option<f64> {
         let heard = *self.heard.lock().unwrap_or_else(|e| e.into_inner());
         heard.map(|at| at.elapsed().as_secs_f64())
     }
 
     fn set_link(&self, link: Link) {
-        self.snapshot.lock().unwrap_or_else(|e| e.into_inner()).link = link;
+        self.snapshot().link = link;
     }
 }
 
@@ -190,32 +196,37 @@ fn serve_vehicle(
 
 pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
     let station = args.station()?;
+    // Every key is read before any thread starts: a bad key file stops the station at once.
+    let keys = station
+        .vehicles
+        .iter()
+        .map(|entry| entry.key.as_deref().map(read_key).transpose())
+        .collect::<Result<Vec<_>, _>>()?;
+    let stop = Arc::new(AtomicBool::new(false));
     let mut vehicles = Vec::new();
-    let mut plans = Vec::new();
-    for entry in &station.vehicles {
-        let key = entry.key.as_deref().map(read_key).transpose()?;
+    let mut followers = Vec::new();
+    for (entry, key) in station.vehicles.iter().zip(keys) {
         if key.is_none() {
             tracing::warn!(vehicle = %entry.name, "no key: the dashboard watches this vehicle but cannot authorize or abort");
         }
         let link = entry.link();
-        vehicles.push(Arc::new(Vehicle {
+        let vehicle = Arc::new(Vehicle {
             name: entry.name.clone(),
-            snapshot: Mutex::new(Snapshot::new(&entry.name, &link.endpoints())),
+            seen: Mutex::new(Snapshot::new(&entry.name, &link.endpoints())),
             operator: Mutex::new(None),
             has_key: key.is_some(),
             heard: Mutex::new(None),
+        });
+        let (follower, stop, key) = (
+            vehicle.clone(),
+            stop.clone(),
+            key.map(|k| (k, entry.key_id)),
+        );
+        followers.push(std::thread::spawn(move || {
+            serve_vehicle(&follower, &link, key, &stop)
         }));
-        plans.push((link, key.map(|k| (k, entry.key_id))));
+        vehicles.push(vehicle);
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let followers: Vec<_> = vehicles
-        .iter()
-        .zip(plans)
-        .map(|(vehicle, (link, key))| {
-            let (vehicle, stop) = (vehicle.clone(), stop.clone());
-            std::thread::spawn(move || serve_vehicle(&vehicle, &link, key, &stop))
-        })
-        .collect();
     let app = web::App {
         vehicles: Arc::new(vehicles),
         authorize_s: station.authorize_s,

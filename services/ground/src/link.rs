@@ -6,17 +6,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings, ZenohTls};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct VehicleLink {
     /// The vehicle's id (its deploy file's `vehicle`).
     pub vehicle: String,
     /// Its router's endpoints, e.g. `tls/uav1.local:7448`.
     pub connect: Vec<String>,
-    #[serde(default)]
     pub tls: Option<ZenohTls>,
 }
 

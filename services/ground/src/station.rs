@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::ZenohTls;
 use trackdrop_messages::Name;
-use trackdrop_runtime::ConfigError;
+use trackdrop_runtime::{load_config, ConfigError, ServiceConfig};
 
 use crate::link::VehicleLink;
 
@@ -65,32 +65,36 @@ pub struct StationConfig {
 /// An authorization is for an engagement, not a shift.
 const MAX_AUTHORIZE_S: f64 = 3600.0;
 
+impl Default for StationConfig {
+    /// No vehicle, so not valid: a station file names at least one.
+    fn default() -> Self {
+        Self {
+            listen: defaults::listen(),
+            authorize_s: defaults::authorize_s(),
+            vehicles: Vec::new(),
+        }
+    }
+}
+
 impl StationConfig {
-    /// Reads and checks a station file; key and certificate paths become relative to it.
+    /// Reads and checks a station file (as services read theirs); key and certificate paths
+    /// become relative to it.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let mut config: StationConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.to_owned(),
-            message: e.to_string(),
-        })?;
-        config.validate().map_err(|message| ConfigError::Invalid {
-            path: Some(path.to_owned()),
-            message,
-        })?;
-        let base = path.parent().unwrap_or(Path::new("."));
-        for vehicle in &mut config.vehicles {
-            let mut settings = vehicle.link().settings();
-            settings.resolve(base);
-            vehicle.tls = settings.tls;
+        load_config(Some(path))
+    }
+}
+
+impl ServiceConfig for StationConfig {
+    fn resolve(&mut self, base: &Path) {
+        for vehicle in &mut self.vehicles {
+            if let Some(tls) = &mut vehicle.tls {
+                tls.resolve(base);
+            }
             vehicle.key = vehicle.key.as_ref().map(|k| base.join(k));
         }
-        Ok(config)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), String> {
         if self.vehicles.is_empty() {
             return Err("no [[vehicle]] entries".into());
         }

@@ -69,11 +69,7 @@ pub fn router(app: App) -> Router {
 
 /// The snapshot (its JPEG is shared, not copied, and not serialised: the page fetches it).
 fn current(vehicle: &Vehicle) -> Snapshot {
-    vehicle
-        .snapshot
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .clone()
+    vehicle.snapshot().clone()
 }
 
 async fn snapshot(State(app): State<App>, Query(pick): Query<Pick>) -> Response {
@@ -99,7 +95,7 @@ pub struct FleetEntry {
 
 async fn fleet(State(app): State<App>) -> Json<Vec<FleetEntry>> {
     let entries = app.vehicles.iter().map(|v| {
-        let s = v.snapshot.lock().unwrap_or_else(|e| e.into_inner());
+        let s = v.snapshot();
         FleetEntry {
             name: v.name.clone(),
             endpoints: s.endpoints.clone(),
@@ -119,7 +115,7 @@ async fn thumbnail(State(app): State<App>, Query(pick): Query<Pick>) -> Response
         Ok(vehicle) => vehicle,
         Err(refused) => return refused,
     };
-    let jpeg = current(&vehicle).thumbnail_jpeg;
+    let jpeg = vehicle.snapshot().thumbnail_jpeg.clone();
     if jpeg.is_empty() {
         return (StatusCode::NOT_FOUND, "no thumbnail yet").into_response();
     }
@@ -248,11 +244,7 @@ async fn send(
         },
     };
     tracing::warn!(vehicle = %vehicle.name, ?action, track_id, ok = outcome.ok, "{}", outcome.message);
-    vehicle
-        .snapshot
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .operator = Some(outcome.message.clone());
+    vehicle.snapshot().operator = Some(outcome.message.clone());
     outcome
 }
 
@@ -273,7 +265,7 @@ async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>
         Ok(vehicle) => vehicle,
         Err(refused) => return refused,
     };
-    let primary = current(&vehicle).target.map(|t| t.id);
+    let primary = vehicle.snapshot().target.as_ref().map(|t| t.id);
     let Some(track_id) = request.track_id.or(primary) else {
         return reply(
             StatusCode::CONFLICT,

@@ -129,6 +129,21 @@ pub(crate) fn measurement_m2(model: &ErrorModel, scale: f64, observation: &Obser
     scale * std::f64::consts::FRAC_2_PI * estimated * estimated
 }
 
+/// A constant-velocity track started at `first`, its position as uncertain as the model says
+/// that observation is: how both variants begin.
+pub(crate) fn start_track(
+    model: &ErrorModel,
+    scale: f64,
+    first: &Observation,
+) -> Result<CvTrack, StepError> {
+    let r = measurement_m2(model, scale, first);
+    if r.is_finite() && r > 0.0 {
+        Ok(CvTrack::start(first, r))
+    } else {
+        Err(StepError::NotFinite)
+    }
+}
+
 impl DacCv {
     fn r(&self, observation: &Observation) -> f64 {
         measurement_m2(
@@ -139,13 +154,9 @@ impl DacCv {
     }
 
     pub fn new(config: DacCvConfig, first: &Observation) -> Result<Self, StepError> {
-        let r = measurement_m2(&config.model, config.measurement_scale, first);
-        if !(r.is_finite() && r > 0.0) {
-            return Err(StepError::NotFinite);
-        }
         Ok(Self {
+            track: start_track(&config.model, config.measurement_scale, first)?,
             config,
-            track: CvTrack::start(first, r),
         })
     }
 

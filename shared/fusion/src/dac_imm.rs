@@ -10,7 +10,7 @@ use nalgebra::{Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::CvTrack;
-use crate::dac_cv::{cv_step, measurement_m2, CvStep};
+use crate::dac_cv::{cv_step, measurement_m2, start_track, CvStep};
 use crate::error_model::ErrorModel;
 use crate::filter::{StepError, Update};
 use crate::Observation;
@@ -59,11 +59,7 @@ const MIN_PROBABILITY: f64 = 1e-6;
 
 impl DacImm {
     pub fn new(config: DacImmConfig, first: &Observation) -> Result<Self, StepError> {
-        let r = measurement_m2(&config.model, config.measurement_scale, first);
-        if !(r.is_finite() && r > 0.0) {
-            return Err(StepError::NotFinite);
-        }
-        let track = CvTrack::start(first, r);
+        let track = start_track(&config.model, config.measurement_scale, first)?;
         Ok(Self {
             config,
             models: [track.clone(), track.clone()],

@@ -77,13 +77,7 @@ impl ZenohSettings {
     /// Makes the TLS files' paths relative to `base` (the folder of the file that named them).
     pub fn resolve(&mut self, base: &Path) {
         if let Some(tls) = &mut self.tls {
-            for path in [Some(&mut tls.root_ca_certificate), tls.certificate.as_mut()]
-                .into_iter()
-                .chain([tls.private_key.as_mut()])
-                .flatten()
-            {
-                *path = base.join(&*path);
-            }
+            tls.resolve(base);
         }
     }
 
@@ -156,6 +150,20 @@ impl ZenohSettings {
 }
 
 impl ZenohTls {
+    /// Makes the files' paths relative to `base` (the folder of the file that named them).
+    pub fn resolve(&mut self, base: &Path) {
+        for path in [
+            Some(&mut self.root_ca_certificate),
+            self.certificate.as_mut(),
+        ]
+        .into_iter()
+        .chain([self.private_key.as_mut()])
+        .flatten()
+        {
+            *path = base.join(&*path);
+        }
+    }
+
     /// Zenoh's keys for these files; one identity serves both roles (listening and dialling).
     fn settings(&self) -> Result<Vec<(&'static str, serde_json::Value)>, OpenError> {
         let readable = |path: &Path| -> Result<serde_json::Value, OpenError> {

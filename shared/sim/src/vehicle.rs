@@ -1,7 +1,8 @@
 //! The multirotor as a point mass that follows velocity or position setpoints through a
-//! first-order lag with speed and acceleration limits. Its attitude follows from the
-//! acceleration (the thrust has to point along it against gravity), plus a vibration that gives
-//! the body rates, and with them the paper's pitch rate w_p, something to be wrong about.
+//! first-order lag with speed and acceleration limits. Its attitude follows the acceleration
+//! (the thrust has to point along it against gravity) as fast as an attitude controller would
+//! turn the airframe, plus a vibration that gives the body rates, and with them the paper's
+//! pitch rate w_p, something to be wrong about.
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -57,6 +58,9 @@ pub struct VehicleModel {
     /// Position error to commanded velocity.
     pub position_gain_per_s: f64,
     pub max_yaw_rate_rad_s: f64,
+    /// How fast the airframe turns toward the attitude the acceleration needs. Without it a
+    /// step in the setpoint would tilt the airframe within one step, tens of rad/s.
+    pub max_attitude_rate_rad_s: f64,
     pub vibration: Vibration,
 }
 
@@ -70,6 +74,7 @@ impl Default for VehicleModel {
             // With the 0.8 s lag: k tau = 0.24, just over-damped, so no overshoot.
             position_gain_per_s: 0.3,
             max_yaw_rate_rad_s: 1.0,
+            max_attitude_rate_rad_s: 3.0,
             vibration: Vibration::default(),
         }
     }
@@ -84,6 +89,8 @@ pub struct VehicleState {
     pub yaw_rad: f64,
     /// The random part of the vibration, (roll, pitch).
     pub vibration_walk_rad: (f64, f64),
+    /// The attitude without the vibration: where the thrust axis points.
+    pub ned_from_thrust: UnitQuaternion<f64>,
     pub ned_from_body: UnitQuaternion<f64>,
     /// FRD body rates, from the change of attitude over the last step.
     pub body_rates_rad_s: Vector3<f64>,
@@ -97,6 +104,7 @@ impl VehicleState {
             acceleration_ned_m_s2: Vector3::zeros(),
             yaw_rad,
             vibration_walk_rad: (0.0, 0.0),
+            ned_from_thrust: ned_from_body_euler(0.0, 0.0, yaw_rad),
             ned_from_body: ned_from_body_euler(0.0, 0.0, yaw_rad),
             body_rates_rad_s: Vector3::zeros(),
         }
@@ -177,7 +185,12 @@ impl VehicleModel {
             self.vibration.amplitude_rad * phase.sin() + vibration_walk_rad.1,
             0.0,
         );
-        let ned_from_body = tilt_for(&acceleration, yaw) * shake;
+        let ned_from_thrust = turn_toward(
+            &state.ned_from_thrust,
+            &tilt_for(&acceleration, yaw),
+            self.max_attitude_rate_rad_s * dt_s,
+        );
+        let ned_from_body = ned_from_thrust * shake;
         let body_rates_rad_s = (state.ned_from_body.inverse() * ned_from_body).scaled_axis() / dt_s;
         VehicleState {
             position_ned_m: position,
@@ -185,10 +198,26 @@ impl VehicleModel {
             acceleration_ned_m_s2: acceleration,
             yaw_rad: yaw,
             vibration_walk_rad,
+            ned_from_thrust,
             ned_from_body,
             body_rates_rad_s,
         }
     }
+}
+
+/// `from` turned toward `to` by at most `max_angle_rad`.
+fn turn_toward(
+    from: &UnitQuaternion<f64>,
+    to: &UnitQuaternion<f64>,
+    max_angle_rad: f64,
+) -> UnitQuaternion<f64> {
+    let angle = from.angle_to(to);
+    if angle <= max_angle_rad {
+        return *to;
+    }
+    // Half a turn apart has no shortest way; the next step picks one.
+    from.try_slerp(to, max_angle_rad / angle, 1e-9)
+        .unwrap_or(*to)
 }
 
 /// The attitude whose thrust axis (body -z) produces `acceleration` against gravity, with the
@@ -316,6 +345,38 @@ mod tests {
         let thrust = tilt_for(&a, 0.3) * -Vector3::z();
         let needed = (a - Vector3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2)).normalize();
         assert!((thrust - needed).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_airframe_turns_no_faster_than_its_attitude_rate() {
+        let model = quiet();
+        let track = fly(
+            &model,
+            Setpoint::Velocity {
+                velocity_ned_m_s: Vector3::new(8.0, 3.0, 0.0),
+                yaw_rad: None,
+            },
+            3.0,
+        );
+        let fastest = track
+            .iter()
+            .map(|(_, s)| s.body_rates_rad_s.norm())
+            .fold(0.0, f64::max);
+        assert!(fastest <= model.max_attitude_rate_rad_s + 1e-9, "{fastest}");
+        // The step asks for a tilt of atan(|a| / g) at once, so the limit is what holds it.
+        assert!(fastest > 0.9 * model.max_attitude_rate_rad_s, "{fastest}");
+        let caught_up = |s: &VehicleState| {
+            s.ned_from_body
+                .angle_to(&tilt_for(&s.acceleration_ned_m_s2, s.yaw_rad))
+                < 1e-9
+        };
+        // At rest before the step it was, trivially.
+        let first = 1 + track[1..]
+            .iter()
+            .position(|(_, s)| caught_up(s))
+            .expect("the attitude catches up");
+        assert!(track[first].0 < 0.3, "{}", track[first].0);
+        assert!(track[first..].iter().all(|(_, s)| caught_up(s)));
     }
 
     #[test]

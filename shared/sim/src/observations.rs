@@ -4,7 +4,8 @@
 //! them: the attitude and gimbal angles are sampled at a slightly wrong time (error growing with
 //! the pitch and gimbal rates), GPS reports the position with noise and a latency (error growing
 //! with speed), the barometer has a bias (error growing as the line of sight flattens), and the
-//! detector has pixel noise.
+//! detector has pixel noise. A rangefinder can stand in for the barometer: noise on every
+//! reading, no bias held over the run.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -42,8 +43,10 @@ pub struct Sensors {
     pub gps_sigma_m: f64,
     /// GPS reports where the UAV was this long ago.
     pub gps_latency_s: f64,
-    /// One bias per run.
+    /// One bias per run: the barometer's.
     pub baro_bias_sigma_m: f64,
+    /// Noise on every height reading: a rangefinder's.
+    pub height_sigma_m: f64,
     pub attitude_sigma_rad: f64,
     pub gimbal_sigma_rad: f64,
 }
@@ -56,6 +59,7 @@ impl Default for Sensors {
             gps_sigma_m: 0.1,
             gps_latency_s: 0.04,
             baro_bias_sigma_m: 0.5,
+            height_sigma_m: 0.0,
             attitude_sigma_rad: 0.001,
             gimbal_sigma_rad: 0.0005,
         }
@@ -135,6 +139,19 @@ pub struct ObservationSim {
     rng: ChaCha8Rng,
 }
 
+impl Sensors {
+    /// The autopilot's height from a downward rangefinder instead of the barometer (ArduPilot
+    /// `EK3_SRC1_POSZ = 2`, PX4 `EKF2_HGT_REF = 2`), the rest as they were: a LiDAR's 0.1 m per
+    /// reading, no bias held over the run.
+    pub fn with_rangefinder(self) -> Self {
+        Self {
+            baro_bias_sigma_m: 0.0,
+            height_sigma_m: 0.1,
+            ..self
+        }
+    }
+}
+
 impl ObservationSim {
     /// The paper's camera: 640x480, here with a 500 px focal length and no distortion.
     pub fn new(sensors: Sensors, seed: u64) -> Self {
@@ -195,6 +212,11 @@ impl ObservationSim {
             );
             measured.joints.yaw_rad += self.normal(self.sensors.gimbal_sigma_rad);
             measured.joints.tilt_rad += self.normal(self.sensors.gimbal_sigma_rad);
+            // Drawn last and only where there is noise, so that a run with a rangefinder draws
+            // every other error as the same seed does with the barometer.
+            if self.sensors.height_sigma_m > 0.0 {
+                measured.position_ned_m.z += self.normal(self.sensors.height_sigma_m);
+            }
             let Ok(fix) = self.geolocator.locate(pixel, &measured) else {
                 continue;
             };
@@ -239,6 +261,7 @@ mod tests {
             gps_sigma_m: 0.0,
             gps_latency_s: 0.0,
             baro_bias_sigma_m: 0.0,
+            height_sigma_m: 0.0,
             attitude_sigma_rad: 0.0,
             gimbal_sigma_rad: 0.0,
         };
@@ -271,6 +294,53 @@ mod tests {
         assert!((observations[0].observation.features.ground_speed_m_s - 3.0).abs() < 1e-9);
         assert!((max(|f| f.height_m) - 80.0).abs() < 2.0);
         assert!(max(|f| f.gimbal_rate_rad_s) > 0.1);
+    }
+
+    #[test]
+    fn a_rangefinder_trades_the_runs_bias_for_noise() {
+        let target = TargetMotion::Stopped {
+            at_ned_m: Vector3::new(30.0, 0.0, 0.0),
+        };
+        let hovering = Platform {
+            speed_m_s: 0.0,
+            pitch_amplitude_rad: 0.0,
+            scan_amplitude_rad: 0.0,
+            ..platform()
+        };
+        let height_only = |sensors: Sensors| Sensors {
+            timing_sigma_s: 0.0,
+            pixel_sigma_px: 0.0,
+            gps_sigma_m: 0.0,
+            gps_latency_s: 0.0,
+            attitude_sigma_rad: 0.0,
+            gimbal_sigma_rad: 0.0,
+            ..sensors
+        };
+        // Along the line of sight a height error dh moves the fix by dh d / h: d = 70 m, h = 80 m.
+        let along = |sensors: Sensors| -> Vec<f64> {
+            ObservationSim::new(height_only(sensors), 4)
+                .run(&hovering, &target, 10.0, 15.0)
+                .iter()
+                .map(|o| o.observation.point_ned_m.x - o.truth_ned_m.x)
+                .collect()
+        };
+        let mean = |e: &[f64]| e.iter().sum::<f64>() / e.len() as f64;
+        let rms = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+
+        let barometer = along(Sensors::default());
+        assert!(mean(&barometer).abs() > 1e-3);
+        assert!(barometer
+            .iter()
+            .all(|e| (e - mean(&barometer)).abs() < 1e-6));
+
+        let rangefinder = along(Sensors::default().with_rangefinder());
+        let expected_rms = 0.1 * 70.0 / 80.0;
+        assert!(
+            (rms(&rangefinder) - expected_rms).abs() < 0.015,
+            "{}",
+            rms(&rangefinder)
+        );
+        assert!(mean(&rangefinder).abs() < 0.03, "{}", mean(&rangefinder));
     }
 
     #[test]

@@ -62,6 +62,20 @@ impl SensorModel {
         }
     }
 
+    /// An integration built for precision: RTK GPS (2 cm of noise and of wandering bias, velocity
+    /// to 2 cm/s) and the height from a downward rangefinder (0.1 m per reading, no bias held
+    /// over the run); attitude, gyro and latency as they were.
+    pub fn with_rtk_and_rangefinder(self) -> Self {
+        Self {
+            gps_sigma_m: 0.02,
+            gps_bias_sigma_m: 0.02,
+            velocity_sigma_m_s: 0.02,
+            baro_sigma_m: 0.1,
+            baro_bias_sigma_m: 0.0,
+            ..self
+        }
+    }
+
     /// The errors that persist over a run, drawn once at its start.
     pub fn draw_biases(&self, rng: &mut impl Rng) -> SensorBiases {
         let mut z = || -> f64 { StandardNormal.sample(rng) };

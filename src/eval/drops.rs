@@ -1,11 +1,8 @@
 //! `trackdrop eval drops`: Monte Carlo of whole engagements, in-process and as fast as the CPU
-//! allows, with the library code the services run: the simulator's world and rendered camera,
-//! the colour detector, the geolocator's pose interpolation, the fusion tracker, the gimbal's
-//! damped Jacobian and the planner with its envelope and authorization. Only the bus and
-//! MAVLink are left out: the autopilot's state reaches the pipeline as the simulated sensors
-//! report it, after their latency.
+//! allows, with the library code the services run: the sensing half (`sensing.rs`: world,
+//! rendered camera, colour detector, geolocator), the fusion tracker, the gimbal's damped
+//! Jacobian and the planner with its envelope and authorization.
 
-use std::collections::VecDeque;
 use std::path::Path;
 use std::time::Instant;
 
@@ -16,21 +13,17 @@ use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::FilterSpec;
-use trackdrop_geolocator::{LocateConfig, Locator};
 use trackdrop_gimbal::{Pointing, PointingConfig};
-use trackdrop_messages::{
-    Detections, GimbalState, OperatorAction, OperatorCommand, RefusalReason, TrackStatus, UavState,
-};
-use trackdrop_perception::ColourDetector;
+use trackdrop_messages::{OperatorAction, OperatorCommand, RefusalReason, TrackStatus};
 use trackdrop_planner::authorization::{self, Authorizer, OperatorKey};
 use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
-use trackdrop_render::SimCamera;
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::World;
 
 use super::plot::{line_chart, Series};
+use super::sensing::{ns, Sensing};
 
 /// How one engagement ended.
 enum Ending {
@@ -62,12 +55,9 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         ..scenario.clone()
     };
     let s = &scenario;
-    let ns = |t: f64| (t * 1e9) as u64 + 1_000_000_000;
     let mut world = World::new(s.world.clone(), seed);
     let mut autopilot = Autopilot::new(s.airborne_at_start());
-    let mut camera = SimCamera::new(s)?;
-    let detector = ColourDetector::default();
-    let mut locator = Locator::new(&LocateConfig::default())?;
+    let mut sensing = Sensing::new(s)?;
     let mut tracker = Tracker::new(
         TrackerConfig::default(),
         FilterSpec::Kf {
@@ -92,75 +82,29 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         }],
     )?;
     let (mut authorized, mut nonce) = (None, 0);
-    // Readings and frames on their way, by arrival time.
-    let mut states: VecDeque<(f64, UavState, GimbalState)> = VecDeque::new();
-    let mut frames: VecDeque<(f64, Detections)> = VecDeque::new();
-    let (mut uav, mut gimbal) = (None::<UavState>, None::<GimbalState>);
     let mut tracks = None;
     let mut taken = 0;
     let mut last_refusal = RefusalReason::NoConfirmedTrack;
-    let per = |period_s: f64| ((period_s / s.step_s).round() as u64).max(1);
-    let (state_every, control_every) = (per(0.02), per(0.05));
+    let control_every = ((0.05 / s.step_s).round() as u64).max(1);
     let mut k = 0u64;
     while world.time_s() < limit_s {
         let t = world.time_s();
         let now = ns(t);
-        if k % state_every == 0 {
-            let (r, delay) = world.read_state();
-            let (g, _) = world.read_gimbal();
-            let q = r.ned_from_body;
-            let mut u = UavState {
-                position_ned_m: r.position_ned_m.into(),
-                velocity_ned_m_s: r.velocity_ned_m_s.into(),
-                height_above_ground_m: r.height_above_ground_m,
-                ned_from_body_wxyz: [q.w, q.i, q.j, q.k],
-                body_rates_rad_s: r.body_rates_rad_s.into(),
-                ..Default::default()
-            };
-            u.header.stamp_ns = ns(r.measured_at_s);
-            let mut gs = GimbalState {
-                yaw_rad: g.joints.yaw_rad,
-                tilt_rad: g.joints.tilt_rad,
-                yaw_rate_rad_s: g.rates.yaw_rad_s,
-                tilt_rate_rad_s: g.rates.tilt_rad_s,
-                ..Default::default()
-            };
-            gs.header.stamp_ns = ns(g.measured_at_s);
-            states.push_back((t + delay, u, gs));
-        }
-        while states.front().is_some_and(|(at, _, _)| *at <= t) {
-            let (_, u, g) = states.pop_front().expect("checked");
-            // Out-of-order samples are refused by the histories, as on the bus.
-            let _ = locator.add_uav(&u, now);
-            let _ = locator.add_gimbal(&g, now);
-            (uav, gimbal) = (Some(u), Some(g));
-        }
-        if let Some(index) = camera.exposure_due(t) {
-            let image = camera.render(&world, index)?;
-            let mut found = Detections {
-                frame_seq: index,
-                ..Default::default()
-            };
-            found.header.stamp_ns = now;
-            trackdrop_detector::keep_best(&mut found, &detector.detect(&image)?, 0.2);
-            frames.push_back((t + s.camera.latency_s, found));
-        }
-        while frames.front().is_some_and(|(at, _)| *at <= t) {
-            let (_, d) = frames.pop_front().expect("checked");
-            locator.add_detections(d, now);
-        }
-        for result in locator.ready(now) {
-            for o in result.into_iter().flatten() {
-                tracker.observe(&trackdrop_fusion_service::observation(&o));
-                taken += 1;
-                tracker.maintain(now);
-                tracks = Some(trackdrop_fusion_service::tracks_message(
-                    &tracker, now, taken,
-                ));
-            }
+        for o in sensing.step(&mut world)?.observations {
+            tracker.observe(&trackdrop_fusion_service::observation(&o));
+            taken += 1;
+            tracker.maintain(now);
+            tracks = Some(trackdrop_fusion_service::tracks_message(
+                &tracker, now, taken,
+            ));
         }
         if k % control_every == 0 {
-            let (_, rates) = pointing.command(now, tracks.as_ref(), uav.as_ref(), gimbal.as_ref());
+            let (_, rates) = pointing.command(
+                now,
+                tracks.as_ref(),
+                sensing.uav.as_ref(),
+                sensing.gimbal.as_ref(),
+            );
             autopilot.point_gimbal(GimbalTarget::Rates(Rates {
                 yaw_rad_s: rates.yaw_rad_s,
                 tilt_rad_s: rates.tilt_rad_s,
@@ -180,7 +124,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                     now_ns: now,
                     now_unix_ms: UNIX_MS,
                     track: primary.as_ref(),
-                    uav: uav.as_ref(),
+                    uav: sensing.uav.as_ref(),
                     health: None,
                 },
                 &authorizer,

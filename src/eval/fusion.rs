@@ -3,9 +3,12 @@
 //! 0-0.5 rad/s, 10-20 Hz), tune every filter's free constants on those and on moving-target
 //! runs, then run the five filters and our two variants (DAC-CV, DAC-IMM) on three
 //! moving-target scenarios with identical inputs and report Tab. 3's mean, max and variance of
-//! the position error, beside the floor that the per-run sensor errors set for any filter.
+//! the position error, beside the floor that the per-run sensor errors set for any filter. All
+//! of it with the height from the barometer, as the paper, and from a rangefinder, the variant
+//! that removes most of that floor; with `--rendered`, once more on the rendering simulator's
+//! scenarios through the pipeline's sensing half.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -14,7 +17,7 @@ use serde::Serialize;
 use trackdrop_fusion::baselines::{AukfConfig, EkfConfig};
 use trackdrop_fusion::dac_cv::DacCvConfig;
 use trackdrop_fusion::dac_imm::DacImmConfig;
-use trackdrop_fusion::error_model::{ErrorModel, Features, ModelForm};
+use trackdrop_fusion::error_model::{ErrorModel, Features, FitQuality, ModelForm};
 use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, TargetFilter};
@@ -22,6 +25,7 @@ use trackdrop_sim::observations::{ObservationSim, Platform, Sensors, Simulated};
 use trackdrop_sim::target::TargetMotion;
 
 use super::plot::{line_chart, Series};
+use super::rendered;
 
 const HEIGHT_M: f64 = 80.0;
 /// Gimbal scan amplitude; its frequency sets the gimbal rate.
@@ -63,15 +67,163 @@ fn random_platform(rng: &mut ChaCha8Rng) -> (Platform, Vector3<f64>) {
     (p, ahead + side)
 }
 
+/// Where Tab. 3's observations come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum Source {
+    /// The measurement-level simulator with the height from a barometer, a bias held over
+    /// each run: the paper's setup.
+    Barometer,
+    /// The same with the height from a downward rangefinder, the autopilot's height source:
+    /// our variant.
+    Rangefinder,
+    /// The rendering simulator's scenarios through the pipeline's sensing half.
+    Rendered,
+    /// The same with RTK GPS and a rangefinder: our variant for the rendered pipeline, whose
+    /// error is the autopilot's own position error.
+    RenderedRtk,
+}
+
+impl Source {
+    fn describe(self) -> &'static str {
+        match self {
+            Self::Barometer => "height from the barometer (a bias held over each run), as the paper",
+            Self::Rangefinder => {
+                "height from a rangefinder (0.1 m of noise per reading, no bias held over the run), our variant"
+            }
+            Self::Rendered => {
+                "rendered: deploy/scenarios static-80m and test1-3, pixels through the colour detector and the geolocator"
+            }
+            Self::RenderedRtk => {
+                "rendered as above with RTK GPS (2 cm) and a rangefinder's height (0.1 m per reading), our variant"
+            }
+        }
+    }
+
+    /// The static runs the error model is fitted on.
+    fn training(self) -> &'static str {
+        match self {
+            Self::Barometer | Self::Rangefinder => {
+                "60 static-target runs at 80 m, 0-5 m/s, gimbal 0-0.5 rad/s, 10-20 Hz"
+            }
+            Self::Rendered | Self::RenderedRtk => {
+                "static-80m (80 m, 0-5 m/s, gimbal scan 0.1 rad at 0.8 Hz, 15 Hz)"
+            }
+        }
+    }
+
+    /// What stays the same over a run, where the source can run a scenario with that alone.
+    fn per_run_errors(self) -> Option<&'static str> {
+        match self {
+            Self::Barometer => Some("barometer bias, GPS latency"),
+            Self::Rangefinder => Some("GPS latency"),
+            Self::Rendered | Self::RenderedRtk => None,
+        }
+    }
+
+    /// The barometer's figures keep the paper's names; the others say what they are.
+    fn figure(self, out: &Path, name: &str) -> PathBuf {
+        match self {
+            Self::Barometer => out.join(format!("fusion-{name}.svg")),
+            Self::Rangefinder => out.join(format!("fusion-rangefinder-{name}.svg")),
+            Self::Rendered => out.join(format!("fusion-rendered-{name}.svg")),
+            Self::RenderedRtk => out.join(format!("fusion-rendered-rtk-{name}.svg")),
+        }
+    }
+
+    fn title(self, title: &str) -> String {
+        match self {
+            Self::Barometer => title.to_owned(),
+            Self::Rangefinder => format!("{title} (rangefinder height)"),
+            Self::Rendered => format!("{title} (rendered)"),
+            Self::RenderedRtk => format!("{title} (rendered, RTK and rangefinder)"),
+        }
+    }
+}
+
+/// One scenario's observations, and where the source can make it, the same run with only the
+/// per-run errors.
+struct ScenarioRun {
+    name: String,
+    observations: Vec<Simulated>,
+    per_run_only: Option<Vec<Simulated>>,
+}
+
+/// Everything one table is made of: the static runs the error model is fitted on, the moving
+/// runs that share the tuning with them, and the scenarios scored.
+struct Data {
+    static_runs: Vec<Vec<Simulated>>,
+    moving_runs: Vec<Vec<Simulated>>,
+    scenarios: Vec<ScenarioRun>,
+}
+
+fn measured_data(sensors: Sensors) -> Data {
+    let scenarios = scenarios()
+        .into_iter()
+        .map(|scenario| {
+            let observe = |sensors| {
+                ObservationSim::new(sensors, scenario.seed).run(
+                    &scenario.platform,
+                    &scenario.target,
+                    40.0,
+                    15.0,
+                )
+            };
+            ScenarioRun {
+                name: scenario.name.to_owned(),
+                observations: observe(sensors),
+                per_run_only: Some(observe(per_run_errors_only(sensors))),
+            }
+        })
+        .collect();
+    Data {
+        static_runs: static_set(7, sensors),
+        moving_runs: moving_set(8, sensors),
+        scenarios,
+    }
+}
+
+/// The rendered protocol: the error model from `static-80m`, the tuning on it and on each test
+/// scenario varied (`rendered::varied`), the table on test1-3 as they are; with `precise`, every
+/// scenario's sensors swapped for RTK GPS and a rangefinder.
+fn rendered_data(scenarios_dir: &Path, precise: bool) -> anyhow::Result<Data> {
+    let load = |name: &str| {
+        rendered::load(&scenarios_dir.join(format!("{name}.toml"))).map(|mut scenario| {
+            if precise {
+                scenario.world.sensors = scenario.world.sensors.with_rtk_and_rangefinder();
+            }
+            scenario
+        })
+    };
+    let static_run = rendered::observe(&load("static-80m")?)?;
+    let tests = ["test1", "test2", "test3"].map(load);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut moving_runs, mut scenarios) = (Vec::new(), Vec::new());
+    for (k, test) in (1..).zip(tests) {
+        let test = test?;
+        moving_runs.push(rendered::observe(&rendered::varied(&test, &mut rng))?);
+        scenarios.push(ScenarioRun {
+            name: format!("Test{k}"),
+            observations: rendered::observe(&test)?,
+            per_run_only: None,
+        });
+    }
+    Ok(Data {
+        static_runs: vec![static_run],
+        moving_runs,
+        scenarios,
+    })
+}
+
 /// Static targets seen over the whole envelope, one run per target: the paper's training set,
 /// on which the error model is fitted.
-fn static_set(seed: u64) -> Vec<Vec<Simulated>> {
+fn static_set(seed: u64, sensors: Sensors) -> Vec<Vec<Simulated>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..60)
         .map(|run| {
             let (p, at_ned_m) = random_platform(&mut rng);
             let target = TargetMotion::Stopped { at_ned_m };
-            let mut sim = ObservationSim::new(Sensors::default(), seed * 1000 + run);
+            let mut sim = ObservationSim::new(sensors, seed * 1000 + run);
             sim.run(&p, &target, 10.0, rng.gen_range(10.0..20.0))
         })
         .collect()
@@ -81,7 +233,7 @@ fn static_set(seed: u64) -> Vec<Vec<Simulated>> {
 /// own seeds and parameters drawn anew: with the static runs, the set every filter's free
 /// constants are tuned on. Tuning on static targets alone favours process noise that is too
 /// low for a target that manoeuvres.
-fn moving_set(seed: u64) -> Vec<Vec<Simulated>> {
+fn moving_set(seed: u64, sensors: Sensors) -> Vec<Vec<Simulated>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..30)
         .map(|run| {
@@ -106,7 +258,7 @@ fn moving_set(seed: u64) -> Vec<Vec<Simulated>> {
                     speed_m_s: speed,
                 },
             };
-            let mut sim = ObservationSim::new(Sensors::default(), seed * 1000 + run);
+            let mut sim = ObservationSim::new(sensors, seed * 1000 + run);
             sim.run(&p, &target, 20.0, rng.gen_range(10.0..20.0))
         })
         .collect()
@@ -115,14 +267,15 @@ fn moving_set(seed: u64) -> Vec<Vec<Simulated>> {
 /// The sensors' errors that stay the same over a run (the barometer's bias, the GPS latency at
 /// constant speed), without the ones that change from observation to observation: what a filter
 /// of these observations cannot average away. The same seed draws the same bias.
-fn per_run_errors_only() -> Sensors {
+fn per_run_errors_only(sensors: Sensors) -> Sensors {
     Sensors {
         timing_sigma_s: 0.0,
         pixel_sigma_px: 0.0,
         gps_sigma_m: 0.0,
+        height_sigma_m: 0.0,
         attitude_sigma_rad: 0.0,
         gimbal_sigma_rad: 0.0,
-        ..Sensors::default()
+        ..sensors
     }
 }
 
@@ -226,6 +379,7 @@ fn scored_errors(track: &FilteredTrack, observations: &[Simulated]) -> Vec<f64> 
 /// the first static runs of the training set.
 fn plot_error_model(
     out: &Path,
+    source: Source,
     model: &ErrorModel,
     samples: &[(Features, f64)],
 ) -> anyhow::Result<()> {
@@ -249,8 +403,8 @@ fn plot_error_model(
         },
     ];
     line_chart(
-        &out.join("fusion-error-model.svg"),
-        "Fig. 3: estimated and true observation error (static targets, 80 m)",
+        &source.figure(out, "error-model"),
+        &source.title("Fig. 3: estimated and true observation error (static targets, 80 m)"),
         ("observation", "error m"),
         &series,
         0,
@@ -261,6 +415,7 @@ fn plot_error_model(
 /// Fig. 4: the truth, the raw observations and each filter's primary track on the ground.
 fn plot_tracks(
     out: &Path,
+    source: Source,
     scenario: &str,
     observations: &[Simulated],
     tracks: &[(&str, FilteredTrack)],
@@ -287,8 +442,10 @@ fn plot_tracks(
         dots: false,
     }));
     line_chart(
-        &out.join(format!("fusion-{}-tracks.svg", scenario.to_lowercase())),
-        &format!("Fig. 4: {scenario}, the target's track by each filter"),
+        &source.figure(out, &format!("{}-tracks", scenario.to_lowercase())),
+        &source.title(&format!(
+            "Fig. 4: {scenario}, the target's track by each filter"
+        )),
         ("east m", "north m"),
         &series,
         0,
@@ -303,9 +460,10 @@ fn plot_tracks(
 /// other (rare; the floor's statistics do not depend on the pairing).
 fn plot_errors(
     out: &Path,
+    source: Source,
     scenario: &str,
     observations: &[Simulated],
-    per_run_only: &[Simulated],
+    per_run_only: Option<&[Simulated]>,
     tracks: &[(&str, FilteredTrack)],
 ) -> anyhow::Result<()> {
     let raw = |set: &[Simulated]| -> Vec<(f64, f64)> {
@@ -314,18 +472,21 @@ fn plot_errors(
             .map(|(k, s)| (f64::from(k), s.error_m))
             .collect()
     };
-    let mut series = vec![
-        Series {
-            name: "observation error",
-            points: raw(observations),
-            dots: true,
-        },
-        Series {
-            name: "per-run errors only (barometer bias, GPS latency)",
+    let mut series = vec![Series {
+        name: "observation error",
+        points: raw(observations),
+        dots: true,
+    }];
+    let floor = source
+        .per_run_errors()
+        .map(|errors| format!("per-run errors only ({errors})"));
+    if let (Some(name), Some(per_run_only)) = (&floor, per_run_only) {
+        series.push(Series {
+            name,
             points: raw(per_run_only),
             dots: false,
-        },
-    ];
+        });
+    }
     let shown = ["EKF", "DAC-KF", "DAC-IMM"];
     series.extend(
         tracks
@@ -342,8 +503,10 @@ fn plot_errors(
             }),
     );
     line_chart(
-        &out.join(format!("fusion-{}-errors.svg", scenario.to_lowercase())),
-        &format!("Fig. 5: {scenario}, position error per observation"),
+        &source.figure(out, &format!("{}-errors", scenario.to_lowercase())),
+        &source.title(&format!(
+            "Fig. 5: {scenario}, position error per observation"
+        )),
         ("observation", "error m"),
         &series,
         0,
@@ -405,11 +568,70 @@ fn decile_deviation(model: &ErrorModel, samples: &[(Features, f64)]) -> f64 {
 
 #[derive(Serialize)]
 struct Row {
-    scenario: &'static str,
+    scenario: String,
     observations: usize,
     filters: Vec<(&'static str, Stats)>,
     /// The raw error with only the per-run sensor errors: the floor for any filter.
-    per_run_floor: Stats,
+    per_run_floor: Option<Stats>,
+    /// The raw errors' mean (north, east), their rms scatter around it, and the part of the
+    /// scatter that changes from one observation to the next: what a filter can average away
+    /// is at most that white part.
+    raw_offset_ned_m: [f64; 2],
+    raw_scatter_m: f64,
+    raw_white_m: f64,
+    /// A constant-velocity filter tuned on this scenario's own truth: the most that model
+    /// can do here, whatever the training.
+    hindsight_cv: Stats,
+}
+
+/// The raw errors' mean, north and east, the rms of their scatter around it, and the rms of
+/// the white part of that scatter, from successive differences (a white error's difference has
+/// twice its variance; an error that drifts slowly hardly differs from the one before).
+fn offset_and_scatter(observations: &[Simulated]) -> ([f64; 2], f64, f64) {
+    let n = observations.len().max(1) as f64;
+    let error = |s: &Simulated| (s.observation.point_ned_m - s.truth_ned_m).xy();
+    let mean = observations
+        .iter()
+        .map(error)
+        .sum::<nalgebra::Vector2<f64>>()
+        / n;
+    let scatter = observations
+        .iter()
+        .map(|s| (error(s) - mean).norm_squared())
+        .sum::<f64>()
+        / n;
+    let differences = observations
+        .windows(2)
+        .map(|pair| (error(&pair[1]) - error(&pair[0])).norm_squared())
+        .sum::<f64>()
+        / (n - 1.0).max(1.0);
+    ([mean.x, mean.y], scatter.sqrt(), (differences / 2.0).sqrt())
+}
+
+/// The lowest mean error DAC-CV reaches on `observations` over a wide grid of its constants,
+/// chosen with their truth: tuned on other runs, a constant-velocity filter does not do
+/// better, so where this misses a target, no such filter meets it.
+fn hindsight_cv(model: ErrorModel, observations: &[Simulated]) -> Stats {
+    [0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0]
+        .iter()
+        .flat_map(|&acceleration_psd| {
+            [0.25, 0.5, 1.0, 2.0, 4.0]
+                .iter()
+                .flat_map(move |&measurement_scale| {
+                    [None, Some(5.99), Some(9.21)].map(move |robust_nis| {
+                        FilterSpec::DacCv(DacCvConfig {
+                            model,
+                            measurement_scale,
+                            acceleration_psd,
+                            robust_nis,
+                        })
+                    })
+                })
+        })
+        // Scored as the table scores every filter, so that the two compare.
+        .map(|spec| stats(&track_errors(&filtered_track(spec, observations))))
+        .min_by(|a, b| a.mean_m.total_cmp(&b.mean_m))
+        .expect("a grid of candidates")
 }
 
 /// Every filter's free constants, tuned on the same training runs (static and moving) by a
@@ -509,81 +731,123 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
     ]
 }
 
-pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
-    let training = static_set(7);
-    let samples: Vec<_> = training
+/// Tab. 3 and its figures from one source of observations.
+#[derive(Serialize)]
+struct Evaluation {
+    source: Source,
+    error_model: ErrorModel,
+    quality: FitQuality,
+    decile_deviation: f64,
+    filters: [FilterSpec; 7],
+    scenarios: Vec<Row>,
+}
+
+fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluation> {
+    let samples: Vec<_> = data
+        .static_runs
         .iter()
         .flatten()
         .map(|s| (s.observation.features, s.error_m))
         .collect();
     let (model, quality) = ErrorModel::fit(ModelForm::Eq15, &samples)?;
-    let deciles = decile_deviation(&model, &samples);
+    let decile_deviation = decile_deviation(&model, &samples);
     let measurement_m2 =
         samples.iter().map(|(_, e)| e * e).sum::<f64>() / samples.len() as f64 / 2.0;
-    let moving = moving_set(8);
-    let specs = tuned_filters(model, measurement_m2, &[&training, &moving]);
-    std::fs::create_dir_all(out)?;
-    plot_error_model(out, &model, &samples)?;
+    let filters = tuned_filters(
+        model,
+        measurement_m2,
+        &[&data.static_runs, &data.moving_runs],
+    );
+    plot_error_model(out, source, &model, &samples)?;
+    let raw_errors = |observations: &[Simulated]| {
+        stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>())
+    };
     let mut rows = Vec::new();
-    for scenario in scenarios() {
-        let observe = |sensors| {
-            ObservationSim::new(sensors, scenario.seed).run(
-                &scenario.platform,
-                &scenario.target,
-                40.0,
-                15.0,
-            )
-        };
-        let observations = observe(Sensors::default());
-        let raw_errors = |observations: &[Simulated]| {
-            stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>())
-        };
-        let per_run_only = observe(per_run_errors_only());
-        let per_run_floor = raw_errors(&per_run_only);
-        let mut filters = vec![("Original", raw_errors(&observations))];
-        let tracks: Vec<_> = specs
+    for run in &data.scenarios {
+        let observations = &run.observations;
+        let mut stats_by_filter = vec![("Original", raw_errors(observations))];
+        let tracks: Vec<_> = filters
             .iter()
-            .map(|spec| (spec.name(), filtered_track(*spec, &observations)))
+            .map(|spec| (spec.name(), filtered_track(*spec, observations)))
             .collect();
         for (name, track) in &tracks {
-            filters.push((*name, stats(&track_errors(track))));
+            stats_by_filter.push((*name, stats(&track_errors(track))));
         }
-        plot_tracks(out, scenario.name, &observations, &tracks)?;
-        plot_errors(out, scenario.name, &observations, &per_run_only, &tracks)?;
+        plot_tracks(out, source, &run.name, observations, &tracks)?;
+        plot_errors(
+            out,
+            source,
+            &run.name,
+            observations,
+            run.per_run_only.as_deref(),
+            &tracks,
+        )?;
+        let (raw_offset_ned_m, raw_scatter_m, raw_white_m) = offset_and_scatter(observations);
         rows.push(Row {
-            scenario: scenario.name,
+            scenario: run.name.clone(),
+            raw_offset_ned_m,
+            raw_scatter_m,
+            raw_white_m,
             observations: observations.len(),
-            filters,
-            per_run_floor,
+            filters: stats_by_filter,
+            per_run_floor: run.per_run_only.as_deref().map(raw_errors),
+            hindsight_cv: hindsight_cv(model, observations),
         });
     }
-    if json {
-        let out = serde_json::json!({
-            "error_model": { "model": model, "quality": quality, "decile_deviation": deciles },
-            "filters": specs,
-            "scenarios": rows,
-        });
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+    Ok(Evaluation {
+        source,
+        error_model: model,
+        quality,
+        decile_deviation,
+        filters,
+        scenarios: rows,
+    })
+}
+
+const MEAN_TARGET: f64 = 0.40;
+const MAX_TARGET: f64 = 0.45;
+
+impl Row {
+    fn of(&self, name: &str) -> Stats {
+        self.filters
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, s)| *s)
+            .expect("every filter runs")
     }
-    let [a1, a2, a4, a5] = model.coefficients;
-    println!("Error model (eq 15 form) fitted on {} static-target observations at {HEIGHT_M} m, 0-5 m/s, gimbal 0-0.5 rad/s, 10-20 Hz:", quality.samples);
+
+    /// A filter's mean and max error as fractions of the raw observations'.
+    fn of_raw(&self, name: &str) -> (f64, f64) {
+        let (raw, s) = (self.filters[0].1, self.of(name));
+        (s.mean_m / raw.mean_m, s.max_m / raw.max_m)
+    }
+}
+
+fn print_evaluation(e: &Evaluation) {
+    let [a1, a2, a4, a5] = e.error_model.coefficients;
+    println!("Tab. 3, {}.", e.source.describe());
+    println!(
+        "Error model (eq 15 form) fitted on {} observations of {}:",
+        e.quality.samples,
+        e.source.training()
+    );
     println!(
         "  A'1 = {a1:.4}, A'2 = {a2:.4}, A4 = {a4:.4}, A5 = {a5:.4}; R^2 = {:.3}",
-        quality.r_squared
+        e.quality.r_squared
     );
     println!(
         "  mean |E^ - E| / E: {:.1}% per observation, {:.1}% per decile of E^ (paper 9.47%, target <= 10%)\n",
-        quality.mean_relative_deviation * 100.0,
-        deciles * 100.0
+        e.quality.mean_relative_deviation * 100.0,
+        e.decile_deviation * 100.0
     );
+    let rows = &e.scenarios;
     let names: Vec<&str> = rows[0].filters.iter().map(|(n, _)| *n).collect();
     print!("{:<9} {:<11}", "Scenario", "Metrics");
     for n in &names {
         print!(" {n:>11}");
     }
     println!();
-    for row in &rows {
+    for row in rows {
         for (metric, get) in [
             ("Mean error", (|s: &Stats| s.mean_m) as fn(&Stats) -> f64),
             ("Max error", |s| s.max_m),
@@ -592,7 +856,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
             print!(
                 "{:<9} {:<11}",
                 if metric == "Mean error" {
-                    row.scenario
+                    &row.scenario
                 } else {
                     ""
                 },
@@ -605,20 +869,11 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         }
     }
     println!();
-    for row in &rows {
+    for row in rows {
         let raw = row.filters[0].1;
         let of_raw = |name: &str| {
-            let s = row
-                .filters
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(_, s)| *s)
-                .expect("every filter runs");
-            format!(
-                "{name} mean {:.0}%, max {:.0}%",
-                100.0 * s.mean_m / raw.mean_m,
-                100.0 * s.max_m / raw.max_m
-            )
+            let (mean, max) = row.of_raw(name);
+            format!("{name} mean {:.0}%, max {:.0}%", 100.0 * mean, 100.0 * max)
         };
         let best_max = |filters: &[(&'static str, Stats)]| {
             filters
@@ -629,23 +884,155 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
         };
         let paper = &row.filters[1..6];
         println!(
-            "{} ({} observations), of raw (targets: mean <= 40%, max <= 45%): {}; {}; {}; lowest max error of the paper's five: {}, of all seven: {}",
+            "{} ({} observations), of raw (targets: mean <= {:.0}%, max <= {:.0}%): {}; {}; {}; lowest max error of the paper's five: {}, of all seven: {}",
             row.scenario,
             row.observations,
+            100.0 * MEAN_TARGET,
+            100.0 * MAX_TARGET,
             of_raw("DAC-KF"),
             of_raw("DAC-CV"),
             of_raw("DAC-IMM"),
             best_max(paper),
             best_max(&row.filters[1..]),
         );
+        let [north, east] = row.raw_offset_ned_m;
         println!(
-            "  per-run errors alone (barometer bias, GPS latency): mean {:.4} m = {:.0}% of raw, max {:.4} m = {:.0}% of raw",
-            row.per_run_floor.mean_m,
-            100.0 * row.per_run_floor.mean_m / raw.mean_m,
-            row.per_run_floor.max_m,
-            100.0 * row.per_run_floor.max_m / raw.max_m
+            "  raw observations: mean offset {:.4} m (north {north:.4}, east {east:.4}), rms scatter around it {:.4} m, of it white {:.4} m",
+            north.hypot(east),
+            row.raw_scatter_m,
+            row.raw_white_m
+        );
+        if let (Some(errors), Some(floor)) = (e.source.per_run_errors(), row.per_run_floor) {
+            println!(
+                "  per-run errors alone ({errors}): mean {:.4} m = {:.0}% of raw, max {:.4} m = {:.0}% of raw",
+                floor.mean_m,
+                100.0 * floor.mean_m / raw.mean_m,
+                floor.max_m,
+                100.0 * floor.max_m / raw.max_m
+            );
+        }
+        println!(
+            "  a constant-velocity filter tuned on this scenario's own truth (hindsight): mean {:.4} m = {:.0}% of raw",
+            row.hindsight_cv.mean_m,
+            100.0 * row.hindsight_cv.mean_m / raw.mean_m
         );
     }
-    println!("\nTuned constants: {}", serde_json::to_string(&specs)?);
+    let meeting = |row: &Row| {
+        let names: Vec<&str> = names[1..]
+            .iter()
+            .copied()
+            .filter(|name| {
+                let (mean, max) = row.of_raw(name);
+                mean <= MEAN_TARGET && max <= MAX_TARGET
+            })
+            .collect();
+        if names.is_empty() {
+            "no filter".to_owned()
+        } else {
+            names.join(", ")
+        }
+    };
+    let met: Vec<String> = rows
+        .iter()
+        .map(|row| format!("{} {}", row.scenario, meeting(row)))
+        .collect();
+    println!("Both targets met: {}", met.join("; "));
+    println!(
+        "Tuned constants: {}\n",
+        serde_json::to_string(&e.filters).unwrap_or_default()
+    );
+}
+
+/// The two measurement-level tables, and with `rendered` (the folder of the scenario files)
+/// the rendered one.
+pub fn run(out: &Path, rendered: Option<&Path>, json: bool) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out)?;
+    let measured = |source, sensors| evaluate(source, &measured_data(sensors), out);
+    // Independent evaluations, on as many threads: the brief's machines have two cores, and
+    // rendering is most of the work where it is asked for.
+    let evaluations = std::thread::scope(|scope| {
+        let variant =
+            scope.spawn(|| measured(Source::Rangefinder, Sensors::default().with_rangefinder()));
+        let rendered = rendered.map(|dir| {
+            [(Source::Rendered, false), (Source::RenderedRtk, true)].map(|(source, precise)| {
+                scope.spawn(move || evaluate(source, &rendered_data(dir, precise)?, out))
+            })
+        });
+        let paper = measured(Source::Barometer, Sensors::default());
+        let join = |handle: std::thread::ScopedJoinHandle<'_, _>| {
+            handle
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        };
+        let mut all = vec![paper, join(variant)];
+        all.extend(rendered.into_iter().flatten().map(join));
+        all.into_iter().collect::<anyhow::Result<Vec<_>>>()
+    })?;
+    if json {
+        let by_source: serde_json::Map<String, serde_json::Value> = evaluations
+            .iter()
+            .map(|e| {
+                Ok((
+                    serde_json::to_value(e.source)?
+                        .as_str()
+                        .unwrap_or_default()
+                        .to_owned(),
+                    serde_json::to_value(e)?,
+                ))
+            })
+            .collect::<serde_json::Result<_>>()?;
+        println!("{}", serde_json::to_string_pretty(&by_source)?);
+        return Ok(());
+    }
+    for e in &evaluations {
+        print_evaluation(e);
+    }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use rand_distr::{Distribution, Normal};
+
+    use super::*;
+
+    /// Observations of a target at the origin, off by `error(k)` north.
+    fn off_by(error: impl Fn(usize) -> f64) -> Vec<Simulated> {
+        (0..4000)
+            .map(|k| Simulated {
+                observation: trackdrop_fusion::Observation {
+                    stamp_ns: k as u64 * 66_000_000,
+                    point_ned_m: Vector3::new(error(k), 0.0, 0.0),
+                    camera_ned_m: None,
+                    features: Features::default(),
+                },
+                truth_ned_m: Vector3::zeros(),
+                truth_velocity_ned_m_s: Vector3::zeros(),
+                error_m: error(k).abs(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_white_part_of_the_scatter_is_what_changes_between_observations() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let noise: Vec<f64> = Normal::new(0.0, 0.3)
+            .unwrap()
+            .sample_iter(&mut rng)
+            .take(4000)
+            .collect();
+
+        let (offset, scatter, white) = offset_and_scatter(&off_by(|k| 0.5 + noise[k]));
+        assert!(
+            (offset[0] - 0.5).abs() < 0.02 && offset[1] == 0.0,
+            "{offset:?}"
+        );
+        assert!((scatter - 0.3).abs() < 0.02 && (white - 0.3).abs() < 0.02);
+
+        // A slow drift of the same size: scatter, hardly any of it white.
+        let (_, scatter, white) =
+            offset_and_scatter(&off_by(|k| 0.3 * (k as f64 / 400.0).sin() * 2f64.sqrt()));
+        assert!((scatter - 0.3).abs() < 0.03, "{scatter}");
+        assert!(white < 0.01, "{white}");
+    }
 }

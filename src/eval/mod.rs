@@ -5,6 +5,8 @@ mod drops;
 mod fusion;
 mod gimbal;
 mod plot;
+mod rendered;
+mod sensing;
 
 use std::path::PathBuf;
 
@@ -16,12 +18,17 @@ pub enum EvalCommand {
         #[arg(long)]
         json: bool,
     },
-    /// The paper's 5.1 fusion protocol on simulated observations: error model fit and Tab. 3.
-    /// Paper 5.1 / Tab. 3 on simulated observations; writes Fig. 3 and Fig. 4 as SVG plots.
+    /// The paper's 5.1 fusion protocol: error model fit and Tab. 3 on simulated observations,
+    /// with the height from a barometer (the paper's) and a rangefinder (our variant), and
+    /// with --rendered on the rendering simulator's scenarios; writes Fig. 3, 4 and 5 as SVG.
     Fusion {
         /// Folder for the plots.
         #[arg(long, default_value = "docs/results")]
         out: PathBuf,
+        /// Also run the protocol on the rendering simulator: static-80m, test1, test2 and
+        /// test3 from this folder.
+        #[arg(long, num_args = 0..=1, default_missing_value = "deploy/scenarios")]
+        rendered: Option<PathBuf>,
         /// Print the tables as JSON.
         #[arg(long)]
         json: bool,
@@ -84,7 +91,11 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
     match command {
         EvalCommand::Ballistics { json } => ballistics::run(json),
         EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
-        EvalCommand::Fusion { out, json } => fusion::run(&out, json),
+        EvalCommand::Fusion {
+            out,
+            rendered,
+            json,
+        } => fusion::run(&out, rendered.as_deref(), json),
         EvalCommand::Drops { .. } => unreachable!("handled above"),
     }
 }

@@ -1,0 +1,122 @@
+//! The pipeline's sensing half in-process, with the library code the services run: the
+//! simulated autopilot's state and gimbal readings reach the geolocator's pose histories after
+//! their latency, every frame is rendered and run through the colour detector, and the
+//! geolocator's finished observations come out. `eval drops` closes the loop on them;
+//! `eval fusion` scores them against the truth. Only the bus and MAVLink are left out.
+
+use std::collections::VecDeque;
+
+use trackdrop_geolocator::{LocateConfig, Locator};
+use trackdrop_messages::{Detections, GimbalState, Observation, UavState};
+use trackdrop_perception::ColourDetector;
+use trackdrop_render::SimCamera;
+use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::world::World;
+
+/// Bus time of simulated time `t_s`: one second in, so that no stamp is zero.
+pub fn ns(t_s: f64) -> u64 {
+    (t_s * 1e9) as u64 + 1_000_000_000
+}
+
+/// What one step sensed.
+pub struct Sensed {
+    /// The frame exposed at this step, if one was.
+    pub exposed: Option<u64>,
+    /// Observations the geolocator finished at this step.
+    pub observations: Vec<Observation>,
+}
+
+pub struct Sensing {
+    camera: SimCamera,
+    camera_latency_s: f64,
+    detector: ColourDetector,
+    locator: Locator,
+    state_every: u64,
+    steps: u64,
+    /// Readings and frames on their way, by arrival time.
+    states: VecDeque<(f64, UavState, GimbalState)>,
+    frames: VecDeque<(f64, Detections)>,
+    /// The latest readings that arrived, as the gimbal and planner services hold them.
+    pub uav: Option<UavState>,
+    pub gimbal: Option<GimbalState>,
+}
+
+impl Sensing {
+    pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
+        Ok(Self {
+            camera: SimCamera::new(scenario)?,
+            camera_latency_s: scenario.camera.latency_s,
+            detector: ColourDetector::default(),
+            locator: Locator::new(&LocateConfig::default())?,
+            // The autopilot bridge's 50 Hz.
+            state_every: ((0.02 / scenario.step_s).round() as u64).max(1),
+            steps: 0,
+            states: VecDeque::new(),
+            frames: VecDeque::new(),
+            uav: None,
+            gimbal: None,
+        })
+    }
+
+    /// Senses the world as it is now, once per physics step.
+    pub fn step(&mut self, world: &mut World) -> anyhow::Result<Sensed> {
+        let t = world.time_s();
+        let now = ns(t);
+        if self.steps % self.state_every == 0 {
+            let (r, delay) = world.read_state();
+            let (g, _) = world.read_gimbal();
+            let q = r.ned_from_body;
+            let mut u = UavState {
+                position_ned_m: r.position_ned_m.into(),
+                velocity_ned_m_s: r.velocity_ned_m_s.into(),
+                height_above_ground_m: r.height_above_ground_m,
+                ned_from_body_wxyz: [q.w, q.i, q.j, q.k],
+                body_rates_rad_s: r.body_rates_rad_s.into(),
+                ..Default::default()
+            };
+            u.header.stamp_ns = ns(r.measured_at_s);
+            let mut gs = GimbalState {
+                yaw_rad: g.joints.yaw_rad,
+                tilt_rad: g.joints.tilt_rad,
+                yaw_rate_rad_s: g.rates.yaw_rad_s,
+                tilt_rate_rad_s: g.rates.tilt_rad_s,
+                ..Default::default()
+            };
+            gs.header.stamp_ns = ns(g.measured_at_s);
+            self.states.push_back((t + delay, u, gs));
+        }
+        self.steps += 1;
+        while self.states.front().is_some_and(|(at, _, _)| *at <= t) {
+            let (_, u, g) = self.states.pop_front().expect("checked");
+            // Out-of-order samples are refused by the histories, as on the bus.
+            let _ = self.locator.add_uav(&u, now);
+            let _ = self.locator.add_gimbal(&g, now);
+            (self.uav, self.gimbal) = (Some(u), Some(g));
+        }
+        let exposed = self.camera.exposure_due(t);
+        if let Some(index) = exposed {
+            let image = self.camera.render(world, index)?;
+            let mut found = Detections {
+                frame_seq: index,
+                ..Default::default()
+            };
+            found.header.stamp_ns = now;
+            trackdrop_detector::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
+            self.frames.push_back((t + self.camera_latency_s, found));
+        }
+        while self.frames.front().is_some_and(|(at, _)| *at <= t) {
+            let (_, d) = self.frames.pop_front().expect("checked");
+            self.locator.add_detections(d, now);
+        }
+        let observations = self
+            .locator
+            .ready(now)
+            .into_iter()
+            .flat_map(|result| result.into_iter().flatten())
+            .collect();
+        Ok(Sensed {
+            exposed,
+            observations,
+        })
+    }
+}

@@ -1,4 +1,4 @@
-//! `trackdrop eval fusion`: the paper's 5.1 protocol on the measurement-level simulator. Fit the
+//! `trackdrop eval fusion`: the paper's 5.1 protocol on simulated observations. Fit the
 //! error model on static-target runs over the envelope of Tab. 2 (80 m, 0-5 m/s, gimbal
 //! 0-0.5 rad/s, 10-20 Hz), tune every filter's free constants on those and on moving-target
 //! runs, then run the five filters and our two variants (DAC-CV, DAC-IMM) on three
@@ -22,6 +22,7 @@ use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, TargetFilter};
 use trackdrop_sim::observations::{ObservationSim, Platform, Sensors, Simulated};
+use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 
 use super::plot::{line_chart, Series};
@@ -100,15 +101,13 @@ impl Source {
         }
     }
 
-    /// The static runs the error model is fitted on.
-    fn training(self) -> &'static str {
+    /// The key of this source's table in the JSON output.
+    fn key(self) -> &'static str {
         match self {
-            Self::Barometer | Self::Rangefinder => {
-                "60 static-target runs at 80 m, 0-5 m/s, gimbal 0-0.5 rad/s, 10-20 Hz"
-            }
-            Self::Rendered | Self::RenderedRtk => {
-                "static-80m (80 m, 0-5 m/s, gimbal scan 0.1 rad at 0.8 Hz, 15 Hz)"
-            }
+            Self::Barometer => "barometer",
+            Self::Rangefinder => "rangefinder",
+            Self::Rendered => "rendered",
+            Self::RenderedRtk => "rendered_rtk",
         }
     }
 
@@ -152,13 +151,15 @@ struct ScenarioRun {
 /// Everything one table is made of: the static runs the error model is fitted on, the moving
 /// runs that share the tuning with them, and the scenarios scored.
 struct Data {
+    /// What the static runs are, for the table's heading.
+    training: String,
     static_runs: Vec<Vec<Simulated>>,
     moving_runs: Vec<Vec<Simulated>>,
     scenarios: Vec<ScenarioRun>,
 }
 
 fn measured_data(sensors: Sensors) -> Data {
-    let scenarios = scenarios()
+    let scenarios = measured_scenarios()
         .into_iter()
         .map(|scenario| {
             let observe = |sensors| {
@@ -177,41 +178,65 @@ fn measured_data(sensors: Sensors) -> Data {
         })
         .collect();
     Data {
+        training: format!(
+            "60 static-target runs at {HEIGHT_M} m, 0-5 m/s, gimbal 0-0.5 rad/s, 10-20 Hz"
+        ),
         static_runs: static_set(7, sensors),
         moving_runs: moving_set(8, sensors),
         scenarios,
     }
 }
 
-/// The rendered protocol: the error model from `static-80m`, the tuning on it and on each test
-/// scenario varied (`rendered::varied`), the table on test1-3 as they are; with `precise`, every
-/// scenario's sensors swapped for RTK GPS and a rangefinder.
-fn rendered_data(scenarios_dir: &Path, precise: bool) -> anyhow::Result<Data> {
-    let load = |name: &str| {
-        rendered::load(&scenarios_dir.join(format!("{name}.toml"))).map(|mut scenario| {
-            if precise {
-                scenario.world.sensors = scenario.world.sensors.with_rtk_and_rangefinder();
-            }
-            scenario
+/// The rendering simulator's scenarios, loaded before any work starts so that a missing or
+/// broken file is said at once, not after minutes of rendering.
+struct RenderedScenarios {
+    static_targets: Scenario,
+    tests: [Scenario; 3],
+}
+
+impl RenderedScenarios {
+    fn load(dir: &Path) -> anyhow::Result<Self> {
+        let load = |name: &str| rendered::load(&dir.join(format!("{name}.toml")));
+        Ok(Self {
+            static_targets: load("static-80m")?,
+            tests: [load("test1")?, load("test2")?, load("test3")?],
         })
-    };
-    let static_run = rendered::observe(&load("static-80m")?)?;
-    let tests = ["test1", "test2", "test3"].map(load);
+    }
+
+    /// The same scenarios with RTK GPS and a rangefinder.
+    fn with_rtk_and_rangefinder(&self) -> Self {
+        let precise = |scenario: &Scenario| {
+            let mut scenario = scenario.clone();
+            scenario.world.sensors = scenario.world.sensors.with_rtk_and_rangefinder();
+            scenario
+        };
+        Self {
+            static_targets: precise(&self.static_targets),
+            tests: self.tests.each_ref().map(precise),
+        }
+    }
+}
+
+/// The rendered protocol: the error model from the static scenario, the tuning on it and on
+/// each test scenario varied (`rendered::varied`), the table on the tests as they are.
+fn rendered_data(scenarios: &RenderedScenarios) -> anyhow::Result<Data> {
+    let static_targets = &scenarios.static_targets;
+    let static_run = rendered::observe(static_targets)?;
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let (mut moving_runs, mut scenarios) = (Vec::new(), Vec::new());
-    for (k, test) in (1..).zip(tests) {
-        let test = test?;
-        moving_runs.push(rendered::observe(&rendered::varied(&test, &mut rng))?);
-        scenarios.push(ScenarioRun {
+    let (mut moving_runs, mut runs) = (Vec::new(), Vec::new());
+    for (k, test) in (1..).zip(&scenarios.tests) {
+        moving_runs.push(rendered::observe(&rendered::varied(test, &mut rng))?);
+        runs.push(ScenarioRun {
             name: format!("Test{k}"),
-            observations: rendered::observe(&test)?,
+            observations: rendered::observe(test)?,
             per_run_only: None,
         });
     }
     Ok(Data {
+        training: format!("{}: {}", static_targets.name, static_targets.description),
         static_runs: vec![static_run],
         moving_runs,
-        scenarios,
+        scenarios: runs,
     })
 }
 
@@ -279,16 +304,17 @@ fn per_run_errors_only(sensors: Sensors) -> Sensors {
     }
 }
 
-struct Scenario {
+/// A moving-target scenario of the measurement-level simulator.
+struct MeasuredScenario {
     name: &'static str,
     platform: Platform,
     target: TargetMotion,
     seed: u64,
 }
 
-fn scenarios() -> Vec<Scenario> {
+fn measured_scenarios() -> Vec<MeasuredScenario> {
     vec![
-        Scenario {
+        MeasuredScenario {
             name: "Test1",
             platform: platform(Vector3::new(-30.0, 0.0, 0.0), 2.0, 0.0, 0.15, 0.3),
             target: TargetMotion::ConstantVelocity {
@@ -297,7 +323,7 @@ fn scenarios() -> Vec<Scenario> {
             },
             seed: 101,
         },
-        Scenario {
+        MeasuredScenario {
             name: "Test2",
             platform: platform(Vector3::new(-40.0, -10.0, 0.0), 3.0, 0.2, 0.25, 0.45),
             target: TargetMotion::Weaving {
@@ -308,7 +334,7 @@ fn scenarios() -> Vec<Scenario> {
             },
             seed: 202,
         },
-        Scenario {
+        MeasuredScenario {
             name: "Test3",
             platform: platform(Vector3::new(-20.0, 20.0, 0.0), 0.5, -0.5, 0.1, 0.2),
             target: TargetMotion::Turning {
@@ -453,11 +479,12 @@ fn plot_tracks(
     )
 }
 
-/// Fig. 5 (ours): each observation's error, the same observation's error with only the per-run
-/// sensor errors, and the error of a few filters, over the run: where the filters sit on that
-/// floor, no filter of these observations can do better. The two runs share their seed, so
-/// their observations pair up by number unless a geolocation is refused in one and not the
-/// other (rare; the floor's statistics do not depend on the pairing).
+/// Fig. 5 (ours): each observation's error, where the source can make it the same
+/// observation's error with only the per-run sensor errors, and the error of a few filters,
+/// over the run: where the filters sit on that floor, no filter of these observations can do
+/// better. The two runs share their seed, so their observations pair up by number unless a
+/// geolocation is refused in one and not the other (rare; the floor's statistics do not depend
+/// on the pairing).
 fn plot_errors(
     out: &Path,
     source: Source,
@@ -574,13 +601,13 @@ struct Row {
     /// The raw error with only the per-run sensor errors: the floor for any filter.
     per_run_floor: Option<Stats>,
     /// The raw errors' mean (north, east), their rms scatter around it, and the part of the
-    /// scatter that changes from one observation to the next: what a filter can average away
-    /// is at most that white part.
-    raw_offset_ned_m: [f64; 2],
+    /// scatter that changes from one observation to the next (an estimate, which can come out
+    /// a little above the scatter): what a filter can average away is at most that white part.
+    raw_offset_ne_m: [f64; 2],
     raw_scatter_m: f64,
     raw_white_m: f64,
-    /// A constant-velocity filter tuned on this scenario's own truth: the most that model
-    /// can do here, whatever the training.
+    /// DAC-CV tuned on this scenario's own truth: the most its model does here, whatever
+    /// the training.
     hindsight_cv: Stats,
 }
 
@@ -608,11 +635,11 @@ fn offset_and_scatter(observations: &[Simulated]) -> ([f64; 2], f64, f64) {
     ([mean.x, mean.y], scatter.sqrt(), (differences / 2.0).sqrt())
 }
 
-/// The lowest mean error DAC-CV reaches on `observations` over a wide grid of its constants,
-/// chosen with their truth: tuned on other runs, a constant-velocity filter does not do
-/// better, so where this misses a target, no such filter meets it.
+/// The lowest mean error DAC-CV reaches on `observations` over a grid of its constants wider
+/// than its tuning's (which it holds), chosen with their truth: tuned on other runs, DAC-CV
+/// does not do better, so where this misses the mean target, DAC-CV cannot meet it there.
 fn hindsight_cv(model: ErrorModel, observations: &[Simulated]) -> Stats {
-    [0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0]
+    [0.01, 0.03, 0.1, 0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0]
         .iter()
         .flat_map(|&acceleration_psd| {
             [0.25, 0.5, 1.0, 2.0, 4.0]
@@ -735,6 +762,7 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
 #[derive(Serialize)]
 struct Evaluation {
     source: Source,
+    training: String,
     error_model: ErrorModel,
     quality: FitQuality,
     decile_deviation: f64,
@@ -782,10 +810,10 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
             run.per_run_only.as_deref(),
             &tracks,
         )?;
-        let (raw_offset_ned_m, raw_scatter_m, raw_white_m) = offset_and_scatter(observations);
+        let (raw_offset_ne_m, raw_scatter_m, raw_white_m) = offset_and_scatter(observations);
         rows.push(Row {
             scenario: run.name.clone(),
-            raw_offset_ned_m,
+            raw_offset_ne_m,
             raw_scatter_m,
             raw_white_m,
             observations: observations.len(),
@@ -796,6 +824,7 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
     }
     Ok(Evaluation {
         source,
+        training: data.training.clone(),
         error_model: model,
         quality,
         decile_deviation,
@@ -818,18 +847,17 @@ impl Row {
 
     /// A filter's mean and max error as fractions of the raw observations'.
     fn of_raw(&self, name: &str) -> (f64, f64) {
-        let (raw, s) = (self.filters[0].1, self.of(name));
+        let (raw, s) = (self.of("Original"), self.of(name));
         (s.mean_m / raw.mean_m, s.max_m / raw.max_m)
     }
 }
 
-fn print_evaluation(e: &Evaluation) {
+fn print_evaluation(e: &Evaluation) -> anyhow::Result<()> {
     let [a1, a2, a4, a5] = e.error_model.coefficients;
     println!("Tab. 3, {}.", e.source.describe());
     println!(
         "Error model (eq 15 form) fitted on {} observations of {}:",
-        e.quality.samples,
-        e.source.training()
+        e.quality.samples, e.training
     );
     println!(
         "  A'1 = {a1:.4}, A'2 = {a2:.4}, A4 = {a4:.4}, A5 = {a5:.4}; R^2 = {:.3}",
@@ -870,7 +898,7 @@ fn print_evaluation(e: &Evaluation) {
     }
     println!();
     for row in rows {
-        let raw = row.filters[0].1;
+        let raw = row.of("Original");
         let of_raw = |name: &str| {
             let (mean, max) = row.of_raw(name);
             format!("{name} mean {:.0}%, max {:.0}%", 100.0 * mean, 100.0 * max)
@@ -895,7 +923,7 @@ fn print_evaluation(e: &Evaluation) {
             best_max(paper),
             best_max(&row.filters[1..]),
         );
-        let [north, east] = row.raw_offset_ned_m;
+        let [north, east] = row.raw_offset_ne_m;
         println!(
             "  raw observations: mean offset {:.4} m (north {north:.4}, east {east:.4}), rms scatter around it {:.4} m, of it white {:.4} m",
             north.hypot(east),
@@ -912,7 +940,7 @@ fn print_evaluation(e: &Evaluation) {
             );
         }
         println!(
-            "  a constant-velocity filter tuned on this scenario's own truth (hindsight): mean {:.4} m = {:.0}% of raw",
+            "  DAC-CV tuned on this scenario's own truth (hindsight): mean {:.4} m = {:.0}% of raw",
             row.hindsight_cv.mean_m,
             100.0 * row.hindsight_cv.mean_m / raw.mean_m
         );
@@ -937,25 +965,29 @@ fn print_evaluation(e: &Evaluation) {
         .map(|row| format!("{} {}", row.scenario, meeting(row)))
         .collect();
     println!("Both targets met: {}", met.join("; "));
-    println!(
-        "Tuned constants: {}\n",
-        serde_json::to_string(&e.filters).unwrap_or_default()
-    );
+    println!("Tuned constants: {}\n", serde_json::to_string(&e.filters)?);
+    Ok(())
 }
 
-/// The two measurement-level tables, and with `rendered` (the folder of the scenario files)
-/// the rendered one.
-pub fn run(out: &Path, rendered: Option<&Path>, json: bool) -> anyhow::Result<()> {
+/// The two measurement-level tables, and with `rendered_dir` (the folder of the scenario
+/// files) the two rendered ones.
+pub fn run(out: &Path, rendered_dir: Option<&Path>, json: bool) -> anyhow::Result<()> {
+    let rendered_scenarios = rendered_dir.map(RenderedScenarios::load).transpose()?;
     std::fs::create_dir_all(out)?;
     let measured = |source, sensors| evaluate(source, &measured_data(sensors), out);
-    // Independent evaluations, on as many threads: the brief's machines have two cores, and
-    // rendering is most of the work where it is asked for.
+    // Independent evaluations on threads of their own: the rendering, where it is asked for,
+    // is most of the work, and it spreads over however many cores there are.
     let evaluations = std::thread::scope(|scope| {
         let variant =
             scope.spawn(|| measured(Source::Rangefinder, Sensors::default().with_rangefinder()));
-        let rendered = rendered.map(|dir| {
-            [(Source::Rendered, false), (Source::RenderedRtk, true)].map(|(source, precise)| {
-                scope.spawn(move || evaluate(source, &rendered_data(dir, precise)?, out))
+        let rendered_handles = rendered_scenarios.map(|scenarios| {
+            let precise = scenarios.with_rtk_and_rangefinder();
+            [
+                (Source::Rendered, scenarios),
+                (Source::RenderedRtk, precise),
+            ]
+            .map(|(source, scenarios)| {
+                scope.spawn(move || evaluate(source, &rendered_data(&scenarios)?, out))
             })
         });
         let paper = measured(Source::Barometer, Sensors::default());
@@ -965,29 +997,18 @@ pub fn run(out: &Path, rendered: Option<&Path>, json: bool) -> anyhow::Result<()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
         };
         let mut all = vec![paper, join(variant)];
-        all.extend(rendered.into_iter().flatten().map(join));
+        all.extend(rendered_handles.into_iter().flatten().map(join));
         all.into_iter().collect::<anyhow::Result<Vec<_>>>()
     })?;
     if json {
         let by_source: serde_json::Map<String, serde_json::Value> = evaluations
             .iter()
-            .map(|e| {
-                Ok((
-                    serde_json::to_value(e.source)?
-                        .as_str()
-                        .unwrap_or_default()
-                        .to_owned(),
-                    serde_json::to_value(e)?,
-                ))
-            })
+            .map(|e| Ok((e.source.key().to_owned(), serde_json::to_value(e)?)))
             .collect::<serde_json::Result<_>>()?;
         println!("{}", serde_json::to_string_pretty(&by_source)?);
         return Ok(());
     }
-    for e in &evaluations {
-        print_evaluation(e);
-    }
-    Ok(())
+    evaluations.iter().try_for_each(print_evaluation)
 }
 
 #[cfg(test)]
@@ -1029,10 +1050,15 @@ mod tests {
         );
         assert!((scatter - 0.3).abs() < 0.02 && (white - 0.3).abs() < 0.02);
 
-        // A slow drift of the same size: scatter, hardly any of it white.
-        let (_, scatter, white) =
-            offset_and_scatter(&off_by(|k| 0.3 * (k as f64 / 400.0).sin() * 2f64.sqrt()));
-        assert!((scatter - 0.3).abs() < 0.03, "{scatter}");
-        assert!(white < 0.01, "{white}");
+        // A slow drift of the same size (four whole periods of a sine of rms 0.3 m): all
+        // scatter, hardly any of it white.
+        let (offset, scatter, white) = offset_and_scatter(&off_by(|k| {
+            0.3 * 2f64.sqrt() * (std::f64::consts::TAU * k as f64 / 1000.0).sin()
+        }));
+        assert!(offset[0].abs() < 1e-9, "{offset:?}");
+        assert!((scatter - 0.3).abs() < 1e-6, "{scatter}");
+        // Successive values differ by 2 A sin(pi / 1000) cos(..), A = 0.3 sqrt 2.
+        let expected = 0.3 * 2f64.sqrt() * (std::f64::consts::PI / 1000.0).sin();
+        assert!((white - expected).abs() < 1e-6, "{white} {expected}");
     }
 }

@@ -38,10 +38,11 @@ pub fn observe(scenario: &Scenario) -> anyhow::Result<Vec<Simulated>> {
             truth_by_frame.insert(frame, (truth.target_ned_m, truth.target_velocity_ned_m_s));
         }
         for o in sensed.observations {
-            let Some(&(truth_ned_m, truth_velocity_ned_m_s)) = truth_by_frame.get(&o.frame_seq)
-            else {
-                continue;
-            };
+            // A frame can hold more than one detection; each is scored against that frame.
+            let &(truth_ned_m, truth_velocity_ned_m_s) =
+                truth_by_frame.get(&o.frame_seq).with_context(|| {
+                    format!("an observation of frame {}, never exposed", o.frame_seq)
+                })?;
             let observation = trackdrop_fusion_service::observation(&o);
             out.push(Simulated {
                 error_m: (observation.point_ned_m - truth_ned_m).xy().norm(),

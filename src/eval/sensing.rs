@@ -18,6 +18,15 @@ pub fn ns(t_s: f64) -> u64 {
     (t_s * 1e9) as u64 + 1_000_000_000
 }
 
+/// The next item on its way that has arrived by `t_s`.
+fn pop_arrived<T>(queue: &mut VecDeque<(f64, T)>, t_s: f64) -> Option<(f64, T)> {
+    if queue.front().is_some_and(|(at, _)| *at <= t_s) {
+        queue.pop_front()
+    } else {
+        None
+    }
+}
+
 /// What one step sensed.
 pub struct Sensed {
     /// The frame exposed at this step, if one was.
@@ -34,7 +43,8 @@ pub struct Sensing {
     state_every: u64,
     steps: u64,
     /// Readings and frames on their way, by arrival time.
-    states: VecDeque<(f64, UavState, GimbalState)>,
+    states: VecDeque<(f64, UavState)>,
+    gimbals: VecDeque<(f64, GimbalState)>,
     frames: VecDeque<(f64, Detections)>,
     /// The latest readings that arrived, as the gimbal and planner services hold them.
     pub uav: Option<UavState>,
@@ -52,6 +62,7 @@ impl Sensing {
             state_every: ((0.02 / scenario.step_s).round() as u64).max(1),
             steps: 0,
             states: VecDeque::new(),
+            gimbals: VecDeque::new(),
             frames: VecDeque::new(),
             uav: None,
             gimbal: None,
@@ -63,8 +74,8 @@ impl Sensing {
         let t = world.time_s();
         let now = ns(t);
         if self.steps % self.state_every == 0 {
-            let (r, delay) = world.read_state();
-            let (g, _) = world.read_gimbal();
+            let (r, state_delay_s) = world.read_state();
+            let (g, gimbal_delay_s) = world.read_gimbal();
             let q = r.ned_from_body;
             let mut u = UavState {
                 position_ned_m: r.position_ned_m.into(),
@@ -83,15 +94,18 @@ impl Sensing {
                 ..Default::default()
             };
             gs.header.stamp_ns = ns(g.measured_at_s);
-            self.states.push_back((t + delay, u, gs));
+            self.states.push_back((t + state_delay_s, u));
+            self.gimbals.push_back((t + gimbal_delay_s, gs));
         }
         self.steps += 1;
-        while self.states.front().is_some_and(|(at, _, _)| *at <= t) {
-            let (_, u, g) = self.states.pop_front().expect("checked");
-            // Out-of-order samples are refused by the histories, as on the bus.
+        // Out-of-order samples are refused by the histories, as on the bus.
+        while let Some((_, u)) = pop_arrived(&mut self.states, t) {
             let _ = self.locator.add_uav(&u, now);
+            self.uav = Some(u);
+        }
+        while let Some((_, g)) = pop_arrived(&mut self.gimbals, t) {
             let _ = self.locator.add_gimbal(&g, now);
-            (self.uav, self.gimbal) = (Some(u), Some(g));
+            self.gimbal = Some(g);
         }
         let exposed = self.camera.exposure_due(t);
         if let Some(index) = exposed {
@@ -104,10 +118,11 @@ impl Sensing {
             trackdrop_detector::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
             self.frames.push_back((t + self.camera_latency_s, found));
         }
-        while self.frames.front().is_some_and(|(at, _)| *at <= t) {
-            let (_, d) = self.frames.pop_front().expect("checked");
+        while let Some((_, d)) = pop_arrived(&mut self.frames, t) {
             self.locator.add_detections(d, now);
         }
+        // A frame the geolocator cannot place (no pose history yet, a ray above the horizon)
+        // is what a missed detection is to the evaluations.
         let observations = self
             .locator
             .ready(now)

@@ -66,6 +66,19 @@ impl Default for Sensors {
     }
 }
 
+impl Sensors {
+    /// The autopilot's height from a downward rangefinder instead of the barometer (ArduPilot
+    /// `EK3_SRC1_POSZ = 2`, PX4 `EKF2_HGT_REF = 2`), the rest as they were: a LiDAR's 0.1 m per
+    /// reading, no bias held over the run.
+    pub fn with_rangefinder(self) -> Self {
+        Self {
+            baro_bias_sigma_m: 0.0,
+            height_sigma_m: 0.1,
+            ..self
+        }
+    }
+}
+
 /// One observation and the truth it should have found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Simulated {
@@ -132,24 +145,18 @@ impl Platform {
     }
 }
 
+fn draw(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
+    Normal::new(0.0, sigma.max(0.0)).map_or(0.0, |n| n.sample(rng))
+}
+
 /// Produces observations of one target from one platform run.
 pub struct ObservationSim {
     geolocator: Geolocator,
     sensors: Sensors,
     rng: ChaCha8Rng,
-}
-
-impl Sensors {
-    /// The autopilot's height from a downward rangefinder instead of the barometer (ArduPilot
-    /// `EK3_SRC1_POSZ = 2`, PX4 `EKF2_HGT_REF = 2`), the rest as they were: a LiDAR's 0.1 m per
-    /// reading, no bias held over the run.
-    pub fn with_rangefinder(self) -> Self {
-        Self {
-            baro_bias_sigma_m: 0.0,
-            height_sigma_m: 0.1,
-            ..self
-        }
-    }
+    /// The rangefinder's noise, on a stream of its own so that every other error is drawn as
+    /// the same seed draws it without one.
+    height_rng: ChaCha8Rng,
 }
 
 impl ObservationSim {
@@ -164,11 +171,16 @@ impl ObservationSim {
             },
             sensors,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            height_rng: {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(1);
+                rng
+            },
         }
     }
 
     fn normal(&mut self, sigma: f64) -> f64 {
-        Normal::new(0.0, sigma.max(0.0)).map_or(0.0, |n| n.sample(&mut self.rng))
+        draw(&mut self.rng, sigma)
     }
 
     /// Observations at `rate_hz` for `duration_s`; frames where the target is out of view or
@@ -212,11 +224,7 @@ impl ObservationSim {
             );
             measured.joints.yaw_rad += self.normal(self.sensors.gimbal_sigma_rad);
             measured.joints.tilt_rad += self.normal(self.sensors.gimbal_sigma_rad);
-            // Drawn last and only where there is noise, so that a run with a rangefinder draws
-            // every other error as the same seed does with the barometer.
-            if self.sensors.height_sigma_m > 0.0 {
-                measured.position_ned_m.z += self.normal(self.sensors.height_sigma_m);
-            }
+            measured.position_ned_m.z += draw(&mut self.height_rng, self.sensors.height_sigma_m);
             let Ok(fix) = self.geolocator.locate(pixel, &measured) else {
                 continue;
             };
@@ -341,6 +349,31 @@ mod tests {
             rms(&rangefinder)
         );
         assert!(mean(&rangefinder).abs() < 0.03, "{}", mean(&rangefinder));
+    }
+
+    #[test]
+    fn a_rangefinder_leaves_every_other_error_as_the_seed_draws_it() {
+        let target = TargetMotion::ConstantVelocity {
+            start_ned_m: Vector3::new(5.0, 3.0, 0.0),
+            velocity_ned_m_s: Vector3::new(1.0, 0.5, 0.0),
+        };
+        let run = |sensors: Sensors| {
+            ObservationSim::new(sensors, 9).run(&platform(), &target, 10.0, 15.0)
+        };
+        let unbiased = Sensors {
+            baro_bias_sigma_m: 0.0,
+            ..Sensors::default()
+        };
+        let barometer = run(unbiased);
+        let rangefinder = run(Sensors {
+            height_sigma_m: 1e-12,
+            ..unbiased
+        });
+        assert_eq!(barometer.len(), rangefinder.len());
+        for (b, r) in barometer.iter().zip(&rangefinder) {
+            assert_eq!(b.observation.stamp_ns, r.observation.stamp_ns);
+            assert!((b.error_m - r.error_m).abs() < 1e-9);
+        }
     }
 
     #[test]

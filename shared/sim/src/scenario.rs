@@ -178,6 +178,14 @@ impl Scenario {
                 self.world.vehicle.velocity_time_constant_s,
             ),
             (
+                "world.vehicle.max_yaw_rate_rad_s",
+                self.world.vehicle.max_yaw_rate_rad_s,
+            ),
+            (
+                "world.vehicle.max_attitude_rate_rad_s",
+                self.world.vehicle.max_attitude_rate_rad_s,
+            ),
+            (
                 "world.gimbal.time_constant_s",
                 self.world.gimbal.time_constant_s,
             ),

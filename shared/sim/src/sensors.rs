@@ -64,7 +64,8 @@ impl SensorModel {
 
     /// An integration built for precision: RTK GPS (2 cm of noise and of wandering bias, velocity
     /// to 2 cm/s) and the height from a downward rangefinder (0.1 m per reading, no bias held
-    /// over the run); attitude, gyro and latency as they were.
+    /// over the run: the `baro_*` fields describe whatever gives the height); attitude, gyro and
+    /// latency as they were.
     pub fn with_rtk_and_rangefinder(self) -> Self {
         Self {
             gps_sigma_m: 0.02,

@@ -2,7 +2,9 @@
 //! first-order lag with speed and acceleration limits. Its attitude follows the acceleration
 //! (the thrust has to point along it against gravity) as fast as an attitude controller would
 //! turn the airframe, plus a vibration that gives the body rates, and with them the paper's
-//! pitch rate w_p, something to be wrong about.
+//! pitch rate w_p, something to be wrong about. The point mass does not wait for the tilt: for
+//! the tenths of a second the airframe takes to turn after a setpoint step, it accelerates where
+//! the thrust does not yet point, which keeps the velocity response the exact first-order lag.
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -215,7 +217,8 @@ fn turn_toward(
     if angle <= max_angle_rad {
         return *to;
     }
-    // Half a turn apart has no shortest way; the next step picks one.
+    // nalgebra takes the shorter way round; it declines only for attitudes closer than about
+    // 2e-9 rad, which the test above has already returned.
     from.try_slerp(to, max_angle_rad / angle, 1e-9)
         .unwrap_or(*to)
 }

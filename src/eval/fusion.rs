@@ -606,9 +606,9 @@ struct Row {
     raw_offset_ne_m: [f64; 2],
     raw_scatter_m: f64,
     raw_white_m: f64,
-    /// DAC-CV tuned on this scenario's own truth: the most its model does here, whatever
-    /// the training.
-    hindsight_cv: Stats,
+    /// Every filter tuned on this scenario's own truth: the most these models do here,
+    /// whatever the training.
+    hindsight: Hindsight,
 }
 
 /// The raw errors' mean, north and east, the rms of their scatter around it, and the rms of
@@ -635,11 +635,25 @@ fn offset_and_scatter(observations: &[Simulated]) -> ([f64; 2], f64, f64) {
     ([mean.x, mean.y], scatter.sqrt(), (differences / 2.0).sqrt())
 }
 
-/// The lowest mean error DAC-CV reaches on `observations` over a grid of its constants wider
-/// than its tuning's (which it holds), chosen with their truth: tuned on other runs, DAC-CV
-/// does not do better, so where this misses the mean target, DAC-CV cannot meet it there.
-fn hindsight_cv(model: ErrorModel, observations: &[Simulated]) -> Stats {
-    [0.01, 0.03, 0.1, 0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0]
+/// The best that any filter of the table does on one scenario when tuned on that scenario's
+/// own truth: over every filter's tuning grid, DAC-CV's widened to more acceleration noises and
+/// measurement scales, the lowest mean error and the lowest max error, and whose they are.
+/// Tuned on other runs no filter of these models does better, so where this misses a target,
+/// none of them can meet it there.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Hindsight {
+    mean_m: f64,
+    mean_by: &'static str,
+    max_m: f64,
+    max_by: &'static str,
+}
+
+fn hindsight(
+    grids: &[Vec<FilterSpec>; 7],
+    model: ErrorModel,
+    observations: &[Simulated],
+) -> Hindsight {
+    let wider_dac_cv = [0.01, 0.03, 0.1, 0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0]
         .iter()
         .flat_map(|&acceleration_psd| {
             [0.25, 0.5, 1.0, 2.0, 4.0]
@@ -654,57 +668,87 @@ fn hindsight_cv(model: ErrorModel, observations: &[Simulated]) -> Stats {
                         })
                     })
                 })
+        });
+    // Scored as the table scores every filter, so that the two compare.
+    let scored: Vec<(&'static str, Stats)> = grids
+        .iter()
+        .flatten()
+        .copied()
+        .chain(wider_dac_cv)
+        .map(|spec| {
+            let track = filtered_track(spec, observations);
+            (spec.name(), stats(&track_errors(&track)))
         })
-        // Scored as the table scores every filter, so that the two compare.
-        .map(|spec| stats(&track_errors(&filtered_track(spec, observations))))
-        .min_by(|a, b| a.mean_m.total_cmp(&b.mean_m))
-        .expect("a grid of candidates")
+        .collect();
+    let best = |by: fn(&Stats) -> f64| {
+        scored
+            .iter()
+            .min_by(|a, b| by(&a.1).total_cmp(&by(&b.1)))
+            .map(|(name, s)| (*name, by(s)))
+            .expect("every grid has candidates")
+    };
+    let (mean_by, mean_m) = best(|s| s.mean_m);
+    let (max_by, max_m) = best(|s| s.max_m);
+    Hindsight {
+        mean_m,
+        mean_by,
+        max_m,
+        max_by,
+    }
 }
 
 /// Every filter's free constants, tuned on the same training runs (static and moving) by a
 /// small grid on mean + max error, so that the comparison is between models, not tunings.
-fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> [FilterSpec; 7] {
+fn tuned_filters(grids: &[Vec<FilterSpec>; 7], training: &RunSets) -> [FilterSpec; 7] {
+    grids
+        .each_ref()
+        .map(|grid| tuned(grid.iter().copied(), training))
+}
+
+/// The candidates each filter is tuned over, in the table's order.
+fn candidate_grids(model: ErrorModel, measurement_m2: f64) -> [Vec<FilterSpec>; 7] {
     let process = [0.003, 0.01, 0.03, 0.1, 0.3];
     let accelerations = [0.1, 0.5, 2.0, 5.0];
     [
-        tuned(
-            process.iter().map(|&q| FilterSpec::Kf {
+        process
+            .iter()
+            .map(|&q| FilterSpec::Kf {
                 measurement_m2,
                 process_m2: q,
-            }),
-            training,
-        ),
-        tuned(
-            accelerations.iter().map(|&a| {
+            })
+            .collect(),
+        accelerations
+            .iter()
+            .map(|&a| {
                 FilterSpec::Aukf(AukfConfig {
                     initial_measurement_m2: measurement_m2,
                     acceleration_psd: a,
                     ..Default::default()
                 })
-            }),
-            training,
-        ),
-        tuned(
-            [0.003, 0.005, 0.01].iter().flat_map(|&sigma| {
+            })
+            .collect(),
+        [0.003, 0.005, 0.01]
+            .iter()
+            .flat_map(|&sigma| {
                 accelerations.map(|a| {
                     FilterSpec::Ekf(EkfConfig {
                         los_sigma_rad: sigma,
                         acceleration_psd: a,
                     })
                 })
-            }),
-            training,
-        ),
-        tuned(
-            process.iter().map(|&q| FilterSpec::ImprovedKf {
+            })
+            .collect(),
+        process
+            .iter()
+            .map(|&q| FilterSpec::ImprovedKf {
                 sigma_at_reference_m: measurement_m2.sqrt() * 100.0 / HEIGHT_M,
                 reference_range_m: 100.0,
                 process_m2: q,
-            }),
-            training,
-        ),
-        tuned(
-            [0.2, 0.5, 1.0, 2.0].iter().flat_map(|&lambda1_m2| {
+            })
+            .collect(),
+        [0.2, 0.5, 1.0, 2.0]
+            .iter()
+            .flat_map(|&lambda1_m2| {
                 [0.1, 0.3, 1.0].iter().flat_map(move |&lambda2_m| {
                     [0.005, 0.02, 0.05, 0.2].map(move |lambda3_m3| FilterSpec::DacKf {
                         model,
@@ -716,11 +760,11 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
                         },
                     })
                 })
-            }),
-            training,
-        ),
-        tuned(
-            [0.5, 1.0, 2.0].iter().flat_map(|&measurement_scale| {
+            })
+            .collect(),
+        [0.5, 1.0, 2.0]
+            .iter()
+            .flat_map(|&measurement_scale| {
                 [None, Some(5.99), Some(9.21)]
                     .iter()
                     .flat_map(move |&robust_nis| {
@@ -733,11 +777,11 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
                             })
                         })
                     })
-            }),
-            training,
-        ),
-        tuned(
-            [1.0, 2.0].iter().flat_map(|&measurement_scale| {
+            })
+            .collect(),
+        [1.0, 2.0]
+            .iter()
+            .flat_map(|&measurement_scale| {
                 [0.02, 0.1].iter().flat_map(move |&quiet_psd| {
                     [2.0, 5.0, 20.0].iter().flat_map(move |&manoeuvre_psd| {
                         [None, Some(5.99)].map(move |robust_nis| {
@@ -752,9 +796,8 @@ fn tuned_filters(model: ErrorModel, measurement_m2: f64, training: &RunSets) -> 
                         })
                     })
                 })
-            }),
-            training,
-        ),
+            })
+            .collect(),
     ]
 }
 
@@ -781,11 +824,8 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
     let decile_deviation = decile_deviation(&model, &samples);
     let measurement_m2 =
         samples.iter().map(|(_, e)| e * e).sum::<f64>() / samples.len() as f64 / 2.0;
-    let filters = tuned_filters(
-        model,
-        measurement_m2,
-        &[&data.static_runs, &data.moving_runs],
-    );
+    let grids = candidate_grids(model, measurement_m2);
+    let filters = tuned_filters(&grids, &[&data.static_runs, &data.moving_runs]);
     plot_error_model(out, source, &model, &samples)?;
     let raw_errors = |observations: &[Simulated]| {
         stats(&observations.iter().map(|s| s.error_m).collect::<Vec<_>>())
@@ -819,7 +859,7 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
             observations: observations.len(),
             filters: stats_by_filter,
             per_run_floor: run.per_run_only.as_deref().map(raw_errors),
-            hindsight_cv: hindsight_cv(model, observations),
+            hindsight: hindsight(&grids, model, observations),
         });
     }
     Ok(Evaluation {
@@ -939,10 +979,15 @@ fn print_evaluation(e: &Evaluation) -> anyhow::Result<()> {
                 100.0 * floor.max_m / raw.max_m
             );
         }
+        let h = row.hindsight;
         println!(
-            "  DAC-CV tuned on this scenario's own truth (hindsight): mean {:.4} m = {:.0}% of raw",
-            row.hindsight_cv.mean_m,
-            100.0 * row.hindsight_cv.mean_m / raw.mean_m
+            "  every filter tuned on this scenario's own truth (hindsight): lowest mean {:.4} m = {:.0}% of raw ({}), lowest max {:.4} m = {:.0}% of raw ({})",
+            h.mean_m,
+            100.0 * h.mean_m / raw.mean_m,
+            h.mean_by,
+            h.max_m,
+            100.0 * h.max_m / raw.max_m,
+            h.max_by
         );
     }
     let meeting = |row: &Row| {

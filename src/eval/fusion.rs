@@ -93,7 +93,7 @@ impl Source {
                 "height from a rangefinder (0.1 m of noise per reading, no bias held over the run), our variant"
             }
             Self::Rendered => {
-                "rendered: deploy/scenarios static-80m and test1-3, pixels through the colour detector and the geolocator"
+                "rendered: static-80m and test1-3, pixels through the colour detector and the geolocator"
             }
             Self::RenderedRtk => {
                 "rendered as above with RTK GPS (2 cm) and a rangefinder's height (0.1 m per reading), our variant"
@@ -108,15 +108,6 @@ impl Source {
             Self::Rangefinder => "rangefinder",
             Self::Rendered => "rendered",
             Self::RenderedRtk => "rendered_rtk",
-        }
-    }
-
-    /// What stays the same over a run, where the source can run a scenario with that alone.
-    fn per_run_errors(self) -> Option<&'static str> {
-        match self {
-            Self::Barometer => Some("barometer bias, GPS latency"),
-            Self::Rangefinder => Some("GPS latency"),
-            Self::Rendered | Self::RenderedRtk => None,
         }
     }
 
@@ -145,7 +136,14 @@ impl Source {
 struct ScenarioRun {
     name: String,
     observations: Vec<Simulated>,
-    per_run_only: Option<Vec<Simulated>>,
+    per_run_only: Option<PerRunOnly>,
+}
+
+/// A scenario run again with only the errors that stay the same over a run.
+struct PerRunOnly {
+    /// Which errors those are.
+    errors: &'static str,
+    observations: Vec<Simulated>,
 }
 
 /// Everything one table is made of: the static runs the error model is fitted on, the moving
@@ -173,7 +171,14 @@ fn measured_data(sensors: Sensors) -> Data {
             ScenarioRun {
                 name: scenario.name.to_owned(),
                 observations: observe(sensors),
-                per_run_only: Some(observe(per_run_errors_only(sensors))),
+                per_run_only: Some(PerRunOnly {
+                    errors: if sensors.baro_bias_sigma_m > 0.0 {
+                        "barometer bias, GPS latency"
+                    } else {
+                        "GPS latency"
+                    },
+                    observations: observe(per_run_errors_only(sensors)),
+                }),
             }
         })
         .collect();
@@ -490,7 +495,7 @@ fn plot_errors(
     source: Source,
     scenario: &str,
     observations: &[Simulated],
-    per_run_only: Option<&[Simulated]>,
+    per_run_only: Option<&PerRunOnly>,
     tracks: &[(&str, FilteredTrack)],
 ) -> anyhow::Result<()> {
     let raw = |set: &[Simulated]| -> Vec<(f64, f64)> {
@@ -504,13 +509,11 @@ fn plot_errors(
         points: raw(observations),
         dots: true,
     }];
-    let floor = source
-        .per_run_errors()
-        .map(|errors| format!("per-run errors only ({errors})"));
-    if let (Some(name), Some(per_run_only)) = (&floor, per_run_only) {
+    let floor = per_run_only.map(|p| (format!("per-run errors only ({})", p.errors), p));
+    if let Some((name, p)) = &floor {
         series.push(Series {
             name,
-            points: raw(per_run_only),
+            points: raw(&p.observations),
             dots: false,
         });
     }
@@ -599,7 +602,7 @@ struct Row {
     observations: usize,
     filters: Vec<(&'static str, Stats)>,
     /// The raw error with only the per-run sensor errors: the floor for any filter.
-    per_run_floor: Option<Stats>,
+    per_run_floor: Option<Floor>,
     /// The raw errors' mean (north, east), their rms scatter around it, and the part of the
     /// scatter that changes from one observation to the next (an estimate, which can come out
     /// a little above the scatter): what a filter can average away is at most that white part.
@@ -609,6 +612,12 @@ struct Row {
     /// Every filter tuned on this scenario's own truth: the most these models do here,
     /// whatever the training.
     hindsight: Hindsight,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Floor {
+    errors: &'static str,
+    stats: Stats,
 }
 
 /// The raw errors' mean, north and east, the rms of their scatter around it, and the rms of
@@ -847,7 +856,7 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
             source,
             &run.name,
             observations,
-            run.per_run_only.as_deref(),
+            run.per_run_only.as_ref(),
             &tracks,
         )?;
         let (raw_offset_ne_m, raw_scatter_m, raw_white_m) = offset_and_scatter(observations);
@@ -858,7 +867,10 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
             raw_white_m,
             observations: observations.len(),
             filters: stats_by_filter,
-            per_run_floor: run.per_run_only.as_deref().map(raw_errors),
+            per_run_floor: run.per_run_only.as_ref().map(|p| Floor {
+                errors: p.errors,
+                stats: raw_errors(&p.observations),
+            }),
             hindsight: hindsight(&grids, model, observations),
         });
     }
@@ -970,13 +982,13 @@ fn print_evaluation(e: &Evaluation) -> anyhow::Result<()> {
             row.raw_scatter_m,
             row.raw_white_m
         );
-        if let (Some(errors), Some(floor)) = (e.source.per_run_errors(), row.per_run_floor) {
+        if let Some(Floor { errors, stats }) = row.per_run_floor {
             println!(
                 "  per-run errors alone ({errors}): mean {:.4} m = {:.0}% of raw, max {:.4} m = {:.0}% of raw",
-                floor.mean_m,
-                100.0 * floor.mean_m / raw.mean_m,
-                floor.max_m,
-                100.0 * floor.max_m / raw.max_m
+                stats.mean_m,
+                100.0 * stats.mean_m / raw.mean_m,
+                stats.max_m,
+                100.0 * stats.max_m / raw.max_m
             );
         }
         let h = row.hindsight;

@@ -111,23 +111,23 @@ impl Source {
         }
     }
 
-    /// The barometer's figures keep the paper's names; the others say what they are.
-    fn figure(self, out: &Path, name: &str) -> PathBuf {
+    /// How the figures of a variant are told from the paper's: a file name prefix and a title
+    /// suffix; the barometer's figures keep the paper's names.
+    fn figure_tags(self) -> (&'static str, &'static str) {
         match self {
-            Self::Barometer => out.join(format!("fusion-{name}.svg")),
-            Self::Rangefinder => out.join(format!("fusion-rangefinder-{name}.svg")),
-            Self::Rendered => out.join(format!("fusion-rendered-{name}.svg")),
-            Self::RenderedRtk => out.join(format!("fusion-rendered-rtk-{name}.svg")),
+            Self::Barometer => ("", ""),
+            Self::Rangefinder => ("rangefinder-", " (rangefinder height)"),
+            Self::Rendered => ("rendered-", " (rendered)"),
+            Self::RenderedRtk => ("rendered-rtk-", " (rendered, RTK and rangefinder)"),
         }
     }
 
+    fn figure(self, out: &Path, name: &str) -> PathBuf {
+        out.join(format!("fusion-{}{name}.svg", self.figure_tags().0))
+    }
+
     fn title(self, title: &str) -> String {
-        match self {
-            Self::Barometer => title.to_owned(),
-            Self::Rangefinder => format!("{title} (rangefinder height)"),
-            Self::Rendered => format!("{title} (rendered)"),
-            Self::RenderedRtk => format!("{title} (rendered, RTK and rangefinder)"),
-        }
+        format!("{title}{}", self.figure_tags().1)
     }
 }
 

@@ -19,9 +19,9 @@ pub fn ns(t_s: f64) -> u64 {
 }
 
 /// The next item on its way that has arrived by `t_s`.
-fn pop_arrived<T>(queue: &mut VecDeque<(f64, T)>, t_s: f64) -> Option<(f64, T)> {
+fn pop_arrived<T>(queue: &mut VecDeque<(f64, T)>, t_s: f64) -> Option<T> {
     if queue.front().is_some_and(|(at, _)| *at <= t_s) {
-        queue.pop_front()
+        queue.pop_front().map(|(_, item)| item)
     } else {
         None
     }
@@ -99,11 +99,11 @@ impl Sensing {
         }
         self.steps += 1;
         // Out-of-order samples are refused by the histories, as on the bus.
-        while let Some((_, u)) = pop_arrived(&mut self.states, t) {
+        while let Some(u) = pop_arrived(&mut self.states, t) {
             let _ = self.locator.add_uav(&u, now);
             self.uav = Some(u);
         }
-        while let Some((_, g)) = pop_arrived(&mut self.gimbals, t) {
+        while let Some(g) = pop_arrived(&mut self.gimbals, t) {
             let _ = self.locator.add_gimbal(&g, now);
             self.gimbal = Some(g);
         }
@@ -118,7 +118,7 @@ impl Sensing {
             trackdrop_detector::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
             self.frames.push_back((t + self.camera_latency_s, found));
         }
-        while let Some((_, d)) = pop_arrived(&mut self.frames, t) {
+        while let Some(d) = pop_arrived(&mut self.frames, t) {
             self.locator.add_detections(d, now);
         }
         // A frame the geolocator cannot place (no pose history yet, a ray above the horizon)

@@ -12,8 +12,8 @@ use common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, GimbalRateCommand, Heartbeat, Name, PayloadPhase, ReleaseCommand, ServiceState,
-    SimTruth, Track, TrackStatus, Tracks,
+    topics, GimbalMode, GimbalRateCommand, Heartbeat, Name, PayloadPhase, ReleaseCommand,
+    ServiceState, SimTruth, Track, TrackStatus, Tracks,
 };
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
@@ -139,6 +139,11 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
         .unwrap()
         .gimbal_tilt_rad;
     let command = |tilt: f64| GimbalRateCommand {
+        mode: if tilt == 0.0 {
+            GimbalMode::Hold
+        } else {
+            GimbalMode::Track
+        },
         tilt_rate_rad_s: tilt,
         ..Default::default()
     };
@@ -290,6 +295,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
             .publish(
                 now(),
                 GimbalRateCommand {
+                    mode: GimbalMode::Track,
                     yaw_rate_rad_s: 0.1,
                     tilt_rate_rad_s: -0.2,
                     ..Default::default()
@@ -325,7 +331,15 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
     streams.sort();
     streams.dedup();
     assert_eq!(streams, vec![30, 32, 33, 285], "{summary}");
-    assert_eq!(summary["rates"], serde_json::json!([-0.2f32, 0.1f32]));
+    // ArduPilot's servo mount takes the pitch rate in the earth frame and takes the vehicle's
+    // lean out itself (`pitch cos(yaw) - roll sin(yaw)` of the script's attitude, rotated to
+    // the gimbal's yaw 0.2): the bridge adds the lean's rate to the joint rate it wants.
+    let (roll, pitch, gimbal_yaw, yaw_rate) = (0.1f64, -0.05f64, 0.2f64, 0.1f64);
+    let lean_rate = -(pitch * gimbal_yaw.sin() + roll * gimbal_yaw.cos()) * yaw_rate;
+    let pitch_rate = summary["rates"][0].as_f64().unwrap();
+    assert!((pitch_rate - (-0.2 + lean_rate)).abs() < 1e-6, "{summary}");
+    assert_eq!(summary["rates"][1], serde_json::json!(0.1f32));
+    assert_eq!(summary["gimbal_control"], -2.0, "primary control taken");
     let geo = &summary["geo"];
     assert!(geo["dlat_deg"].as_f64().unwrap().abs() < 2e-7, "{geo}");
     assert!(geo["dlon_deg"].as_f64().unwrap().abs() < 2e-7, "{geo}");

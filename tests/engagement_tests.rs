@@ -34,11 +34,23 @@ fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> Ope
 
 #[test]
 fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre() {
+    engage(SimMount::RateServo);
+}
+
+/// The same engagement with the simulator's gimbal behaving as ArduPilot's servo mount (flags
+/// 44 beside body-frame angles, NaN rates, earth-frame pitch rates, its own levelling) and the
+/// bridge told nothing of it, as with a real ArduCopter.
+#[test]
+fn on_an_ardupilot_servo_mount_the_drop_lands_within_a_metre_too() {
+    engage(SimMount::ArdupilotServo);
+}
+
+fn engage(mount: SimMount) {
     let _serial = serial();
     let vehicle = unique_vehicle("engage");
     let dir = tempfile::tempdir().unwrap();
     let key = SigningKey::from_bytes(&[42u8; 32]);
-    let (sim, bridge) = sim_and_bridge(dir.path(), "");
+    let (sim, bridge) = sim_and_bridge_with(dir.path(), mount, "");
     let write = |name: &str, text: String| {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
@@ -125,7 +137,7 @@ fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre()
     let landed = landed.expect("the payload landed within 60 s");
     assert_eq!(released.len(), 1, "one release command: {released:?}");
     println!(
-        "released after {:?}, landed {:.2} m from the target",
+        "{mount:?}: released after {:?}, landed {:.2} m from the target",
         released[0].0, landed.miss_m
     );
     assert!(landed.miss_m < 1.0, "missed by {} m", landed.miss_m);

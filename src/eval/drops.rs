@@ -14,6 +14,10 @@ use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::FilterSpec;
 use trackdrop_gimbal::{Pointing, PointingConfig};
+use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
+use trackdrop_mavlink::profile::Autopilot as AutopilotProfile;
+use trackdrop_mavlink::state::heading_rad;
+use trackdrop_mavlink::Target;
 use trackdrop_messages::{OperatorAction, OperatorCommand, RefusalReason, TrackStatus};
 use trackdrop_planner::authorization::{self, Authorizer, OperatorKey};
 use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
@@ -36,6 +40,8 @@ enum Ending {
 }
 
 const VEHICLE: &str = "eval";
+/// The simulator's autopilot, whose conventions the bridge would apply.
+const ARDUCOPTER: AutopilotProfile = AutopilotProfile::ArduCopter;
 const UNIX_MS: u64 = 1_700_000_000_000;
 
 fn sign(key: &SigningKey, track: u32, nonce: u64) -> OperatorCommand {
@@ -66,6 +72,14 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
         },
     );
     let mut pointing = Pointing::new(PointingConfig::default());
+    let mut engagement = Engagement::new(
+        EngagementConfig::default(),
+        Target {
+            system: 1,
+            component: 1,
+            gimbal_device_id: 0,
+        },
+    );
     let planner_config = PlannerConfig {
         wind_ned_m_s: s.world.wind.mean_ned_m_s.into(),
         ..Default::default()
@@ -126,6 +140,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                     track: primary.as_ref(),
                     uav: sensing.uav.as_ref(),
                     health: None,
+                    vehicle: None,
                 },
                 &authorizer,
             );
@@ -133,15 +148,20 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                 last_refusal = decision.plan.refusal;
             }
             if let Some(g) = decision.guidance {
-                if autopilot.mode() != FlightMode::Guided {
-                    autopilot.set_mode(FlightMode::Guided, &world);
+                // As the bridge flies it: the heading held unless the planner gives one.
+                let heading = sensing.uav.as_ref().map(heading_rad);
+                if let Ok(steering) = engagement.steer(&g, heading, Some(ARDUCOPTER), now) {
+                    if steering.mode_request.is_some() {
+                        autopilot.set_mode(FlightMode::Guided, &world);
+                    }
+                    let s = steering.setpoint;
+                    let setpoint = Setpoint::Velocity {
+                        velocity_ned_m_s: s.velocity_ned_m_s.into(),
+                        yaw_rad: s.yaw_rad.is_finite().then_some(s.yaw_rad),
+                    };
+                    // Refused only outside GUIDED, which was just set.
+                    let _ = autopilot.guide(setpoint, &world);
                 }
-                let setpoint = Setpoint::Velocity {
-                    velocity_ned_m_s: g.velocity_ned_m_s.into(),
-                    yaw_rad: g.yaw_rad.is_finite().then_some(g.yaw_rad),
-                };
-                // Refused only outside GUIDED, which was just set.
-                let _ = autopilot.guide(setpoint, &world);
             }
             if decision.release.is_some() {
                 release_at.get_or_insert(t + latency_s);

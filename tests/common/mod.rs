@@ -184,18 +184,50 @@ pub fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
 /// Configs for the simulator (drop-20m, MAVLink on a free TCP port) and an autopilot bridge
 /// that connects to it, written into `dir`; `bridge_extra` is appended to the bridge's TOML.
 pub fn sim_and_bridge(dir: &Path, bridge_extra: &str) -> (PathBuf, PathBuf) {
+    sim_and_bridge_with(dir, SimMount::RateServo, bridge_extra)
+}
+
+/// The simulator's gimbal mount, and what the bridge is told of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimMount {
+    /// Its default: a rate servo that takes joint rates (the bridge needs
+    /// `gimbal_pitch_rate = "joint"`, deploy/sil/autopilot.toml says why).
+    RateServo,
+    /// ArduPilot's servo mount (`MNT1_TYPE 1`): the bridge is told nothing, as with ArduPilot.
+    ArdupilotServo,
+}
+
+/// [`sim_and_bridge`] with the simulator's gimbal behaving as `mount`.
+pub fn sim_and_bridge_with(dir: &Path, mount: SimMount, bridge_extra: &str) -> (PathBuf, PathBuf) {
     let root = env!("CARGO_MANIFEST_DIR");
     let port = free_port();
+    let mut scenario = PathBuf::from(format!("{root}/deploy/scenarios/drop-20m.toml"));
+    let bridge_mount = match mount {
+        SimMount::RateServo => "gimbal_pitch_rate = \"joint\"\n",
+        SimMount::ArdupilotServo => {
+            let text = std::fs::read_to_string(&scenario).unwrap();
+            scenario = dir.join("drop-20m-ardupilot-mount.toml");
+            std::fs::write(
+                &scenario,
+                format!("{text}\n[autopilot]\nmount = \"ardupilot_servo\"\n"),
+            )
+            .unwrap();
+            ""
+        }
+    };
     let sim = dir.join("sim.toml");
     std::fs::write(
         &sim,
-        format!("scenario = \"{root}/deploy/scenarios/drop-20m.toml\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n"),
+        format!(
+            "scenario = \"{}\"\ntcp_listen = \"127.0.0.1:{port}\"\nudp_send = \"\"\n",
+            scenario.display()
+        ),
     )
     .unwrap();
     let bridge = dir.join("autopilot.toml");
     std::fs::write(
         &bridge,
-        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n{bridge_extra}"),
+        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n{bridge_mount}{bridge_extra}"),
     )
     .unwrap();
     (sim, bridge)

@@ -3,6 +3,7 @@
 It listens on TCP as an autopilot's telemetry port does, streams known states, and checks what
 the bridge sends back against the MAVLink definitions as pymavlink decodes them:
   - SET_MESSAGE_INTERVAL for the four streams, each acknowledged;
+  - MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE taking primary control, acknowledged;
   - GIMBAL_MANAGER_SET_PITCHYAW with NaN angles and the commanded rates;
   - CAMERA_TRACKING_GEO_STATUS at the target's WGS84 position, computed here with pymap3d;
   - MAV_CMD_DO_GRIPPER release: the first attempt is left unanswered, the retry acknowledged.
@@ -35,7 +36,9 @@ NED = (10.0, -5.0, -20.0)
 LAT, LON, ALT_MSL = 47.0, 8.0, 520.0
 GIMBAL_PITCH, GIMBAL_YAW = math.radians(-60.0), 0.2  # from the horizon; in the vehicle frame
 
-summary = {"intervals": [], "rates": None, "geo": None, "gripper_attempts": 0}
+summary = {
+    "intervals": [], "rates": None, "geo": None, "gripper_attempts": 0, "gimbal_control": None
+}
 start = time.time()
 
 
@@ -62,11 +65,15 @@ def stream():
     link.mav.global_position_int_send(
         t, int(LAT * 1e7), int(LON * 1e7), int(ALT_MSL * 1000), int(-NED[2] * 1000), 0, 0, 0, 0
     )
-    # Joint angles (the bridge's `gimbal_attitude = "joints"`): pitch, then yaw in the body.
+    # As ArduPilot's servo mount sends it (AP_Mount_Backend::send_gimbal_device_attitude_status):
+    # the body-frame servo angles beside flags 44 (roll and pitch lock, yaw in the vehicle
+    # frame), every rate and delta_yaw NaN (unknown).
     q = quaternion(0.0, GIMBAL_PITCH, GIMBAL_YAW)
+    nan = float("nan")
+    flags = (mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
+             | mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME)
     link.mav.gimbal_device_attitude_status_send(
-        0, 0, t, mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, q,
-        0.0, 0.0, 0.0, 0, float("nan"), float("nan"), 0
+        0, 0, t, flags, q, nan, nan, nan, 0, nan, nan, 1
     )
 
 
@@ -87,6 +94,10 @@ def handle(m):
     if kind == "COMMAND_LONG":
         if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             summary["intervals"].append([int(m.param1), m.param2])
+            link.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+        elif m.command == mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE:
+            if summary["gimbal_control"] is None:
+                summary["gimbal_control"] = m.param1
             link.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
         elif m.command == mav.MAV_CMD_DO_GRIPPER:
             assert m.param1 == 1 and m.param2 == mav.GRIPPER_ACTION_RELEASE, m
@@ -115,6 +126,7 @@ def done():
         and summary["rates"] is not None
         and summary["geo"] is not None
         and summary["gripper_attempts"] >= 2
+        and summary["gimbal_control"] is not None
     )
 
 

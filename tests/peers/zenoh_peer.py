@@ -12,7 +12,7 @@ import time
 
 import zenoh
 
-VERSION = 3
+VERSION = 4
 
 
 def fnv1a32(text):

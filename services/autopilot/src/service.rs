@@ -6,13 +6,21 @@ use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, HEARTBEAT_DATA,
 };
 use mavlink::MavHeader;
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_messages::{topics, ReleaseCommand, ServiceState, Tracks, UavState};
+use trackdrop_mavlink::engagement::{Action, CommandRequest, Engagement, EngagementConfig};
+use trackdrop_mavlink::gimbal::MountPose;
+use trackdrop_mavlink::inbound::{Inbound, Receiver};
+use trackdrop_mavlink::outbound::{self, ReleaseMethod};
+use trackdrop_mavlink::profile::{Autopilot, GimbalAttitude, Overrides, PitchRateFrame};
+use trackdrop_mavlink::state::{heading_rad, ned_from_body};
+use trackdrop_mavlink::Target;
+use trackdrop_messages::{
+    topics, GimbalState, Name, ReleaseCommand, ServiceState, Tracks, UavState, VehicleStatus,
+};
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode, SharedCounters};
 
-use crate::convert::{self, GimbalAttitude, ReleaseMethod, Target};
-use crate::inbound::{Inbound, Receiver};
 use crate::link::{Incoming, Link};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -32,7 +40,12 @@ pub struct BridgeConfig {
     /// No heartbeat from the autopilot for this long: the link is lost, state goes stale.
     pub link_timeout_s: f64,
     pub reconnect_s: f64,
-    pub gimbal_attitude: GimbalAttitude,
+    /// Whose conventions apply; without it, the autopilot's heartbeat says.
+    pub autopilot: Option<Autopilot>,
+    /// How the mount's reported quaternion is referenced; without it, the autopilot's way.
+    pub gimbal_attitude: Option<GimbalAttitude>,
+    /// How the mount takes a pitch rate; without it, the autopilot's way.
+    pub gimbal_pitch_rate: Option<PitchRateFrame>,
     pub release: ReleaseMethod,
     pub command_timeout_s: f64,
     pub command_retries: u32,
@@ -42,6 +55,9 @@ pub struct BridgeConfig {
     pub release_valid_s: f64,
     /// Switch the autopilot to GUIDED when the planner starts sending guidance.
     pub guided_on_guidance: bool,
+    /// Guidance silent this long ends an engagement (and, after a pilot's override, lets a
+    /// new one begin).
+    pub guidance_gap_s: f64,
     /// CAMERA_TRACKING_GEO_STATUS with the primary track to the GCS; 0 sends none.
     pub geo_status_rate_hz: f64,
 }
@@ -58,13 +74,26 @@ impl Default for BridgeConfig {
             stream_rate_hz: 50.0,
             link_timeout_s: 2.0,
             reconnect_s: 0.5,
-            gimbal_attitude: GimbalAttitude::Joints,
+            autopilot: None,
+            gimbal_attitude: None,
+            gimbal_pitch_rate: None,
             release: ReleaseMethod::default(),
             command_timeout_s: 0.5,
             command_retries: 3,
             release_valid_s: 0.15,
             guided_on_guidance: true,
+            guidance_gap_s: EngagementConfig::default().guidance_gap_ns as f64 * 1e-9,
             geo_status_rate_hz: 5.0,
+        }
+    }
+}
+
+impl BridgeConfig {
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            autopilot: self.autopilot,
+            gimbal_attitude: self.gimbal_attitude,
+            gimbal_pitch_rate: self.gimbal_pitch_rate,
         }
     }
 }
@@ -92,6 +121,7 @@ impl ServiceConfig for BridgeConfig {
             ("reconnect_s", self.reconnect_s),
             ("command_timeout_s", self.command_timeout_s),
             ("release_valid_s", self.release_valid_s),
+            ("guidance_gap_s", self.guidance_gap_s),
         ];
         trackdrop_runtime::require_positive(&positive)?;
         if !(self.geo_status_rate_hz.is_finite() && (0.0..=50.0).contains(&self.geo_status_rate_hz))
@@ -113,19 +143,15 @@ impl ServiceConfig for BridgeConfig {
 
 /// A command waiting for its COMMAND_ACK.
 struct Pending {
-    command: MavCmd,
-    params: [f32; 7],
+    request: CommandRequest,
     sent_ns: u64,
     /// The last attempt went out (false: there was no link to send it on).
     delivered: bool,
     attempts: u32,
-    what: &'static str,
     /// After this the command is worth nothing and is not sent again.
     valid_until_ns: Option<u64>,
 }
 
-/// ArduCopter's GUIDED custom mode.
-const GUIDED: u32 = 4;
 /// The streams the geolocator and gimbal need.
 const STREAMS: [u32; 4] = [30, 32, 33, 285];
 
@@ -134,11 +160,11 @@ struct Bridge<'a> {
     link: Link,
     target: Target,
     sequence: u8,
-    pending: Option<Pending>,
+    /// At most one of each command: a newer one replaces its own kind only, so a gimbal
+    /// command never displaces a release waiting for its ACK.
+    pending: Vec<Pending>,
     last_heartbeat_ns: Option<u64>,
     streams_requested: bool,
-    mode: Option<u32>,
-    last_guided_request_ns: u64,
 }
 
 impl Bridge<'_> {
@@ -153,21 +179,20 @@ impl Bridge<'_> {
     }
 
     fn command(&mut self, command: MavCmd, params: [f32; 7], confirmation: u8) -> bool {
-        let message = convert::command(command, params, self.target, confirmation);
+        let message = outbound::command(command, params, self.target, confirmation);
         self.send(&message)
     }
 
-    /// Sends `command` and waits for its ACK; one that is already past `valid_until_ns` (the
+    /// Sends `request` and waits for its ACK; one that is already past `valid_until_ns` (the
     /// planner decided it too long ago) is counted and not sent.
     fn start_command(
         &mut self,
-        command: MavCmd,
-        params: [f32; 7],
-        what: &'static str,
+        request: CommandRequest,
         now: u64,
         valid_until_ns: Option<u64>,
         counters: &SharedCounters,
     ) {
+        let what = request.what;
         if let Some(until) = valid_until_ns.filter(|&until| now > until) {
             counters.reject(&format_args!(
                 "{what} arrived {} ms past its validity: not sent",
@@ -175,60 +200,90 @@ impl Bridge<'_> {
             ));
             return;
         }
-        if let Some(previous) = &self.pending {
+        if let Some(i) = self
+            .pending
+            .iter()
+            .position(|p| p.request.command == request.command)
+        {
+            let previous = self.pending.remove(i);
             tracing::warn!(
-                replaced = previous.what,
+                replaced = previous.request.what,
                 by = what,
                 "a command was still waiting for its ACK"
             );
         }
-        let delivered = self.command(command, params, 0);
-        self.pending = Some(Pending {
-            command,
-            params,
+        let delivered = self.command(request.command, request.params, 0);
+        self.pending.push(Pending {
+            request,
             sent_ns: now,
             delivered,
             attempts: u32::from(delivered),
-            what,
             valid_until_ns,
         });
     }
 
-    /// Sends the waiting command again when its ACK is overdue, or at once when the last
+    /// Sends each waiting command again when its ACK is overdue, or at once when the last
     /// attempt found no link; gives up after the retries or once it is no longer valid.
     fn retry_pending(&mut self, now: u64, counters: &SharedCounters) {
         let timeout = (self.config.command_timeout_s * 1e9) as u64;
-        let Some(p) = &mut self.pending else {
+        let mut waiting = std::mem::take(&mut self.pending);
+        waiting.retain_mut(|p| {
+            // A command that went out may still be acknowledged late, valid or not.
+            if p.delivered && now.saturating_sub(p.sent_ns) < timeout {
+                return true;
+            }
+            if p.valid_until_ns.is_some_and(|t| now > t) {
+                counters.reject(&format_args!(
+                    "{}: sent {} times without an ACK, and now too late to send again",
+                    p.request.what, p.attempts
+                ));
+                return false;
+            }
+            if p.attempts > self.config.command_retries {
+                tracing::error!(
+                    command = p.request.what,
+                    attempts = p.attempts,
+                    "no COMMAND_ACK; giving up"
+                );
+                return false;
+            }
+            // Attempts count what went out: a link that is down does not use up the retries.
+            let confirmation = p.attempts.min(255) as u8;
+            p.delivered = self.command(p.request.command, p.request.params, confirmation);
+            p.attempts += u32::from(p.delivered);
+            p.sent_ns = now;
+            true
+        });
+        self.pending = waiting;
+    }
+
+    fn acknowledged(&mut self, command: MavCmd, result: MavResult) {
+        let Some(i) = self
+            .pending
+            .iter()
+            .position(|p| p.request.command == command)
+        else {
             return;
         };
-        // A command that went out may still be acknowledged late, valid or not.
-        if p.delivered && now.saturating_sub(p.sent_ns) < timeout {
-            return;
+        let what = self.pending.remove(i).request.what;
+        match result {
+            MavResult::MAV_RESULT_ACCEPTED => {
+                tracing::info!(command = what, "accepted by the autopilot")
+            }
+            result => tracing::error!(command = what, ?result, "refused by the autopilot"),
         }
-        if p.valid_until_ns.is_some_and(|t| now > t) {
-            counters.reject(&format_args!(
-                "{}: sent {} times without an ACK, and now too late to send again",
-                p.what, p.attempts
-            ));
-            self.pending = None;
-            return;
-        }
-        if p.attempts > self.config.command_retries {
-            tracing::error!(
-                command = p.what,
-                attempts = p.attempts,
-                "no COMMAND_ACK; giving up"
-            );
-            self.pending = None;
-            return;
-        }
-        let (command, params, confirmation) = (p.command, p.params, p.attempts.min(255) as u8);
-        // Attempts count what went out: a link that is down does not use up the retries.
-        let delivered = self.command(command, params, confirmation);
-        if let Some(p) = &mut self.pending {
-            p.attempts += u32::from(delivered);
-            p.sent_ns = now;
-            p.delivered = delivered;
+    }
+
+    /// Carries out what the engagement decided (only while the link is alive).
+    fn act(&mut self, actions: Vec<Action>, now: u64, counters: &SharedCounters) {
+        for action in actions {
+            match action {
+                Action::Send(message) => {
+                    self.send(&message);
+                }
+                Action::Command(request) => self.start_command(request, now, None, counters),
+                Action::Refused(why) => counters.reject(&why),
+            }
         }
     }
 
@@ -237,6 +292,35 @@ impl Bridge<'_> {
         self.last_heartbeat_ns
             .is_some_and(|t| now.saturating_sub(t) <= timeout)
     }
+
+    fn request_streams(&mut self) {
+        let interval_us = 1e6 / self.config.stream_rate_hz;
+        for id in STREAMS {
+            self.command(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+                0,
+            );
+        }
+        self.streams_requested = true;
+    }
+}
+
+/// What the mount's rates are converted through: the latest attitude and gimbal yaw.
+fn mount_pose(uav: Option<&UavState>, gimbal: Option<&GimbalState>) -> Option<MountPose> {
+    let (uav, gimbal) = (uav?, gimbal?);
+    Some(MountPose {
+        ned_from_body: ned_from_body(uav),
+        body_rates_rad_s: Vector3::from(uav.body_rates_rad_s),
+        gimbal_yaw_rad: gimbal.yaw_rad,
+    })
+}
+
+fn mode_name(autopilot: Option<Autopilot>, custom_mode: u32) -> Name {
+    let name = autopilot
+        .and_then(|a| a.mode_name(custom_mode))
+        .unwrap_or("?");
+    Name::new(name).unwrap_or_default()
 }
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Result<(), RunError> {
@@ -246,30 +330,41 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         node.clock(),
     )
     .map_err(|e| RunError::Unavailable(format!("cannot start the MAVLink link: {e}")))?;
+    let target = Target {
+        system: config.target_system,
+        component: config.target_component,
+        gimbal_device_id: config.gimbal_device_id,
+    };
     let mut bridge = Bridge {
         config,
         link,
-        target: Target {
-            system: config.target_system,
-            component: config.target_component,
-            gimbal_device_id: config.gimbal_device_id,
-        },
+        target,
         sequence: 0,
-        pending: None,
+        pending: Vec::new(),
         last_heartbeat_ns: None,
         streams_requested: false,
-        mode: None,
-        last_guided_request_ns: 0,
     };
+    let overrides = config.overrides();
+    let mut engagement = Engagement::new(
+        EngagementConfig {
+            guided_on_guidance: config.guided_on_guidance,
+            guidance_gap_ns: (config.guidance_gap_s * 1e9) as u64,
+            ..EngagementConfig::default()
+        },
+        target,
+    );
     let mut uav_states = node.outbox(topics::UAV_STATE)?;
     let mut gimbal_states = node.outbox(topics::GIMBAL_STATE)?;
+    let mut vehicle_statuses = node.outbox(topics::VEHICLE_STATUS)?;
     let mut rate_commands = node.subscriber(topics::GIMBAL_RATE_COMMAND)?;
     let mut guidance = node.subscriber(topics::GUIDANCE_SETPOINT)?;
     let mut releases = node.subscriber(topics::RELEASE_COMMAND)?;
     let mut tracks_in = node.subscriber(topics::TRACKS)?;
     let (mut tracks, mut uav): (Option<Tracks>, Option<UavState>) = (None, None);
+    let mut gimbal: Option<GimbalState> = None;
     let mut next_geo_status_ns = 0;
-    let mut receiver = Receiver::new(bridge.target, config.gimbal_attitude);
+    let mut receiver = Receiver::new(target, overrides);
+    let mut unknown_logged = false;
     let mut next_heartbeat_ns = 0;
     node.set_state(ServiceState::Degraded)?;
 
@@ -291,37 +386,50 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                     uav = Some(state);
                     uav_states.publish(state.header.stamp_ns, state)?
                 }
-                Inbound::Gimbal(state) => gimbal_states.publish(state.header.stamp_ns, state)?,
-                Inbound::Heartbeat { custom_mode } => {
+                Inbound::Gimbal(state) => {
+                    gimbal = Some(state);
+                    gimbal_states.publish(state.header.stamp_ns, state)?
+                }
+                Inbound::Heartbeat {
+                    custom_mode,
+                    armed,
+                    autopilot,
+                } => {
                     bridge.last_heartbeat_ns = Some(arrival_ns);
-                    bridge.mode = Some(custom_mode);
+                    match autopilot {
+                        Err(e) if !unknown_logged => {
+                            tracing::error!("{e}; not guiding, gimbal state only as configured");
+                            unknown_logged = true;
+                        }
+                        _ => {}
+                    }
+                    let autopilot = receiver.autopilot();
+                    if let Some(taken) = engagement.heartbeat(custom_mode, autopilot, arrival_ns) {
+                        tracing::warn!(
+                            mode = mode_name(autopilot, taken.mode).as_str(),
+                            "the pilot took over: guidance stops until the operator authorizes again"
+                        );
+                    }
+                    let last_override = engagement.last_override();
+                    let status = VehicleStatus {
+                        autopilot: autopilot.map_or_else(Default::default, Autopilot::kind),
+                        armed,
+                        custom_mode,
+                        mode: mode_name(autopilot, custom_mode),
+                        guided: autopilot.is_some_and(|a| a.guided_mode() == custom_mode),
+                        engaged: engagement.engaged(arrival_ns),
+                        pilot_override_ns: last_override.map_or(0, |o| o.at_ns),
+                        override_mode: last_override
+                            .map(|o| mode_name(autopilot, o.mode))
+                            .unwrap_or_default(),
+                        ..Default::default()
+                    };
+                    vehicle_statuses.publish(arrival_ns, status)?;
                     if !bridge.streams_requested {
-                        let interval_us = 1e6 / config.stream_rate_hz;
-                        for id in STREAMS {
-                            bridge.command(
-                                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-                                [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-                                0,
-                            );
-                        }
-                        bridge.streams_requested = true;
+                        bridge.request_streams();
                     }
                 }
-                Inbound::Ack { command, result } => {
-                    if let Some(p) = bridge.pending.as_ref().filter(|p| p.command == command) {
-                        match result {
-                            MavResult::MAV_RESULT_ACCEPTED => {
-                                tracing::info!(command = p.what, "accepted by the autopilot")
-                            }
-                            result => tracing::error!(
-                                command = p.what,
-                                ?result,
-                                "refused by the autopilot"
-                            ),
-                        }
-                        bridge.pending = None;
-                    }
-                }
+                Inbound::Ack { command, result } => bridge.acknowledged(command, result),
                 Inbound::Text { severity, text } => {
                     tracing::info!(?severity, "autopilot: {text}")
                 }
@@ -348,32 +456,19 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             ServiceState::Degraded
         })?;
 
+        let mount = overrides.mount(receiver.autopilot());
         node.drain(&mut rate_commands, |c| {
-            if let Some(m) = convert::gimbal_rates(&c, bridge.target) {
-                if alive {
-                    bridge.send(&m);
-                }
-            } else {
-                counters.reject(&"a gimbal rate command with NaN");
+            if alive {
+                let pose = mount_pose(uav.as_ref(), gimbal.as_ref());
+                let actions = engagement.gimbal(&c, mount, pose.as_ref());
+                bridge.act(actions, now, &counters);
             }
         })?;
         node.drain(&mut guidance, |g| {
-            if !alive {
-                return;
-            }
-            if config.guided_on_guidance
-                && bridge.mode != Some(GUIDED)
-                && now.saturating_sub(bridge.last_guided_request_ns) > 1_000_000_000
-            {
-                let (cmd, params) = convert::set_guided();
-                bridge.start_command(cmd, params, "set GUIDED", now, None, &counters);
-                bridge.last_guided_request_ns = now;
-            }
-            match convert::guidance(&g, bridge.target) {
-                Some(m) => {
-                    bridge.send(&m);
-                }
-                None => counters.reject(&"a guidance setpoint with NaN"),
+            if alive {
+                let heading = uav.as_ref().map(heading_rad);
+                let actions = engagement.guidance(&g, heading, receiver.autopilot(), now);
+                bridge.act(actions, now, &counters);
             }
         })?;
         let mut release: Option<ReleaseCommand> = None;
@@ -385,15 +480,20 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 predicted_miss_m = r.predicted_miss_m,
                 "release command from the planner"
             );
-            let (cmd, params) = convert::release(config.release);
+            let (command, params) = outbound::release(config.release);
             let valid_until = r.header.stamp_ns + (config.release_valid_s * 1e9) as u64;
-            bridge.start_command(cmd, params, "release", now, Some(valid_until), &counters);
+            let request = CommandRequest {
+                command,
+                params,
+                what: "release",
+            };
+            bridge.start_command(request, now, Some(valid_until), &counters);
         }
         bridge.retry_pending(now, &counters);
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         if config.geo_status_rate_hz > 0.0 && alive && now >= next_geo_status_ns {
             if let (Some(t), Some(u)) = (&tracks, &uav) {
-                bridge.send(&convert::geo_status(t, u));
+                bridge.send(&outbound::geo_status(t, u));
             }
             next_geo_status_ns = now + (1e9 / config.geo_status_rate_hz) as u64;
         }

@@ -129,6 +129,8 @@ impl Interpolate for Body {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Gimbal {
     joints: GimbalJoints,
+    /// The roll joint, about the optical axis.
+    roll_rad: f64,
     rates: (f64, f64),
 }
 
@@ -136,6 +138,7 @@ impl Interpolate for Gimbal {
     fn interpolate(&self, other: &Self, f: f64) -> Self {
         Gimbal {
             joints: self.joints.interpolate(&other.joints, f),
+            roll_rad: self.roll_rad + (other.roll_rad - self.roll_rad) * f,
             rates: (
                 self.rates.0 + (other.rates.0 - self.rates.0) * f,
                 self.rates.1 + (other.rates.1 - self.rates.1) * f,
@@ -224,7 +227,13 @@ impl Locator {
 
     /// A gimbal state received at `now_ns`.
     pub fn add_gimbal(&mut self, g: &GimbalState, now_ns: u64) -> Result<(), StateRejected> {
-        let numbers = [g.yaw_rad, g.tilt_rad, g.yaw_rate_rad_s, g.tilt_rate_rad_s];
+        let numbers = [
+            g.yaw_rad,
+            g.tilt_rad,
+            g.roll_rad,
+            g.yaw_rate_rad_s,
+            g.tilt_rate_rad_s,
+        ];
         if !numbers.iter().all(|v| v.is_finite()) {
             return Err(StateRejected::NotFinite);
         }
@@ -236,6 +245,7 @@ impl Locator {
                     yaw_rad: g.yaw_rad,
                     tilt_rad: g.tilt_rad,
                 },
+                roll_rad: g.roll_rad,
                 rates: (g.yaw_rate_rad_s, g.tilt_rate_rad_s),
             },
         )?)
@@ -255,6 +265,7 @@ impl Locator {
             velocity_ned_m_s: b.velocity,
             body_rates_rad_s: b.rates,
             joints: g.joints,
+            gimbal_roll_rad: g.roll_rad,
             joint_rates_rad_s: g.rates,
         })
     }

@@ -89,6 +89,9 @@ pub struct Authorizer {
     last_nonce: HashMap<u32, u64>,
     current: Option<Authorization>,
     aborted: bool,
+    /// How many authorizations were accepted so far: a planner that must wait for the
+    /// operator to decide again compares it with the count it saw.
+    accepted: u64,
 }
 
 impl Authorizer {
@@ -108,6 +111,7 @@ impl Authorizer {
             last_nonce: HashMap::new(),
             current: None,
             aborted: false,
+            accepted: 0,
         })
     }
 
@@ -129,7 +133,13 @@ impl Authorizer {
         });
         // A fresh, signed authorization after an abort is the operator deciding again.
         self.aborted = false;
+        self.accepted += 1;
         Ok(())
+    }
+
+    /// How many authorizations have been accepted, ever.
+    pub fn accepted(&self) -> u64 {
+        self.accepted
     }
 
     fn verify(&mut self, command: &OperatorCommand) -> Result<(), AuthError> {

@@ -10,7 +10,7 @@ use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, Release
 use trackdrop_ballistics::{Drag, Environment};
 use trackdrop_messages::{
     GuidanceSetpoint, Health, PlannerState, RefusalReason, ReleaseCommand, ReleasePlan,
-    ServiceState, SetpointKind, SupervisedState, Track, TrackStatus, UavState,
+    ServiceState, SetpointKind, SupervisedState, Track, TrackStatus, UavState, VehicleStatus,
 };
 
 use crate::authorization::Authorizer;
@@ -139,6 +139,8 @@ pub struct Inputs<'a> {
     pub track: Option<&'a Track>,
     pub uav: Option<&'a UavState>,
     pub health: Option<&'a Health>,
+    /// The autopilot bridge's word on the vehicle: the pilot's overrides.
+    pub vehicle: Option<&'a VehicleStatus>,
 }
 
 /// What the planner wants now.
@@ -155,6 +157,11 @@ pub struct Planner {
     /// Too close to (or past) the target to release on this pass: falling back behind it.
     repositioning: bool,
     fit: TargetFit,
+    /// The newest pilot override seen (companion clock).
+    last_override_ns: u64,
+    /// Since that override, the authorizer's count of accepted authorizations: while it has
+    /// not grown, the operator has not decided again.
+    overridden_at_accepted: Option<u64>,
 }
 
 /// Even-odd rule.
@@ -232,6 +239,8 @@ impl Planner {
             plans: 0,
             repositioning: false,
             fit: TargetFit::new(config.fit_window_s, config.fit_variance_inflation),
+            last_override_ns: 0,
+            overridden_at_accepted: None,
             config,
         }
     }
@@ -336,6 +345,23 @@ impl Planner {
             plan.refusal = RefusalReason::AutopilotLinkLost;
             return decision(plan, None);
         };
+        // The pilot (or a ground station) took the vehicle: no guidance and no release until
+        // the operator authorizes again.
+        if let Some(at) = inputs
+            .vehicle
+            .map(|v| v.pilot_override_ns)
+            .filter(|&at| at > self.last_override_ns)
+        {
+            self.last_override_ns = at;
+            self.overridden_at_accepted = Some(authorizer.accepted());
+        }
+        if self.overridden_at_accepted == Some(authorizer.accepted()) {
+            if !self.released {
+                plan.state = PlannerState::Refused;
+            }
+            plan.refusal = RefusalReason::PilotOverride;
+            return decision(plan, None);
+        }
         if self.released {
             // Done: stop where we are.
             let hold = GuidanceSetpoint {

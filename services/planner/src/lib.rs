@@ -63,11 +63,12 @@ pub fn run<T: Transport>(
     let mut tracks_in = node.subscriber(topics::TRACKS)?;
     let mut uav_in = node.subscriber(topics::UAV_STATE)?;
     let mut health_in = node.subscriber(topics::HEALTH)?;
+    let mut vehicle_in = node.subscriber(topics::VEHICLE_STATUS)?;
     let mut operator_in = node.subscriber(topics::OPERATOR_COMMAND)?;
     let mut plans = node.outbox(topics::RELEASE_PLAN)?;
     let mut guidance = node.outbox(topics::GUIDANCE_SETPOINT)?;
     let mut releases = node.outbox(topics::RELEASE_COMMAND)?;
-    let (mut tracks, mut uav, mut health) = (None, None, None);
+    let (mut tracks, mut uav, mut health, mut vehicle) = (None, None, None, None);
     let period_ns = (1e9 / config.rate_hz) as u64;
     let mut next_ns = node.now_ns();
     let mut last_state = PlannerState::Idle;
@@ -84,6 +85,7 @@ pub fn run<T: Transport>(
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         node.drain(&mut uav_in, |u| uav = Some(u))?;
         node.drain(&mut health_in, |h| health = Some(h))?;
+        node.drain(&mut vehicle_in, |v| vehicle = Some(v))?;
         let now = node.now_ns();
         if now >= next_ns {
             let track = tracks
@@ -96,6 +98,7 @@ pub fn run<T: Transport>(
                     track: track.as_ref(),
                     uav: uav.as_ref(),
                     health: health.as_ref(),
+                    vehicle: vehicle.as_ref(),
                 },
                 &authorizer,
             );

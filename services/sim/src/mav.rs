@@ -22,10 +22,15 @@ use trackdrop_control::Rates;
 use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::GimbalJoints;
+use trackdrop_mavlink::profile::Autopilot as Profile;
+use trackdrop_mavlink::units::{
+    cm_s_from_m_s, deg_e7_from_deg, deg_from_deg_e7, mm_from_m, pitch_from_tilt, tilt_from_pitch,
+};
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget, Refusal};
+use trackdrop_sim::mount::MountKind;
 use trackdrop_sim::scenario::AutopilotSpec;
 use trackdrop_sim::vehicle::Setpoint;
-use trackdrop_sim::world::World;
+use trackdrop_sim::world::{GimbalReading, World};
 
 /// MAV_COMP_ID_AUTOPILOT1: ArduPilot sends everything, its gimbal's status included, from here.
 pub const AUTOPILOT_COMPONENT: u8 = 1;
@@ -55,15 +60,23 @@ impl Outgoing {
     }
 }
 
-/// ArduCopter's custom_mode numbers.
-pub fn custom_mode(mode: FlightMode) -> u32 {
+/// The simulator is an ArduCopter: its modes are ArduCopter's, by name.
+const COPTER: Profile = Profile::ArduCopter;
+
+fn mode_name(mode: FlightMode) -> &'static str {
     match mode {
-        FlightMode::Stabilize => 0,
-        FlightMode::Auto => 3,
-        FlightMode::Guided => 4,
-        FlightMode::Loiter => 5,
-        FlightMode::Land => 9,
+        FlightMode::Stabilize => "STABILIZE",
+        FlightMode::Auto => "AUTO",
+        FlightMode::Guided => "GUIDED",
+        FlightMode::Loiter => "LOITER",
+        FlightMode::Land => "LAND",
     }
+}
+
+/// ArduCopter's custom_mode number for `mode`.
+pub fn custom_mode(mode: FlightMode) -> u32 {
+    // Every name above is one of ArduCopter's (tested).
+    COPTER.mode_number(mode_name(mode)).unwrap_or_default()
 }
 
 fn mode_from_custom(custom: u32) -> Option<FlightMode> {
@@ -75,16 +88,7 @@ fn mode_from_custom(custom: u32) -> Option<FlightMode> {
         FlightMode::Land,
     ]
     .into_iter()
-    .find(|m| custom_mode(*m) == custom)
-}
-
-/// Gimbal pitch from the horizon (MAVLink) to tilt from nadir (trackdrop), and back.
-pub fn tilt_from_pitch(pitch_rad: f64) -> f64 {
-    pitch_rad + std::f64::consts::FRAC_PI_2
-}
-
-pub fn pitch_from_tilt(tilt_rad: f64) -> f64 {
-    tilt_rad - std::f64::consts::FRAC_PI_2
+    .find(|m| Some(mode_name(*m)) == COPTER.mode_name(custom))
 }
 
 pub struct MavlinkFace {
@@ -95,6 +99,7 @@ pub struct MavlinkFace {
     default_period_s: f64,
     /// Gimbal targets stay as they are for a field given as NaN.
     gimbal_joints: GimbalJoints,
+    mount: MountKind,
     pub counters: FaceCounters,
 }
 
@@ -113,6 +118,7 @@ impl MavlinkFace {
             next_due_s: BTreeMap::new(),
             default_period_s: 1.0 / spec.default_rate_hz,
             gimbal_joints: GimbalJoints::default(),
+            mount: spec.mount,
             counters: FaceCounters::default(),
         }
     }
@@ -227,8 +233,8 @@ impl MavlinkFace {
             _ => return None,
         };
         let point = self.home.to_ned(&Wgs84 {
-            latitude_deg: f64::from(t.lat_int) * 1e-7,
-            longitude_deg: f64::from(t.lon_int) * 1e-7,
+            latitude_deg: deg_from_deg_e7(t.lat_int),
+            longitude_deg: deg_from_deg_e7(t.lon_int),
             altitude_m,
         });
         let velocity = Vector3::new(t.vx, t.vy, t.vz).cast::<f64>();
@@ -354,6 +360,12 @@ impl MavlinkFace {
                 self.release(autopilot, world, &mut extra)
             }
             MavCmd::MAV_CMD_DO_SET_SERVO => MavResult::MAV_RESULT_ACCEPTED,
+            // ArduPilot records the primary controller and enforces nothing
+            // (`AP_Mount_Backend::handle_command_do_gimbal_manager_configure`).
+            MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE if (-3.0..=255.0).contains(&p[0]) => {
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE => MavResult::MAV_RESULT_FAILED,
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
         };
         if result != MavResult::MAV_RESULT_ACCEPTED {
@@ -449,13 +461,13 @@ impl MavlinkFace {
                         let (_, _, yaw) = reading.ned_from_body.euler_angles();
                         MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                             time_boot_ms,
-                            lat: (wgs.latitude_deg * 1e7).round() as i32,
-                            lon: (wgs.longitude_deg * 1e7).round() as i32,
-                            alt: (wgs.altitude_m * 1e3).round() as i32,
-                            relative_alt: (reading.height_above_ground_m * 1e3).round() as i32,
-                            vx: (v.x * 100.0).round() as i16,
-                            vy: (v.y * 100.0).round() as i16,
-                            vz: (v.z * 100.0).round() as i16,
+                            lat: deg_e7_from_deg(wgs.latitude_deg).unwrap_or_default(),
+                            lon: deg_e7_from_deg(wgs.longitude_deg).unwrap_or_default(),
+                            alt: mm_from_m(wgs.altitude_m),
+                            relative_alt: mm_from_m(reading.height_above_ground_m),
+                            vx: cm_s_from_m_s(v.x),
+                            vy: cm_s_from_m_s(v.y),
+                            vz: cm_s_from_m_s(v.z),
                             hdg: (yaw.to_degrees().rem_euclid(360.0) * 100.0).round() as u16,
                         })
                     }
@@ -464,31 +476,53 @@ impl MavlinkFace {
             }
             285 => {
                 let (reading, delay_s) = world.read_gimbal();
-                let j = reading.joints;
-                let q =
-                    UnitQuaternion::from_euler_angles(0.0, pitch_from_tilt(j.tilt_rad), j.yaw_rad);
                 Some(Outgoing {
                     delay_s,
-                    message: MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(
-                        GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
-                            time_boot_ms: (reading.measured_at_s * 1e3) as u32,
-                            q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
-                            angular_velocity_x: 0.0,
-                            angular_velocity_y: reading.rates.tilt_rad_s as f32,
-                            angular_velocity_z: reading.rates.yaw_rad_s as f32,
-                            failure_flags: GimbalDeviceErrorFlags::empty(),
-                            flags: GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
-                            target_system: 0,
-                            target_component: 0,
-                            delta_yaw: j.yaw_rad as f32,
-                            delta_yaw_velocity: reading.rates.yaw_rad_s as f32,
-                            gimbal_device_id: GIMBAL_DEVICE_ID,
-                        },
-                    ),
+                    message: MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(gimbal_status(
+                        &reading, self.mount,
+                    )),
                 })
             }
             _ => None,
         }
+    }
+}
+
+/// The gimbal's status as the mount reports it. The rate servo: its joints, with their rates.
+/// ArduPilot's servo mount (`AP_Mount_Backend::send_gimbal_device_attitude_status`): the
+/// body-frame servo angles, roll included, beside flags 44, every rate and `delta_yaw` NaN.
+/// (ArduPilot reports the angles it demands of its servos; these are the servos' own.)
+fn gimbal_status(reading: &GimbalReading, mount: MountKind) -> GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+    let j = reading.joints;
+    let q =
+        UnitQuaternion::from_euler_angles(reading.roll_rad, pitch_from_tilt(j.tilt_rad), j.yaw_rad);
+    let status = GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+        time_boot_ms: (reading.measured_at_s * 1e3) as u32,
+        q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+        angular_velocity_x: 0.0,
+        angular_velocity_y: reading.rates.tilt_rad_s as f32,
+        angular_velocity_z: reading.rates.yaw_rad_s as f32,
+        failure_flags: GimbalDeviceErrorFlags::empty(),
+        flags: GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
+        target_system: 0,
+        target_component: 0,
+        delta_yaw: j.yaw_rad as f32,
+        delta_yaw_velocity: reading.rates.yaw_rad_s as f32,
+        gimbal_device_id: GIMBAL_DEVICE_ID,
+    };
+    match mount {
+        MountKind::RateServo => status,
+        MountKind::ArdupilotServo => GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+            angular_velocity_x: f32::NAN,
+            angular_velocity_y: f32::NAN,
+            angular_velocity_z: f32::NAN,
+            flags: GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+                | GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_PITCH_LOCK
+                | GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
+            delta_yaw: f32::NAN,
+            delta_yaw_velocity: f32::NAN,
+            ..status
+        },
     }
 }
 

@@ -136,7 +136,8 @@ pub fn run<T: Transport>(
 
     let mut world = World::new(scenario.world.clone(), scenario.seed);
     let mut autopilot = Autopilot::new(scenario.airborne_at_start())
-        .with_gripper_delay(scenario.autopilot.gripper_delay_s);
+        .with_gripper_delay(scenario.autopilot.gripper_delay_s)
+        .with_mount(scenario.autopilot.mount);
     let mut frame_rng = ChaCha8Rng::seed_from_u64(scenario.seed);
     frame_rng.set_stream(3);
     let start_ns = node.now_ns();

@@ -3,8 +3,9 @@
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
-use trackdrop_autopilot::convert::{GimbalAttitude, Target};
-use trackdrop_autopilot::inbound::{Inbound, Receiver};
+use trackdrop_mavlink::inbound::{Inbound, Receiver};
+use trackdrop_mavlink::profile::{Autopilot, GimbalAttitude, Overrides};
+use trackdrop_mavlink::Target;
 
 const TARGET: Target = Target {
     system: 1,
@@ -25,8 +26,14 @@ impl Link {
         } else {
             GimbalAttitude::Earth
         };
+        // Half the inputs learn the autopilot from their own heartbeats.
+        let overrides = Overrides {
+            autopilot: (selector & 2 == 0).then_some(Autopilot::ArduCopter),
+            gimbal_attitude: Some(frame),
+            gimbal_pitch_rate: None,
+        };
         Self {
-            receiver: Receiver::new(TARGET, frame),
+            receiver: Receiver::new(TARGET, overrides),
             arrival_ns: 1_000_000_000_000,
         }
     }
@@ -47,7 +54,13 @@ impl Link {
             ),
             Inbound::Gimbal(g) => (
                 g.header.stamp_ns,
-                vec![g.yaw_rad, g.tilt_rad, g.yaw_rate_rad_s, g.tilt_rate_rad_s],
+                vec![
+                    g.yaw_rad,
+                    g.tilt_rad,
+                    g.roll_rad,
+                    g.yaw_rate_rad_s,
+                    g.tilt_rate_rad_s,
+                ],
             ),
             _ => return,
         };

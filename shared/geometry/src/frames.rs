@@ -34,6 +34,13 @@ pub fn base_from_cam(joints: GimbalJoints) -> Rotation3<f64> {
         * base_from_cam_at_rest()
 }
 
+/// [`base_from_cam`] for a gimbal that rolls too: the roll joint turns the camera about its own
+/// optical axis, innermost, as a mount's quaternion in Euler order (yaw, pitch, roll) holds it
+/// (ArduPilot's `AP_Mount_Backend.cpp`: `Quaternion::from_euler(roll, pitch, yaw)`).
+pub fn base_from_cam_rolled(joints: GimbalJoints, roll_rad: f64) -> Rotation3<f64> {
+    base_from_cam(joints) * Rotation3::from_axis_angle(&Vector3::z_axis(), roll_rad)
+}
+
 /// How the gimbal base sits on the body: a rotation and the lever arm P_delta from the centre
 /// of gravity (where the autopilot's position refers) to the gimbal's rotation centre.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -86,6 +93,26 @@ mod tests {
         let on_plane = turned / turned.z * 10.0;
         assert!((on_plane.x - 10.0 * 0.3f64.tan() * 0.5f64.cos()).abs() < 1e-12);
         assert!((on_plane.y - 10.0 * 0.3f64.tan() * 0.5f64.sin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_roll_joint_turns_the_image_about_the_optical_axis_and_leaves_the_axis() {
+        let joints = GimbalJoints {
+            yaw_rad: 0.4,
+            tilt_rad: 0.6,
+        };
+        let rolled = base_from_cam_rolled(joints, 0.2);
+        let plain = base_from_cam(joints);
+        assert!((rolled * Vector3::z() - plain * Vector3::z()).norm() < 1e-15);
+        let angle = (rolled * Vector3::x()).angle(&(plain * Vector3::x()));
+        assert!((angle - 0.2).abs() < 1e-12);
+        // Looking ahead, a positive roll lowers the image's right side, as a body's roll does.
+        let ahead = GimbalJoints {
+            yaw_rad: 0.0,
+            tilt_rad: std::f64::consts::FRAC_PI_2,
+        };
+        let right = base_from_cam_rolled(ahead, 0.1) * Vector3::x();
+        assert!((right - Vector3::new(0.0, 0.1f64.cos(), 0.1f64.sin())).norm() < 1e-15);
     }
 
     #[test]

@@ -4,7 +4,7 @@ use nalgebra::{Rotation3, Unit, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::features::{platform_features, Features};
-use crate::frames::base_from_cam;
+use crate::frames::base_from_cam_rolled;
 use crate::ground::{Ground, GroundError};
 use crate::{CameraError, CameraModel, GimbalJoints, Mount};
 
@@ -18,6 +18,9 @@ pub struct Pose {
     /// (p, q, r) about the body FRD axes.
     pub body_rates_rad_s: Vector3<f64>,
     pub joints: GimbalJoints,
+    /// The gimbal's roll joint, about the optical axis; 0 on a two-axis gimbal.
+    #[serde(default)]
+    pub gimbal_roll_rad: f64,
     /// (yaw, tilt) joint rates.
     pub joint_rates_rad_s: (f64, f64),
 }
@@ -56,7 +59,7 @@ impl Geolocator {
     pub fn ned_from_cam(&self, pose: &Pose) -> Rotation3<f64> {
         pose.ned_from_body.to_rotation_matrix()
             * self.mount.body_from_base.to_rotation_matrix()
-            * base_from_cam(pose.joints)
+            * base_from_cam_rolled(pose.joints, pose.gimbal_roll_rad)
     }
 
     /// The camera's position: the autopilot's plus the lever arm P_delta.
@@ -70,7 +73,11 @@ impl Geolocator {
         {
             return Err(GeolocateError::Pose("position or attitude"));
         }
-        if !finite(&[pose.joints.yaw_rad, pose.joints.tilt_rad]) {
+        if !finite(&[
+            pose.joints.yaw_rad,
+            pose.joints.tilt_rad,
+            pose.gimbal_roll_rad,
+        ]) {
             return Err(GeolocateError::Pose("gimbal angles"));
         }
         Ok(())

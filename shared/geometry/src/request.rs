@@ -182,6 +182,7 @@ impl Request {
                 yaw_rad: self.gimbal.yaw_deg.to_radians(),
                 tilt_rad: self.gimbal.tilt_deg.to_radians(),
             },
+            gimbal_roll_rad: 0.0,
             joint_rates_rad_s: (
                 self.gimbal.yaw_rate_deg_s.to_radians(),
                 self.gimbal.tilt_rate_deg_s.to_radians(),

@@ -83,6 +83,9 @@ pub enum RefusalReason {
     DispersionTooLarge,
     UpstreamUnhealthy,
     AutopilotLinkLost,
+    /// The pilot or a ground station took the vehicle out of guided during the engagement;
+    /// nothing is released until the operator authorizes again.
+    PilotOverride,
 }
 
 /// The planner's current solution of paper eq 3, published continuously.

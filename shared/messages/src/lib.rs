@@ -38,7 +38,7 @@ pub use health::{
 };
 pub use operator::{CredentialScheme, Credentials, OperatorAction, OperatorCommand};
 pub use perception::{Detection, Detections, Observation, PlatformFeatures, MAX_DETECTIONS};
-pub use state::{AltitudeSource, GimbalState, UavState};
+pub use state::{AltitudeSource, AutopilotKind, GimbalState, UavState, VehicleStatus};
 pub use topic::{
     topics, visit_topic, FrameTopic, Topic, TopicVisitor, UnknownTopic, MESSAGE_TOPIC_NAMES,
 };
@@ -49,7 +49,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire and shared-memory layout. Bump it on any change to a message's fields;
 /// the golden-bytes tests in `wire` fail until the pinned bytes are renewed on purpose.
-pub const SCHEMA_VERSION: u16 = 3;
+pub const SCHEMA_VERSION: u16 = 4;
 
 /// A message that can travel on a topic: plain data, shareable in place, serializable.
 pub trait Message:

@@ -3,7 +3,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-use crate::{impl_message, Header};
+use crate::{impl_message, Header, Name};
 
 /// Where `UavState::height_above_ground_m` comes from; the paper notes that altitude is the
 /// least accurate input, so consumers may weigh it by source.
@@ -40,15 +40,50 @@ pub struct UavState {
 
 /// Gimbal joint angles under trackdrop's convention: yaw about the base z-axis (positive turns
 /// right, seen from above), tilt from nadir (0 looks straight down, positive raises the axis
-/// toward the nose).
+/// toward the nose), and a roll joint about the optical axis, innermost (0 on a two-axis
+/// gimbal; a servo mount that levels roll reports it).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 pub struct GimbalState {
     pub header: Header,
     pub yaw_rad: f64,
     pub tilt_rad: f64,
+    pub roll_rad: f64,
     pub yaw_rate_rad_s: f64,
     pub tilt_rate_rad_s: f64,
 }
 
-impl_message!(UavState, GimbalState);
+/// Which autopilot the bridge talks to, as it identified it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub enum AutopilotKind {
+    /// No heartbeat yet, or one from an autopilot whose conventions are not known.
+    #[default]
+    Unknown,
+    ArduCopter,
+    ArduPlane,
+    ArduRover,
+}
+
+/// What the autopilot's heartbeat says of the vehicle, and whether the bridge is flying it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct VehicleStatus {
+    pub header: Header,
+    pub autopilot: AutopilotKind,
+    pub armed: bool,
+    /// The autopilot's own mode number, and its name ("?" for a number it does not have).
+    pub custom_mode: u32,
+    pub mode: Name,
+    /// The vehicle is in its autopilot's guided mode.
+    pub guided: bool,
+    /// The planner's guidance is reaching the vehicle.
+    pub engaged: bool,
+    /// When (companion clock) the pilot or a ground station last switched the vehicle out of
+    /// the bridge's hands during an engagement; 0: never. A newer value ends the engagement.
+    pub pilot_override_ns: u64,
+    /// The mode it was switched to then.
+    pub override_mode: Name,
+}
+
+impl_message!(UavState, GimbalState, VehicleStatus);

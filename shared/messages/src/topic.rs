@@ -63,6 +63,7 @@ pub mod topics {
     pub const DETECTIONS: Topic<Detections> = Topic::new("detector/detections");
     pub const UAV_STATE: Topic<UavState> = Topic::new("autopilot/uav_state");
     pub const GIMBAL_STATE: Topic<GimbalState> = Topic::new("autopilot/gimbal_state");
+    pub const VEHICLE_STATUS: Topic<VehicleStatus> = Topic::new("autopilot/vehicle_status");
     pub const OBSERVATIONS: Topic<Observation> = Topic::new("geolocator/observations");
     pub const TRACKS: Topic<Tracks> = Topic::new("fusion/tracks");
     pub const GIMBAL_RATE_COMMAND: Topic<GimbalRateCommand> = Topic::new("gimbal/rate_command");
@@ -114,6 +115,7 @@ message_topics!(
     DETECTIONS,
     UAV_STATE,
     GIMBAL_STATE,
+    VEHICLE_STATUS,
     OBSERVATIONS,
     TRACKS,
     GIMBAL_RATE_COMMAND,

@@ -27,6 +27,7 @@ fn pose(tilt_rad: f64, tilt_rate_rad_s: f64) -> Pose {
             yaw_rad: 0.1,
             tilt_rad,
         },
+        gimbal_roll_rad: 0.0,
         joint_rates_rad_s: (0.0, tilt_rate_rad_s),
     }
 }

@@ -5,9 +5,9 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use trackdrop_control::Rates;
-use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::GimbalJoints;
 
+use crate::mount::{Mount, MountInput, MountKind};
 use crate::script::{GimbalScript, Mission};
 use crate::vehicle::Setpoint;
 use crate::world::{Commands, World};
@@ -49,8 +49,10 @@ pub enum Refusal {
 
 /// ArduPilot stops a guided velocity that is not renewed within this time.
 const GUIDED_VELOCITY_TIMEOUT_S: f64 = 3.0;
-/// How quickly the gimbal turns toward an angle target.
-const ANGLE_GAIN_PER_S: f64 = 4.0;
+/// ArduCopter's WP_YAW_BEHAVIOR default (2, LOOK_AT_NEXT_WP) turns the nose along the desired
+/// horizontal velocity once it is above 5% of WPNAV_SPEED (10 m/s by default)
+/// (`AC_PosControl::calculate_yaw_and_rate_yaw`, used by `ArduCopter/autoyaw.cpp`).
+const LOOK_AT_NEXT_WP_MIN_SPEED_M_S: f64 = 0.5;
 
 pub struct Autopilot {
     mode: FlightMode,
@@ -58,7 +60,10 @@ pub struct Autopilot {
     guided: Option<(Setpoint, f64)>,
     hold_at: Option<Vector3<f64>>,
     gimbal: GimbalTarget,
+    mount: Mount,
     mission_started_at_s: f64,
+    /// The heading GUIDED holds while setpoints give none and the vehicle is slow.
+    guided_yaw_rad: Option<f64>,
     /// From the release command to the payload leaving the hook (the gripper's travel).
     gripper_delay_s: f64,
     release_at_s: Option<f64>,
@@ -77,9 +82,19 @@ impl Autopilot {
             guided: None,
             hold_at: None,
             gimbal: GimbalTarget::Script,
+            mount: Mount::new(MountKind::default()),
             mission_started_at_s: 0.0,
+            guided_yaw_rad: None,
             gripper_delay_s: 0.0,
             release_at_s: None,
+        }
+    }
+
+    /// A mount controller of `kind` instead of the rate servo.
+    pub fn with_mount(self, kind: MountKind) -> Self {
+        Self {
+            mount: Mount::new(kind),
+            ..self
         }
     }
 
@@ -105,6 +120,7 @@ impl Autopilot {
         }
         self.hold_at = Some(world.vehicle().position_ned_m);
         self.guided = None;
+        self.guided_yaw_rad = None;
         self.mode = mode;
     }
 
@@ -188,6 +204,24 @@ impl Autopilot {
         }
     }
 
+    /// A guided setpoint with the heading ArduCopter gives it: its own yaw if it has one, else
+    /// along the desired horizontal velocity when that is fast enough, else the heading held.
+    fn look_at_next_wp(&mut self, setpoint: Setpoint, world: &World) -> Setpoint {
+        let vehicle = world.vehicle();
+        let desired = world
+            .config()
+            .vehicle
+            .desired_velocity(vehicle, &setpoint)
+            .xy();
+        let yaw = match setpoint.yaw_rad() {
+            Some(yaw) => yaw,
+            None if desired.norm() > LOOK_AT_NEXT_WP_MIN_SPEED_M_S => desired.y.atan2(desired.x),
+            None => self.guided_yaw_rad.unwrap_or(vehicle.yaw_rad),
+        };
+        self.guided_yaw_rad = Some(yaw);
+        setpoint.with_yaw(yaw)
+    }
+
     /// The world's commands now.
     pub fn commands(
         &mut self,
@@ -216,7 +250,7 @@ impl Autopilot {
                         self.hold_at = Some(world.vehicle().position_ned_m);
                         self.hold(world)
                     }
-                    Some((setpoint, _)) => setpoint,
+                    Some((setpoint, _)) => self.look_at_next_wp(setpoint, world),
                     None => self.hold(world),
                 },
                 FlightMode::Stabilize | FlightMode::Loiter => self.hold(world),
@@ -227,17 +261,78 @@ impl Autopilot {
             }
         };
         let current = world.truth().gimbal.angles;
-        let gimbal_rates = match self.gimbal {
-            GimbalTarget::Script => script.command(now, current, world.joints_toward_target()),
-            GimbalTarget::Rates(rates) => rates,
-            GimbalTarget::Angles(joints) => Rates {
-                yaw_rad_s: ANGLE_GAIN_PER_S * wrap_pi(joints.yaw_rad - current.yaw_rad),
-                tilt_rad_s: ANGLE_GAIN_PER_S * (joints.tilt_rad - current.tilt_rad),
-            },
+        let input = match self.gimbal {
+            GimbalTarget::Script => {
+                MountInput::Rates(script.command(now, current, world.joints_toward_target()))
+            }
+            GimbalTarget::Rates(rates) => MountInput::Rates(rates),
+            GimbalTarget::Angles(joints) => MountInput::Angles(joints),
         };
+        let drive = self
+            .mount
+            .drive(input, current, &world.vehicle().ned_from_body, now);
         Commands {
             setpoint,
-            gimbal_rates,
+            gimbal_rates: drive.rates,
+            gimbal_roll_rad: drive.roll_rad,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::tests::config;
+
+    /// Flies `setpoint` in GUIDED for `seconds`, renewing it as a companion would, and returns
+    /// the heading reached.
+    fn heading_after(setpoint: Setpoint, seconds: f64) -> f64 {
+        let mut world = World::new(config(), 1);
+        let mut autopilot = Autopilot::new(true);
+        autopilot.set_mode(FlightMode::Guided, &world);
+        let (mission, script) = (Mission::default(), GimbalScript::default());
+        let dt = 0.01;
+        for k in 0..(seconds / dt) as usize {
+            if k % 10 == 0 {
+                autopilot.guide(setpoint, &world).unwrap();
+            }
+            let commands = autopilot.commands(&world, &mission, &script);
+            world.step(dt, &commands);
+        }
+        world.vehicle().yaw_rad
+    }
+
+    #[test]
+    fn guided_without_a_yaw_turns_the_nose_along_the_velocity_as_arducopter_does() {
+        let north_east = Vector3::new(2.0, 2.0, 0.0);
+        let along = heading_after(
+            Setpoint::Velocity {
+                velocity_ned_m_s: north_east,
+                yaw_rad: None,
+            },
+            3.0,
+        );
+        assert!(
+            (along - std::f64::consts::FRAC_PI_4).abs() < 0.02,
+            "{along}"
+        );
+        // Below 0.5 m/s the heading stays.
+        let slow = heading_after(
+            Setpoint::Velocity {
+                velocity_ned_m_s: Vector3::new(0.2, 0.3, 0.0),
+                yaw_rad: None,
+            },
+            3.0,
+        );
+        assert!(slow.abs() < 1e-9, "{slow}");
+        // A yaw in the setpoint is flown as it is.
+        let held = heading_after(
+            Setpoint::Velocity {
+                velocity_ned_m_s: north_east,
+                yaw_rad: Some(-0.3),
+            },
+            3.0,
+        );
+        assert!((held + 0.3).abs() < 1e-6, "{held}");
     }
 }

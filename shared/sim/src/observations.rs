@@ -137,6 +137,7 @@ impl Platform {
                 0.0,
             ),
             joints: self.joints_at(t, target),
+            gimbal_roll_rad: 0.0,
             joint_rates_rad_s: (
                 wrap_pi(after.yaw_rad - before.yaw_rad) / (2.0 * h),
                 (after.tilt_rad - before.tilt_rad) / (2.0 * h),

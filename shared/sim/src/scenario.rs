@@ -10,6 +10,7 @@ use trackdrop_ballistics::Environment;
 use trackdrop_geometry::geodesy::Wgs84;
 
 use crate::autopilot::Autopilot;
+use crate::mount::MountKind;
 use crate::payload::ImpactRecord;
 use crate::script::{GimbalScript, Mission};
 use crate::world::{Truth, World, WorldConfig};
@@ -65,6 +66,8 @@ pub struct AutopilotSpec {
     pub default_rate_hz: f64,
     /// From a release command to the payload leaving the hook: a servo gripper's travel.
     pub gripper_delay_s: f64,
+    /// The mount controller: the simulator's rate servo, or ArduPilot's servo mount.
+    pub mount: MountKind,
 }
 
 impl Default for AutopilotSpec {
@@ -80,6 +83,7 @@ impl Default for AutopilotSpec {
             system_id: 1,
             default_rate_hz: 4.0,
             gripper_delay_s: 0.05,
+            mount: MountKind::default(),
         }
     }
 }
@@ -244,7 +248,8 @@ pub fn run_scripted_with(
     mut observe: impl FnMut(&World),
 ) -> RunRecord {
     let mut world = World::new(scenario.world.clone(), scenario.seed);
-    let mut autopilot = Autopilot::new(scenario.airborne_at_start());
+    let mut autopilot =
+        Autopilot::new(scenario.airborne_at_start()).with_mount(scenario.autopilot.mount);
     let record_every = ((record_every_s / scenario.step_s).round() as u64).max(1);
     let oracle_every = ((0.02 / scenario.step_s).round() as u64).max(1);
     let steps = (scenario.duration_s / scenario.step_s).round() as u64;

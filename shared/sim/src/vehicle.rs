@@ -29,6 +29,33 @@ pub enum Setpoint {
     },
 }
 
+impl Setpoint {
+    /// The heading asked for, if any.
+    pub fn yaw_rad(&self) -> Option<f64> {
+        match *self {
+            Setpoint::Hold => None,
+            Setpoint::Velocity { yaw_rad, .. } | Setpoint::Position { yaw_rad, .. } => yaw_rad,
+        }
+    }
+
+    /// The same setpoint with the heading `yaw_rad` (a hold keeps its heading).
+    pub fn with_yaw(self, yaw: f64) -> Self {
+        match self {
+            Setpoint::Hold => Setpoint::Hold,
+            Setpoint::Velocity {
+                velocity_ned_m_s, ..
+            } => Setpoint::Velocity {
+                velocity_ned_m_s,
+                yaw_rad: Some(yaw),
+            },
+            Setpoint::Position { position_ned_m, .. } => Setpoint::Position {
+                position_ned_m,
+                yaw_rad: Some(yaw),
+            },
+        }
+    }
+}
+
 /// Vibration of the airframe about roll and pitch: a tone plus white noise on the rates.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -127,6 +154,12 @@ impl VehicleModel {
             horizontal.y * scale,
             v.z.clamp(-self.max_vertical_speed_m_s, self.max_vertical_speed_m_s),
         )
+    }
+
+    /// The velocity the vehicle wants under `setpoint` (before its lag), as an autopilot's
+    /// position controller's desired velocity.
+    pub fn desired_velocity(&self, state: &VehicleState, setpoint: &Setpoint) -> Vector3<f64> {
+        self.wanted(state, setpoint).0
     }
 
     /// The velocity the vehicle wants under `setpoint`, and the heading it wants.

@@ -59,6 +59,8 @@ impl WorldConfig {
 pub struct Commands {
     pub setpoint: Setpoint,
     pub gimbal_rates: Rates,
+    /// Where the gimbal's roll servo is driven (0 on a gimbal without one).
+    pub gimbal_roll_rad: f64,
 }
 
 /// A gimbal reading: joint angles as the encoders report them, and the commanded-and-achieved
@@ -67,6 +69,7 @@ pub struct Commands {
 pub struct GimbalReading {
     pub measured_at_s: f64,
     pub joints: GimbalJoints,
+    pub roll_rad: f64,
     pub rates: Rates,
 }
 
@@ -76,6 +79,8 @@ pub struct Truth {
     pub t_s: f64,
     pub vehicle: VehicleState,
     pub gimbal: ServoState,
+    /// The roll joint, about the optical axis.
+    pub gimbal_roll_rad: f64,
     pub target_ned_m: Vector3<f64>,
     pub target_velocity_ned_m_s: Vector3<f64>,
     pub wind_ned_m_s: Vector3<f64>,
@@ -87,6 +92,7 @@ pub struct World {
     t_s: f64,
     vehicle: VehicleState,
     gimbal: ServoState,
+    gimbal_roll_rad: f64,
     gust_ned_m_s: Vector3<f64>,
     biases: SensorBiases,
     payload: Payload,
@@ -108,6 +114,7 @@ impl World {
                 angles: config.gimbal_start,
                 rates: Rates::default(),
             },
+            gimbal_roll_rad: 0.0,
             gust_ned_m_s: Vector3::zeros(),
             biases,
             payload: Payload::Carried,
@@ -142,6 +149,9 @@ impl World {
             self.vehicle.velocity_ned_m_s = Vector3::zeros();
         }
         self.gimbal = cfg.gimbal.step(&self.gimbal, commands.gimbal_rates, dt_s);
+        // The roll servo follows its demand with the other servos' lag.
+        let blend = 1.0 - (-dt_s / cfg.gimbal.time_constant_s).exp();
+        self.gimbal_roll_rad += (commands.gimbal_roll_rad - self.gimbal_roll_rad) * blend;
         self.gust_ned_m_s = cfg
             .wind
             .step_gust(&self.gust_ned_m_s, dt_s, &mut self.world_rng);
@@ -182,6 +192,7 @@ impl World {
             t_s: self.t_s,
             vehicle: self.vehicle,
             gimbal: self.gimbal,
+            gimbal_roll_rad: self.gimbal_roll_rad,
             target_ned_m: target,
             target_velocity_ned_m_s: target_velocity,
             wind_ned_m_s: self.config.wind.at(&self.gust_ned_m_s),
@@ -197,6 +208,7 @@ impl World {
             velocity_ned_m_s: self.vehicle.velocity_ned_m_s,
             body_rates_rad_s: self.vehicle.body_rates_rad_s,
             joints: self.gimbal.angles,
+            gimbal_roll_rad: self.gimbal_roll_rad,
             joint_rates_rad_s: (self.gimbal.rates.yaw_rad_s, self.gimbal.rates.tilt_rad_s),
         }
     }
@@ -242,6 +254,7 @@ impl World {
             GimbalReading {
                 measured_at_s: self.t_s,
                 joints,
+                roll_rad: self.gimbal_roll_rad,
                 rates: self.gimbal.rates,
             },
             self.config.sensors.delay_s(&mut self.sensor_rng),
@@ -250,7 +263,7 @@ impl World {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::target::{Appearance, TargetMotion};
 
@@ -291,6 +304,7 @@ mod tests {
                 yaw_rad_s: 0.1,
                 tilt_rad_s: 0.2,
             },
+            gimbal_roll_rad: 0.0,
         };
         let mut quiet = World::new(config(), 5);
         let mut busy = World::new(config(), 5);
@@ -314,6 +328,7 @@ mod tests {
                 yaw_rad: Some(0.7),
             },
             gimbal_rates: Rates::default(),
+            gimbal_roll_rad: 0.0,
         };
         for _ in 0..200 {
             world.step(0.01, &commands);

@@ -14,6 +14,7 @@ fn truth(t: f64) -> Pose {
             yaw_rad: -0.3 + 0.1 * t,
             tilt_rad: 0.6 + 0.05 * t,
         },
+        gimbal_roll_rad: 0.0,
         joint_rates_rad_s: (0.1, 0.05),
     }
 }

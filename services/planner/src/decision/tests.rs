@@ -61,6 +61,7 @@ fn fly(
                 track: Some(&track),
                 uav: Some(&uav),
                 health,
+                vehicle: None,
             },
             authorizer,
         );
@@ -218,6 +219,7 @@ fn stale_inputs_are_refusals_not_guesses() {
                 track,
                 uav,
                 health: None,
+                vehicle: None,
             },
             &auth,
         )
@@ -328,6 +330,7 @@ fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
                     track: Some(&track),
                     uav: Some(&uav),
                     health: None,
+                    vehicle: None,
                 },
                 &auth,
             );
@@ -356,4 +359,68 @@ fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
     let impact = world.payload().impact().expect("released and landed");
     // Perfect knowledge but for the gusts and the 25 ms decision step: the oracle's 0.06 m CEP50.
     assert!(impact.miss_m < 0.4, "{impact:?}");
+}
+
+#[test]
+fn a_pilot_override_stops_guidance_and_release_until_the_operator_authorizes_again() {
+    let (signing, key) = operator();
+    let mut authorizer = Authorizer::new("uav1", &[key]).unwrap();
+    authorizer
+        .apply(&signed(&signing, "uav1", 7, 1, UNIX_MS + 60_000), UNIX_MS)
+        .unwrap();
+    let mut planner = Planner::new(PlannerConfig::default());
+    let mut vehicle = VehicleStatus::default();
+    let mut scene = Scene { t: 0.0 };
+    let mut step = |planner: &mut Planner, authorizer: &Authorizer, vehicle: &VehicleStatus| {
+        let (track, uav) = (scene.track(), scene.uav());
+        let d = planner.step(
+            &Inputs {
+                now_ns: scene.now_ns(),
+                now_unix_ms: UNIX_MS,
+                track: Some(&track),
+                uav: Some(&uav),
+                health: None,
+                vehicle: Some(vehicle),
+            },
+            authorizer,
+        );
+        scene.t += 0.05;
+        d
+    };
+    // Approaching, authorized, guiding once the track is old enough to steer by.
+    let guided = (0..40)
+        .map(|_| step(&mut planner, &authorizer, &vehicle))
+        .last()
+        .unwrap();
+    assert!(guided.guidance.is_some() && guided.release.is_none());
+    // The safety pilot switches to LOITER: no guidance, no release, and it says why, for as
+    // long as the operator does not authorize again (well past the release time).
+    vehicle.pilot_override_ns = 1_500_000_000;
+    for _ in 0..300 {
+        let d = step(&mut planner, &authorizer, &vehicle);
+        assert!(d.guidance.is_none() && d.release.is_none());
+        assert_eq!(
+            (d.plan.state, d.plan.refusal),
+            (PlannerState::Refused, RefusalReason::PilotOverride)
+        );
+    }
+    // A new authorization is the operator deciding again: guidance resumes once the target's
+    // fit has its samples again.
+    authorizer
+        .apply(&signed(&signing, "uav1", 7, 2, UNIX_MS + 60_000), UNIX_MS)
+        .unwrap();
+    let resumed: Vec<Decision> = (0..40)
+        .map(|_| step(&mut planner, &authorizer, &vehicle))
+        .collect();
+    assert!(resumed
+        .iter()
+        .all(|d| d.plan.refusal != RefusalReason::PilotOverride));
+    assert!(resumed.last().unwrap().guidance.is_some());
+    // The same override seen again is not a new one; a later one is.
+    assert!(step(&mut planner, &authorizer, &vehicle).guidance.is_some());
+    vehicle.pilot_override_ns += 1;
+    assert_eq!(
+        step(&mut planner, &authorizer, &vehicle).plan.refusal,
+        RefusalReason::PilotOverride
+    );
 }

@@ -394,3 +394,18 @@ fn a_global_position_target_is_flown_to_through_the_home_point() {
     let p = sitl.world.vehicle().position_ned_m;
     assert!((p - Vector3::new(30.0, 10.0, -25.0)).norm() < 0.2, "{p}");
 }
+
+#[test]
+fn every_flight_mode_is_an_arducopter_mode_by_its_number() {
+    for (mode, number) in [
+        (FlightMode::Stabilize, 0),
+        (FlightMode::Auto, 3),
+        (FlightMode::Guided, 4),
+        (FlightMode::Loiter, 5),
+        (FlightMode::Land, 9),
+    ] {
+        assert_eq!(custom_mode(mode), number);
+        assert_eq!(super::mode_from_custom(number), Some(mode));
+    }
+    assert_eq!(super::mode_from_custom(6), None, "RTL is not simulated");
+}

@@ -10,6 +10,7 @@ fn level_pose(height: f64, heading: f64, joints: GimbalJoints) -> Pose {
         velocity_ned_m_s: Vector3::zeros(),
         body_rates_rad_s: Vector3::zeros(),
         joints,
+        gimbal_roll_rad: 0.0,
         joint_rates_rad_s: (0.0, 0.0),
     }
 }
@@ -146,6 +147,7 @@ proptest! {
             velocity_ned_m_s: Vector3::new(3.0, 4.0, 0.0),
             body_rates_rad_s: Vector3::new(0.0, 0.1, 0.0),
             joints: GimbalJoints { yaw_rad: yaw, tilt_rad: tilt },
+            gimbal_roll_rad: 0.0,
             joint_rates_rad_s: (0.3, 0.4),
         };
         match geolocator.locate(Vector2::new(u, v), &pose) {

@@ -55,6 +55,17 @@ fn every_message_type_round_trips() {
     round_trip(GimbalState {
         header: header(),
         tilt_rad: 0.3,
+        roll_rad: -0.05,
+        ..Default::default()
+    });
+    round_trip(VehicleStatus {
+        header: header(),
+        autopilot: AutopilotKind::ArduCopter,
+        armed: true,
+        custom_mode: 5,
+        mode: Name::new("LOITER").unwrap(),
+        pilot_override_ns: 9,
+        override_mode: Name::new("LOITER").unwrap(),
         ..Default::default()
     });
     let mut detections = Detections {
@@ -149,7 +160,7 @@ fn ping_encoding_is_pinned() {
     assert_eq!(
         hex(&encode(&ping).unwrap()),
         concat!(
-            "0300",             // schema version 3
+            "0400",             // schema version 4
             "cdc1daae",         // FNV-1a of "trackdrop::Ping" (0xaedac1cd)
             "0000",             // reserved
             "07ca9a3b00000000", // stamp_ns
@@ -169,7 +180,7 @@ fn tracks_encoding_is_pinned() {
 }
 
 const GOLDEN_TRACKS: &str = concat!(
-    "030059076d1f0000", // envelope: version 3, FNV-1a of "trackdrop::Tracks"
+    "040059076d1f0000", // envelope: version 4, FNV-1a of "trackdrop::Tracks"
     "07ca9a3b000000002a000000000000000600000000000000667573696f6e", // header
     "0700000001", // primary_id 7, has_primary
     "0100000000000000", // 1 track

@@ -16,6 +16,7 @@ fn pose() -> Pose {
             yaw_rad: -0.2,
             tilt_rad: 0.75,
         },
+        gimbal_roll_rad: 0.0,
         joint_rates_rad_s: (0.0, 0.0),
     }
 }

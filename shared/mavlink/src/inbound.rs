@@ -2,12 +2,17 @@
 //! and the heartbeats and acknowledgements the bridge waits for. Pure, so that the receive path
 //! is tested and fuzzed without a link.
 
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, MavSeverity};
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity,
+};
 use mavlink::MavHeader;
 use trackdrop_messages::{GimbalState, UavState};
 
 use crate::boot_clock::BootClock;
-use crate::convert::{GimbalAttitude, Rejected, StateAssembler, Target};
+use crate::gimbal::GimbalReader;
+use crate::profile::{Autopilot, Overrides, UnknownAutopilot};
+use crate::state::StateAssembler;
+use crate::{Rejected, Target};
 
 /// What one message means for the bridge.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,9 +21,12 @@ pub enum Inbound {
     Uav(UavState),
     /// For `gimbal/state`, stamped on the companion's clock.
     Gimbal(GimbalState),
-    /// The autopilot's own heartbeat, with its flight mode.
+    /// The autopilot's own heartbeat: its flight mode, whether it is armed, and whose
+    /// conventions it speaks (`Err` for an autopilot the bridge knows none of).
     Heartbeat {
         custom_mode: u32,
+        armed: bool,
+        autopilot: Result<Autopilot, UnknownAutopilot>,
     },
     Ack {
         command: MavCmd,
@@ -40,9 +48,12 @@ pub enum Inbound {
 
 pub struct Receiver {
     target: Target,
-    gimbal_attitude: GimbalAttitude,
+    overrides: Overrides,
+    /// The configured autopilot, or the one the last heartbeat named.
+    autopilot: Option<Autopilot>,
     boot: BootClock,
     assembler: StateAssembler,
+    gimbal: GimbalReader,
 }
 
 /// How far back the least delayed message sets the boot clock's offset.
@@ -51,13 +62,20 @@ const BOOT_WINDOW_NS: u64 = 10_000_000_000;
 const MAX_POSITION_AGE_NS: u64 = 200_000_000;
 
 impl Receiver {
-    pub fn new(target: Target, gimbal_attitude: GimbalAttitude) -> Self {
+    pub fn new(target: Target, overrides: Overrides) -> Self {
         Self {
             target,
-            gimbal_attitude,
+            overrides,
+            autopilot: overrides.autopilot,
             boot: BootClock::new(BOOT_WINDOW_NS),
             assembler: StateAssembler::new(MAX_POSITION_AGE_NS),
+            gimbal: GimbalReader::default(),
         }
+    }
+
+    /// The autopilot whose conventions apply: configured, or detected from its heartbeat.
+    pub fn autopilot(&self) -> Option<Autopilot> {
+        self.autopilot
     }
 
     /// `message` as it arrived at `arrival_ns` (companion clock).
@@ -72,13 +90,27 @@ impl Receiver {
         }
         let state = |result: Result<Inbound, Rejected>| match result {
             Ok(inbound) => inbound,
-            Err(Rejected::NoPosition | Rejected::NoAttitude) => Inbound::Waiting,
+            Err(e) if e.is_waiting() => Inbound::Waiting,
             Err(e) => Inbound::Rejected(e),
         };
         match message {
-            MavMessage::HEARTBEAT(h) if header.component_id == self.target.component => {
+            // Components that are no autopilot (a gimbal, a camera, a GCS) say INVALID.
+            MavMessage::HEARTBEAT(h)
+                if header.component_id == self.target.component
+                    && h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID =>
+            {
+                let detected = Autopilot::detect(h.autopilot, h.mavtype);
+                let autopilot = match self.overrides.autopilot {
+                    Some(configured) => Ok(configured),
+                    None => detected,
+                };
+                self.autopilot = autopilot.ok();
                 Inbound::Heartbeat {
                     custom_mode: h.custom_mode,
+                    armed: h
+                        .base_mode
+                        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                    autopilot,
                 }
             }
             MavMessage::ATTITUDE(a) => {
@@ -100,9 +132,13 @@ impl Receiver {
             }
             MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) => {
                 let stamp = self.boot.stamp(g.time_boot_ms, arrival_ns);
+                let Some(mount) = self.overrides.mount(self.autopilot) else {
+                    return Inbound::Rejected(Rejected::UnknownConventions);
+                };
+                let attitude = self.assembler.ned_from_body();
                 state(
-                    self.assembler
-                        .gimbal(stamp, g, self.gimbal_attitude)
+                    self.gimbal
+                        .read(stamp, g, mount.attitude, attitude)
                         .map(Inbound::Gimbal),
                 )
             }
@@ -127,7 +163,7 @@ impl Receiver {
 #[cfg(test)]
 mod tests {
     use mavlink::dialects::ardupilotmega::{
-        ATTITUDE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA,
+        MavType, ATTITUDE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA,
     };
 
     use super::*;
@@ -156,7 +192,7 @@ mod tests {
 
     #[test]
     fn state_needs_a_position_first_and_is_stamped_on_the_companion_clock() {
-        let mut receiver = Receiver::new(TARGET, GimbalAttitude::Joints);
+        let mut receiver = Receiver::new(TARGET, Overrides::default());
         let ours = from(1, 1);
         assert_eq!(
             receiver.receive(&ours, &attitude(1_000, 0.0), 5_000_000_000),
@@ -181,21 +217,30 @@ mod tests {
 
     #[test]
     fn other_systems_bad_values_and_what_the_bridge_does_not_use_are_told_apart() {
-        let mut receiver = Receiver::new(TARGET, GimbalAttitude::Joints);
+        let mut receiver = Receiver::new(TARGET, Overrides::default());
         let beat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 4,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
             ..Default::default()
         });
         assert_eq!(receiver.receive(&from(2, 1), &beat, 1), Inbound::Foreign);
+        assert_eq!(receiver.autopilot(), None);
         assert_eq!(
             receiver.receive(&from(1, 1), &beat, 1),
-            Inbound::Heartbeat { custom_mode: 4 }
+            Inbound::Heartbeat {
+                custom_mode: 4,
+                armed: true,
+                autopilot: Ok(Autopilot::ArduCopter)
+            }
         );
+        assert_eq!(receiver.autopilot(), Some(Autopilot::ArduCopter));
         // The gimbal's own heartbeat is not the autopilot's.
         assert_eq!(receiver.receive(&from(1, 154), &beat, 1), Inbound::Unused);
         assert_eq!(
             receiver.receive(&from(1, 1), &attitude(10, f32::NAN), 2),
-            Inbound::Rejected(Rejected::NotFinite)
+            Inbound::Rejected(Rejected::NotFinite("ATTITUDE"))
         );
         let text = STATUSTEXT_DATA {
             text: "Gripper released".into(),

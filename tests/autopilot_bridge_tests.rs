@@ -12,8 +12,8 @@ use common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, GimbalMode, GimbalRateCommand, Heartbeat, Name, PayloadPhase, ReleaseCommand,
-    ServiceState, SimTruth, Track, TrackStatus, Tracks,
+    topics, AutopilotKind, GimbalMode, GimbalRateCommand, GuidanceSetpoint, Heartbeat, Name,
+    PayloadPhase, ReleaseCommand, ServiceState, SimTruth, Track, TrackStatus, Tracks,
 };
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
@@ -501,4 +501,73 @@ fn last_counters(
     })
     .expect("a heartbeat from the bridge");
     beat.counters
+}
+
+/// A pymavlink ArduCopter, then an ArduPlane (tests/peers/pilot_takes_over.py), in LOITER: the
+/// bridge asks for that vehicle's GUIDED (4, then 15), flies the planner's setpoints with the
+/// heading held, and once the safety pilot switches back to LOITER sends no setpoint and asks
+/// for no mode, and says so on `autopilot/vehicle_status`.
+#[test]
+fn the_bridge_asks_for_its_vehicles_guided_mode_holds_the_heading_and_yields_to_the_pilot() {
+    let _serial = serial();
+    for (kind, guided, autopilot) in [
+        ("copter", 4.0, AutopilotKind::ArduCopter),
+        ("plane", 15.0, AutopilotKind::ArduPlane),
+    ] {
+        let vehicle = unique_vehicle("pilot");
+        let dir = tempfile::tempdir().unwrap();
+        let port = free_port();
+        let script = Command::new(python())
+            .arg(peer_script("pilot_takes_over.py"))
+            .args([port.to_string(), kind.to_owned()])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut script = Running { child: script };
+        let config = write(
+            dir.path(),
+            "autopilot.toml",
+            format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\ncommand_timeout_s = 0.2\n"),
+        );
+        let bus = IpcBus::open(&vehicle, "test").unwrap();
+        let mut statuses = bus.subscriber(topics::VEHICLE_STATUS).unwrap();
+        let mut guidance = Outbox::new(
+            bus.publisher(topics::GUIDANCE_SETPOINT).unwrap(),
+            Name::new("planner").unwrap(),
+            SharedCounters::default(),
+        );
+        let _bridge = service("trackdrop-autopilot", &vehicle, Some(&config));
+        let north = GuidanceSetpoint {
+            velocity_ned_m_s: [3.0, 0.0, 0.0],
+            yaw_rad: f64::NAN,
+            ..Default::default()
+        };
+        // The planner keeps guiding, as it would until it sees the override.
+        let mut overridden = None;
+        let exited = wait_for(Duration::from_secs(40), || {
+            guidance.publish(MonotonicClock.now_ns(), north).unwrap();
+            while let Some(s) = statuses.try_recv().unwrap() {
+                if s.pilot_override_ns > 0 {
+                    overridden = Some(s);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            script.child.try_wait().unwrap()
+        });
+        assert!(exited.is_some_and(|s| s.success()), "{kind}: {exited:?}");
+        let mut out = String::new();
+        std::io::Read::read_to_string(script.child.stdout.as_mut().unwrap(), &mut out).unwrap();
+        let summary: serde_json::Value =
+            serde_json::from_str(out.lines().last().expect("a summary")).unwrap();
+        assert_eq!(summary["mode_requests"][0], serde_json::json!([1.0, guided]), "{summary}");
+        assert!(summary["setpoints_in_guided"].as_u64().unwrap() >= 20, "{summary}");
+        assert_eq!(summary["yaw_ignored"], 0, "{summary}");
+        assert_eq!(summary["heading_held"], true, "{summary}");
+        assert_eq!(summary["setpoints_after_pilot"], 0, "{summary}");
+        assert_eq!(summary["mode_requests_after_pilot"], 0, "{summary}");
+        let status = overridden.expect("the override on autopilot/vehicle_status");
+        assert_eq!(status.autopilot, autopilot);
+        assert_eq!(status.override_mode.as_str(), "LOITER");
+        assert!(!status.engaged && !status.guided);
+    }
 }

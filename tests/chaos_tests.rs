@@ -43,7 +43,8 @@ struct Watch {
     key: ed25519_dalek::SigningKey,
     vehicle: String,
     latest: Option<Health>,
-    /// A service killed and not yet back: no release may happen meanwhile.
+    /// A service the planner requires (deploy/sil/planner.toml), killed and not yet back: no
+    /// release may happen meanwhile. (The recorder is not one: a drop goes on without its log.)
     down: Option<&'static str>,
     /// The confirmed primary track and the capture time of its newest observation.
     confirmed: Option<(u32, u64)>,
@@ -145,6 +146,20 @@ fn processes_of(vehicle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// The services the SIL planner will not release without.
+fn required_services() -> Vec<String> {
+    let planner = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/deploy/sil/planner.toml"
+    ))
+    .unwrap();
+    let line = planner
+        .lines()
+        .find_map(|l| l.strip_prefix("required_services = "))
+        .expect("required_services in the SIL planner");
+    serde_json::from_str(line).expect("a list of names")
+}
+
 #[test]
 fn every_service_killed_in_turn_is_back_within_a_second_and_nothing_is_released_meanwhile() {
     let _serial = serial();
@@ -157,6 +172,7 @@ fn every_service_killed_in_turn_is_back_within_a_second_and_nothing_is_released_
     )
     .unwrap();
     let (deploy, _) = sil_deploy(dir.path(), &vehicle, recorder);
+    let required = required_services();
     let bus = IpcBus::open(&vehicle, "chaos").unwrap();
     let mut watch = Watch {
         health: bus.subscriber(topics::HEALTH).unwrap(),
@@ -203,7 +219,7 @@ fn every_service_killed_in_turn_is_back_within_a_second_and_nothing_is_released_
             .unwrap_or_else(|| panic!("{victim} is not running"));
         kill(before.pid, libc::SIGKILL);
         let killed = Instant::now();
-        watch.down = Some(victim);
+        watch.down = required.contains(&victim.to_owned()).then_some(victim);
         let back = watch.until(Duration::from_secs(3), |w| {
             w.service(victim).filter(|s| {
                 s.pid != before.pid

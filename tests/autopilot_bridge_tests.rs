@@ -560,8 +560,15 @@ fn the_bridge_asks_for_its_vehicles_guided_mode_holds_the_heading_and_yields_to_
         let summary: serde_json::Value =
             serde_json::from_str(out.lines().last().expect("a summary")).unwrap();
         println!("{kind}: {summary}");
-        assert_eq!(summary["mode_requests"][0], serde_json::json!([1.0, guided]), "{summary}");
-        assert!(summary["setpoints_in_guided"].as_u64().unwrap() >= 20, "{summary}");
+        assert_eq!(
+            summary["mode_requests"][0],
+            serde_json::json!([1.0, guided]),
+            "{summary}"
+        );
+        assert!(
+            summary["setpoints_in_guided"].as_u64().unwrap() >= 20,
+            "{summary}"
+        );
         assert_eq!(summary["yaw_ignored"], 0, "{summary}");
         assert_eq!(summary["heading_held"], true, "{summary}");
         assert_eq!(summary["setpoints_after_pilot"], 0, "{summary}");

@@ -10,13 +10,13 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
+use trackdrop_authorization::sign_authorization;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, Health, Name, OperatorAction, OperatorCommand, PayloadPhase, RefusalReason,
-    SupervisedState, TrackStatus,
+    topics, Health, Name, OperatorCommand, PayloadPhase, RefusalReason, SupervisedState,
+    TrackStatus,
 };
-use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 const VICTIMS: [&str; 8] = [
@@ -91,14 +91,9 @@ impl Watch {
         if let Some((id, _)) = self.confirmed {
             if self.authorized != Some(id) && self.released == 0 {
                 self.nonce = unix_ms().max(self.nonce + 1);
-                let command = OperatorCommand {
-                    action: OperatorAction::Authorize,
-                    target_track_id: id,
-                    nonce: self.nonce,
-                    expires_unix_ms: unix_ms() + 120_000,
-                    ..Default::default()
-                };
-                let signed = sign(&self.key, 1, &self.vehicle, command);
+                let expires = unix_ms() + 120_000;
+                let signed =
+                    sign_authorization(&self.key, 1, &self.vehicle, id, self.nonce, expires);
                 self.operator
                     .publish(MonotonicClock.now_ns(), signed)
                     .unwrap();

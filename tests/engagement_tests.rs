@@ -11,26 +11,13 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use ed25519_dalek::SigningKey;
+use trackdrop_authorization::sign_authorization;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, Name, OperatorAction, OperatorCommand, PayloadPhase, PlannerState, RefusalReason,
-    ReleaseCommand, TrackStatus,
+    topics, Name, PayloadPhase, PlannerState, RefusalReason, ReleaseCommand, TrackStatus,
 };
-use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
-
-fn authorization(key: &SigningKey, vehicle: &str, track: u32, nonce: u64) -> OperatorCommand {
-    let unix_ms = trackdrop_runtime::unix_ms();
-    let command = OperatorCommand {
-        action: OperatorAction::Authorize,
-        target_track_id: track,
-        nonce,
-        expires_unix_ms: unix_ms + 60_000,
-        ..Default::default()
-    };
-    sign(key, 1, vehicle, command)
-}
 
 #[test]
 fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre() {
@@ -110,7 +97,14 @@ fn engage(mount: SimMount) {
                     operator
                         .publish(
                             MonotonicClock.now_ns(),
-                            authorization(&key, &vehicle, p.id, nonce),
+                            sign_authorization(
+                                &key,
+                                1,
+                                &vehicle,
+                                p.id,
+                                nonce,
+                                trackdrop_runtime::unix_ms() + 60_000,
+                            ),
                         )
                         .unwrap();
                     authorized = Some(p.id);

@@ -12,10 +12,10 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::*;
+use trackdrop_authorization::{Authorizer, OperatorKey};
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, OperatorAction, OperatorCommand};
-use trackdrop_planner::authorization::{Authorizer, OperatorKey};
 
 const DEMO_PUBLIC_KEY: &str = "66ce1f8b190d91f6eb0425e5c797f48241cd7f9c2d012635ceb3148158171c6b";
 

@@ -7,6 +7,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use trackdrop_authorization::{sign, OperatorKey};
 use trackdrop_bus::in_process::{InProcessBus, InProcessNode};
 use trackdrop_bus::{Publisher, Subscriber, Transport};
 use trackdrop_messages::{
@@ -14,7 +15,6 @@ use trackdrop_messages::{
     Observation, OperatorAction, OperatorCommand, PlatformFeatures, Topic, Track, TrackStatus,
     Tracks, UavState,
 };
-use trackdrop_planner::authorization::{sign, OperatorKey};
 use trackdrop_runtime::{Clock, MonotonicClock, ServiceNode, StopFlag};
 
 const VEHICLE: &str = "hostile";

@@ -10,13 +10,13 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use ed25519_dalek::SigningKey;
+use trackdrop_authorization::sign_authorization;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, Name, OperatorAction, OperatorCommand, PayloadPhase, PlannerState, RefusalReason,
-    ReleaseCommand, Track, TrackStatus, Tracks,
+    topics, Name, PayloadPhase, PlannerState, RefusalReason, ReleaseCommand, Track, TrackStatus,
+    Tracks,
 };
-use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 const TRACK: u32 = 1;
@@ -118,14 +118,8 @@ fn engage(
         }
         while let Some(p) = plans.try_recv().unwrap() {
             if !authorized {
-                let command = OperatorCommand {
-                    action: OperatorAction::Authorize,
-                    target_track_id: TRACK,
-                    nonce: 1,
-                    expires_unix_ms: unix_ms() + 120_000,
-                    ..Default::default()
-                };
-                let signed = sign(&key, 1, &vehicle, command);
+                let expires = unix_ms() + 120_000;
+                let signed = sign_authorization(&key, 1, &vehicle, TRACK, 1, expires);
                 operator.publish(MonotonicClock.now_ns(), signed).unwrap();
                 authorized = true;
             }

@@ -9,6 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use ed25519_dalek::SigningKey;
 use nalgebra::Vector3;
+use trackdrop_authorization::{sign_authorization, Authorizer, OperatorKey};
 use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
@@ -18,8 +19,7 @@ use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
 use trackdrop_mavlink::profile::Autopilot as AutopilotProfile;
 use trackdrop_mavlink::state::heading_rad;
 use trackdrop_mavlink::Target;
-use trackdrop_messages::{OperatorAction, OperatorCommand, RefusalReason, TrackStatus};
-use trackdrop_planner::authorization::{self, Authorizer, OperatorKey};
+use trackdrop_messages::{RefusalReason, TrackStatus};
 use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
 use trackdrop_sim::scenario::Scenario;
@@ -43,17 +43,6 @@ const VEHICLE: &str = "eval";
 /// The simulator's autopilot, whose conventions the bridge would apply.
 const ARDUCOPTER: AutopilotProfile = AutopilotProfile::ArduCopter;
 const UNIX_MS: u64 = 1_700_000_000_000;
-
-fn sign(key: &SigningKey, track: u32, nonce: u64) -> OperatorCommand {
-    let command = OperatorCommand {
-        action: OperatorAction::Authorize,
-        target_track_id: track,
-        nonce,
-        expires_unix_ms: UNIX_MS + 3_600_000,
-        ..Default::default()
-    };
-    authorization::sign(key, 1, VEHICLE, command)
-}
 
 fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<Ending> {
     let scenario = Scenario {
@@ -129,7 +118,9 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
             if let Some(p) = primary.filter(|p| p.status == TrackStatus::Confirmed) {
                 if authorized != Some(p.id) {
                     nonce += 1;
-                    authorizer.apply(&sign(&key, p.id, nonce), UNIX_MS)?;
+                    let expires = UNIX_MS + 3_600_000;
+                    let command = sign_authorization(&key, 1, VEHICLE, p.id, nonce, expires);
+                    authorizer.apply(&command, UNIX_MS)?;
                     authorized = Some(p.id);
                 }
             }

@@ -4,10 +4,10 @@
 use std::path::Path;
 
 use ed25519_dalek::SigningKey;
+use trackdrop_authorization::sign;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{OpenError, SendError, Transport};
 use trackdrop_messages::{topics, Name, OperatorAction, OperatorCommand};
-use trackdrop_planner::authorization::sign;
 use trackdrop_runtime::{unix_ms, Clock, MonotonicClock, Outbox, SharedCounters};
 
 #[derive(Debug, thiserror::Error)]

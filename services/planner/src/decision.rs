@@ -13,8 +13,8 @@ use trackdrop_messages::{
     ServiceState, SetpointKind, SupervisedState, Track, TrackStatus, UavState, VehicleStatus,
 };
 
-use crate::authorization::Authorizer;
 use crate::target_fit::{Fit, TargetFit};
+use trackdrop_authorization::Authorizer;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

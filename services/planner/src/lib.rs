@@ -3,7 +3,6 @@
 //! the plan with the reason for any refusal on `planner/release_plan`, the approach on
 //! `planner/guidance`, and, once, `planner/release_command`.
 
-pub mod authorization;
 pub mod decision;
 pub mod target_fit;
 
@@ -14,8 +13,8 @@ use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, PlannerState, ServiceState};
 use trackdrop_runtime::{unix_ms, ConfigError, RunError, ServiceConfig, ServiceNode};
 
-use authorization::{Authorizer, OperatorKey};
 use decision::{Inputs, Planner, PlannerConfig};
+use trackdrop_authorization::{Authorizer, OperatorKey};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

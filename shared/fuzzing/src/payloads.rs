@@ -3,13 +3,13 @@
 //! the planner's authorizer.
 
 use ed25519_dalek::{Signature, SigningKey, Verifier};
+use trackdrop_authorization::{signed_bytes, Authorizer, OperatorKey};
 use trackdrop_messages::wire::{self, ENVELOPE_BYTES};
 use trackdrop_messages::{
     CameraThumbnail, Detections, FrameHeader, GimbalRateCommand, GimbalState, GuidanceSetpoint,
     Health, Heartbeat, Message, Observation, OperatorAction, OperatorCommand, Ping, ReleaseCommand,
     ReleasePlan, ServiceEvent, SimTruth, Tracks, UavState,
 };
-use trackdrop_planner::authorization::{signed_bytes, Authorizer, OperatorKey};
 
 /// The key the operator-command target configures; its seed is public, so the corpus can hold
 /// a command it signed.

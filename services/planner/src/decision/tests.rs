@@ -1,11 +1,31 @@
+use ed25519_dalek::SigningKey;
+use trackdrop_authorization::{sign_authorization, OperatorKey};
 use trackdrop_ballistics::closed_form::state_at;
 use trackdrop_ballistics::PayloadState;
-use trackdrop_messages::{BoundedVec, Name, ServiceHealth};
+use trackdrop_messages::{BoundedVec, Name, OperatorCommand, ServiceHealth};
 
 use super::*;
-use crate::authorization::tests::{operator, signed};
 
 const UNIX_MS: u64 = 1_000_000;
+
+fn operator() -> (SigningKey, OperatorKey) {
+    let signing = SigningKey::from_bytes(&[7u8; 32]);
+    let key = OperatorKey {
+        key_id: 1,
+        public_key_hex: hex::encode(signing.verifying_key().to_bytes()),
+    };
+    (signing, key)
+}
+
+fn signed(
+    key: &SigningKey,
+    vehicle: &str,
+    track: u32,
+    nonce: u64,
+    expires: u64,
+) -> OperatorCommand {
+    sign_authorization(key, 1, vehicle, track, nonce, expires)
+}
 
 /// A target moving north at 2 m/s from the origin, a UAV behind it at 20 m flying north at
 /// 6 m/s: straight lines, so the release time has one right answer.

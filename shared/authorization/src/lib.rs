@@ -76,6 +76,26 @@ pub fn sign(
     command
 }
 
+/// An authorization of `track_id` until `expires_unix_ms`, signed by `key` (configured as
+/// `key_id`) for `vehicle`.
+pub fn sign_authorization(
+    key: &ed25519_dalek::SigningKey,
+    key_id: u32,
+    vehicle: &str,
+    track_id: u32,
+    nonce: u64,
+    expires_unix_ms: u64,
+) -> OperatorCommand {
+    let command = OperatorCommand {
+        action: OperatorAction::Authorize,
+        target_track_id: track_id,
+        nonce,
+        expires_unix_ms,
+        ..Default::default()
+    };
+    sign(key, key_id, vehicle, command)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Authorization {
     pub track_id: u32,
@@ -187,12 +207,12 @@ impl Authorizer {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use ed25519_dalek::SigningKey;
 
     use super::*;
 
-    pub(crate) fn operator() -> (SigningKey, OperatorKey) {
+    fn operator() -> (SigningKey, OperatorKey) {
         let signing = SigningKey::from_bytes(&[7u8; 32]);
         let key = OperatorKey {
             key_id: 1,
@@ -201,21 +221,14 @@ pub(crate) mod tests {
         (signing, key)
     }
 
-    pub(crate) fn signed(
+    fn signed(
         signing: &SigningKey,
         vehicle: &str,
         track: u32,
         nonce: u64,
         expires_unix_ms: u64,
     ) -> OperatorCommand {
-        let command = OperatorCommand {
-            action: OperatorAction::Authorize,
-            target_track_id: track,
-            nonce,
-            expires_unix_ms,
-            ..Default::default()
-        };
-        sign(signing, 1, vehicle, command)
+        sign_authorization(signing, 1, vehicle, track, nonce, expires_unix_ms)
     }
 
     #[test]

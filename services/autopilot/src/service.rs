@@ -9,7 +9,8 @@ use mavlink::MavHeader;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
-use trackdrop_mavlink::engagement::{Action, CommandRequest, Engagement, EngagementConfig};
+use trackdrop_mavlink::commands::{CommandQueue, CommandRequest, Event, QueueConfig};
+use trackdrop_mavlink::engagement::{Action, Engagement, EngagementConfig};
 use trackdrop_mavlink::gimbal::MountPose;
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::outbound::{self, ReleaseMethod};
@@ -141,37 +142,24 @@ impl ServiceConfig for BridgeConfig {
     }
 }
 
-/// A command waiting for its COMMAND_ACK.
-struct Pending {
-    request: CommandRequest,
-    sent_ns: u64,
-    /// The last attempt went out (false: there was no link to send it on).
-    delivered: bool,
-    attempts: u32,
-    /// After this the command is worth nothing and is not sent again.
-    valid_until_ns: Option<u64>,
-}
-
 /// The streams the geolocator and gimbal need.
 const STREAMS: [u32; 4] = [30, 32, 33, 285];
 
-struct Bridge<'a> {
-    config: &'a BridgeConfig,
+/// Our end of the link: our ids and the sequence number.
+struct Sender {
     link: Link,
+    system_id: u8,
+    component_id: u8,
     target: Target,
     sequence: u8,
-    /// At most one of each command: a newer one replaces its own kind only, so a gimbal
-    /// command never displaces a release waiting for its ACK.
-    pending: Vec<Pending>,
-    last_heartbeat_ns: Option<u64>,
-    streams_requested: bool,
 }
 
-impl Bridge<'_> {
+impl Sender {
+    /// Sends if connected; false if there is no link to send on.
     fn send(&mut self, message: &MavMessage) -> bool {
         let header = MavHeader {
-            system_id: u32::from(self.config.system_id),
-            component_id: self.config.component_id,
+            system_id: u32::from(self.system_id),
+            component_id: self.component_id,
             sequence: self.sequence,
         };
         self.sequence = self.sequence.wrapping_add(1);
@@ -182,7 +170,46 @@ impl Bridge<'_> {
         let message = outbound::command(command, params, self.target, confirmation);
         self.send(&message)
     }
+}
 
+struct Bridge<'a> {
+    config: &'a BridgeConfig,
+    sender: Sender,
+    commands: CommandQueue,
+    last_heartbeat_ns: Option<u64>,
+    streams_requested: bool,
+}
+
+/// A command's fate in the log, and a refused one in the counters.
+fn report(event: Event, counters: &SharedCounters) {
+    match event {
+        Event::Replaced { what, by } => {
+            tracing::warn!(
+                replaced = what,
+                by,
+                "a command was still waiting for its ACK"
+            )
+        }
+        Event::ArrivedLate { what, late_ms } => counters.reject(&format_args!(
+            "{what} arrived {late_ms} ms past its validity: not sent"
+        )),
+        Event::Expired { what, attempts } => counters.reject(&format_args!(
+            "{what}: sent {attempts} times without an ACK, and now too late to send again"
+        )),
+        Event::GaveUp { what, attempts } => {
+            tracing::error!(command = what, attempts, "no COMMAND_ACK; giving up")
+        }
+        Event::Acknowledged {
+            what,
+            result: MavResult::MAV_RESULT_ACCEPTED,
+        } => tracing::info!(command = what, "accepted by the autopilot"),
+        Event::Acknowledged { what, result } => {
+            tracing::error!(command = what, ?result, "refused by the autopilot")
+        }
+    }
+}
+
+impl Bridge<'_> {
     /// Sends `request` and waits for its ACK; one that is already past `valid_until_ns` (the
     /// planner decided it too long ago) is counted and not sent.
     fn start_command(
@@ -192,86 +219,19 @@ impl Bridge<'_> {
         valid_until_ns: Option<u64>,
         counters: &SharedCounters,
     ) {
-        let what = request.what;
-        if let Some(until) = valid_until_ns.filter(|&until| now > until) {
-            counters.reject(&format_args!(
-                "{what} arrived {} ms past its validity: not sent",
-                (now - until) / 1_000_000
-            ));
-            return;
-        }
-        if let Some(i) = self
-            .pending
-            .iter()
-            .position(|p| p.request.command == request.command)
-        {
-            let previous = self.pending.remove(i);
-            tracing::warn!(
-                replaced = previous.request.what,
-                by = what,
-                "a command was still waiting for its ACK"
-            );
-        }
-        let delivered = self.command(request.command, request.params, 0);
-        self.pending.push(Pending {
-            request,
-            sent_ns: now,
-            delivered,
-            attempts: u32::from(delivered),
-            valid_until_ns,
-        });
+        let sender = &mut self.sender;
+        let event = self
+            .commands
+            .start(request, now, valid_until_ns, |c, p, k| {
+                sender.command(c, p, k)
+            });
+        event.into_iter().for_each(|e| report(e, counters));
     }
 
-    /// Sends each waiting command again when its ACK is overdue, or at once when the last
-    /// attempt found no link; gives up after the retries or once it is no longer valid.
-    fn retry_pending(&mut self, now: u64, counters: &SharedCounters) {
-        let timeout = (self.config.command_timeout_s * 1e9) as u64;
-        let mut waiting = std::mem::take(&mut self.pending);
-        waiting.retain_mut(|p| {
-            // A command that went out may still be acknowledged late, valid or not.
-            if p.delivered && now.saturating_sub(p.sent_ns) < timeout {
-                return true;
-            }
-            if p.valid_until_ns.is_some_and(|t| now > t) {
-                counters.reject(&format_args!(
-                    "{}: sent {} times without an ACK, and now too late to send again",
-                    p.request.what, p.attempts
-                ));
-                return false;
-            }
-            if p.attempts > self.config.command_retries {
-                tracing::error!(
-                    command = p.request.what,
-                    attempts = p.attempts,
-                    "no COMMAND_ACK; giving up"
-                );
-                return false;
-            }
-            // Attempts count what went out: a link that is down does not use up the retries.
-            let confirmation = p.attempts.min(255) as u8;
-            p.delivered = self.command(p.request.command, p.request.params, confirmation);
-            p.attempts += u32::from(p.delivered);
-            p.sent_ns = now;
-            true
-        });
-        self.pending = waiting;
-    }
-
-    fn acknowledged(&mut self, command: MavCmd, result: MavResult) {
-        let Some(i) = self
-            .pending
-            .iter()
-            .position(|p| p.request.command == command)
-        else {
-            return;
-        };
-        let what = self.pending.remove(i).request.what;
-        match result {
-            MavResult::MAV_RESULT_ACCEPTED => {
-                tracing::info!(command = what, "accepted by the autopilot")
-            }
-            result => tracing::error!(command = what, ?result, "refused by the autopilot"),
-        }
+    fn retry_commands(&mut self, now: u64, counters: &SharedCounters) {
+        let sender = &mut self.sender;
+        let events = self.commands.retry(now, |c, p, k| sender.command(c, p, k));
+        events.into_iter().for_each(|e| report(e, counters));
     }
 
     /// Carries out what the engagement decided (only while the link is alive).
@@ -279,7 +239,7 @@ impl Bridge<'_> {
         for action in actions {
             match action {
                 Action::Send(message) => {
-                    self.send(&message);
+                    self.sender.send(&message);
                 }
                 Action::Command(request) => self.start_command(request, now, None, counters),
                 Action::Refused(why) => counters.reject(&why),
@@ -296,7 +256,7 @@ impl Bridge<'_> {
     fn request_streams(&mut self) {
         let interval_us = 1e6 / self.config.stream_rate_hz;
         for id in STREAMS {
-            self.command(
+            self.sender.command(
                 MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
                 [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
                 0,
@@ -337,10 +297,17 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     };
     let mut bridge = Bridge {
         config,
-        link,
-        target,
-        sequence: 0,
-        pending: Vec::new(),
+        sender: Sender {
+            link,
+            system_id: config.system_id,
+            component_id: config.component_id,
+            target,
+            sequence: 0,
+        },
+        commands: CommandQueue::new(QueueConfig {
+            timeout_ns: (config.command_timeout_s * 1e9) as u64,
+            retries: config.command_retries,
+        }),
         last_heartbeat_ns: None,
         streams_requested: false,
     };
@@ -375,7 +342,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             header,
             message,
             arrival_ns,
-        }) = bridge.link.inbox.try_recv()
+        }) = bridge.sender.link.inbox.try_recv()
         {
             let inbound = receiver.receive(&header, &message, arrival_ns);
             if inbound != Inbound::Foreign {
@@ -429,7 +396,11 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                         bridge.request_streams();
                     }
                 }
-                Inbound::Ack { command, result } => bridge.acknowledged(command, result),
+                Inbound::Ack { command, result } => {
+                    if let Some(event) = bridge.commands.acknowledged(command, result) {
+                        report(event, &counters);
+                    }
+                }
                 Inbound::Text { severity, text } => {
                     tracing::info!(?severity, "autopilot: {text}")
                 }
@@ -438,6 +409,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             }
         }
         for _ in 0..bridge
+            .sender
             .link
             .garbage
             .swap(0, std::sync::atomic::Ordering::Relaxed)
@@ -489,17 +461,17 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             };
             bridge.start_command(request, now, Some(valid_until), &counters);
         }
-        bridge.retry_pending(now, &counters);
+        bridge.retry_commands(now, &counters);
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         if config.geo_status_rate_hz > 0.0 && alive && now >= next_geo_status_ns {
             if let (Some(t), Some(u)) = (&tracks, &uav) {
-                bridge.send(&outbound::geo_status(t, u));
+                bridge.sender.send(&outbound::geo_status(t, u));
             }
             next_geo_status_ns = now + (1e9 / config.geo_status_rate_hz) as u64;
         }
 
         if now >= next_heartbeat_ns {
-            bridge.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            bridge.sender.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
                 autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,

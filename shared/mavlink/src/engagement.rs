@@ -7,7 +7,9 @@
 //!   `AC_PosControl::calculate_yaw_and_rate_yaw`). The camera's lever arm and the planner's
 //!   sums assume the heading stays, so the heading at the start of an engagement is sent as an
 //!   absolute yaw (LOCAL_NED: radians from north, `GCS_MAVLink_Copter.cpp`,
-//!   `handle_message_set_position_target_local_ned`) unless the planner asks for another.
+//!   `handle_message_set_position_target_local_ned`; held at a yaw rate of 0,
+//!   `ArduCopter/mode_guided.cpp`, `ModeGuided::set_yaw_state_rad`) unless the planner asks for
+//!   another.
 //! - **The pilot wins.** While guidance flows, any mode change the bridge did not ask for (a
 //!   safety pilot's LOITER, a GCS's RTL) ends the engagement: nothing more is sent or asked
 //!   for until the planner's guidance has paused for `guidance_gap_s` (the planner stops
@@ -25,6 +27,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use trackdrop_messages::{GimbalMode, GimbalRateCommand, GuidanceSetpoint};
 
+use crate::commands::CommandRequest;
 use crate::gimbal::{mount_rates, MountPose};
 use crate::outbound::{guidance, set_mode};
 use crate::profile::{Autopilot, MountConventions};
@@ -49,14 +52,6 @@ impl Default for EngagementConfig {
             mode_request_interval_ns: 1_000_000_000,
         }
     }
-}
-
-/// A command for the bridge's acknowledged-command queue.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CommandRequest {
-    pub command: MavCmd,
-    pub params: [f32; 7],
-    pub what: &'static str,
 }
 
 /// What the bridge should do.

@@ -2,10 +2,12 @@
 //! MAVLink face: units and angle conventions (`units`), which autopilot is on the other end
 //! and its modes and mount conventions (`profile`), the boot-time clock (`boot_clock`), and
 //! the bridge's pure steps: messages in to bus state (`inbound`, `state`, `gimbal`) and the
-//! pipeline's commands out as messages (`outbound`, `gimbal::mount_rates`, `engagement`).
-//! Nothing here does I/O; time comes in as an argument.
+//! pipeline's commands out as messages (`outbound`, `gimbal::mount_rates`, `engagement`),
+//! and the commands that wait for their ACK (`commands`). Nothing here does I/O (sending is a
+//! closure the caller passes); time comes in as an argument.
 
 pub mod boot_clock;
+pub mod commands;
 pub mod engagement;
 pub mod gimbal;
 pub mod inbound;

@@ -129,10 +129,7 @@ fn hostile_inputs_are_counted_nothing_is_released_and_every_service_stays_up() {
     let mut operator = publisher(&test, topics::OPERATOR_COMMAND);
     let key = ed25519_dalek::SigningKey::from_bytes(&[9u8; 32]);
     let planner_config = trackdrop_planner::PlannerServiceConfig {
-        operators: vec![OperatorKey {
-            key_id: 1,
-            public_key_hex: hex::encode(key.verifying_key().to_bytes()),
-        }],
+        operators: vec![OperatorKey::of(1, &key)],
         ..Default::default()
     };
     let node = |name: &str| {

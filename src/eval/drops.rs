@@ -77,13 +77,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
     let mut release_at: Option<f64> = None;
     let mut planner = Planner::new(planner_config);
     let key = SigningKey::from_bytes(&[5u8; 32]);
-    let mut authorizer = Authorizer::new(
-        VEHICLE,
-        &[OperatorKey {
-            key_id: 1,
-            public_key_hex: hex::encode(key.verifying_key().to_bytes()),
-        }],
-    )?;
+    let mut authorizer = Authorizer::new(VEHICLE, &[OperatorKey::of(1, &key)])?;
     let (mut authorized, mut nonce) = (None, 0);
     let mut tracks = None;
     let mut taken = 0;

@@ -23,6 +23,16 @@ pub struct OperatorKey {
     pub public_key_hex: String,
 }
 
+impl OperatorKey {
+    /// The public half of `signing`, configured as `key_id`.
+    pub fn of(key_id: u32, signing: &ed25519_dalek::SigningKey) -> Self {
+        Self {
+            key_id,
+            public_key_hex: hex::encode(signing.verifying_key().to_bytes()),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum AuthError {
     #[error("operator key {0}: not 32 bytes of hex, or not a valid Ed25519 key")]
@@ -214,10 +224,7 @@ mod tests {
 
     fn operator() -> (SigningKey, OperatorKey) {
         let signing = SigningKey::from_bytes(&[7u8; 32]);
-        let key = OperatorKey {
-            key_id: 1,
-            public_key_hex: hex::encode(signing.verifying_key().to_bytes()),
-        };
+        let key = OperatorKey::of(1, &signing);
         (signing, key)
     }
 
@@ -313,10 +320,7 @@ mod tests {
     fn a_rotated_key_works_beside_the_old_one_and_the_removed_one_stops_working() {
         let (old, old_key) = operator();
         let new = SigningKey::from_bytes(&[8u8; 32]);
-        let new_key = OperatorKey {
-            key_id: 2,
-            public_key_hex: hex::encode(new.verifying_key().to_bytes()),
-        };
+        let new_key = OperatorKey::of(2, &new);
         let authorize = |signing: &SigningKey, key_id, nonce| {
             let command = OperatorCommand {
                 action: OperatorAction::Authorize,

@@ -51,6 +51,8 @@ pub struct Receiver {
     overrides: Overrides,
     /// The configured autopilot, or the one the last heartbeat named.
     autopilot: Option<Autopilot>,
+    /// An autopilot heartbeat has come: until then a gimbal status waits for its conventions.
+    heard: bool,
     boot: BootClock,
     assembler: StateAssembler,
     gimbal: GimbalReader,
@@ -67,6 +69,7 @@ impl Receiver {
             target,
             overrides,
             autopilot: overrides.autopilot,
+            heard: false,
             boot: BootClock::new(BOOT_WINDOW_NS),
             assembler: StateAssembler::new(MAX_POSITION_AGE_NS),
             gimbal: GimbalReader::default(),
@@ -105,6 +108,7 @@ impl Receiver {
                     None => detected,
                 };
                 self.autopilot = autopilot.ok();
+                self.heard = true;
                 Inbound::Heartbeat {
                     custom_mode: h.custom_mode,
                     armed: h
@@ -133,7 +137,12 @@ impl Receiver {
             MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) => {
                 let stamp = self.boot.stamp(g.time_boot_ms, arrival_ns);
                 let Some(mount) = self.overrides.mount(self.autopilot) else {
-                    return Inbound::Rejected(Rejected::UnknownConventions);
+                    // Before the first heartbeat this is good input, early; after one from an
+                    // autopilot whose conventions are not known, it cannot be read.
+                    return match self.heard {
+                        false => Inbound::Waiting,
+                        true => Inbound::Rejected(Rejected::UnknownConventions),
+                    };
                 };
                 let attitude = self.assembler.ned_from_body();
                 state(
@@ -252,5 +261,30 @@ mod tests {
             panic!("no text");
         };
         assert_eq!(text, "Gripper released");
+    }
+
+    #[test]
+    fn a_gimbal_status_waits_for_the_first_heartbeat_and_is_refused_after_an_unknown_one() {
+        let mut receiver = Receiver::new(TARGET, Overrides::default());
+        let status = MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(
+            mavlink::dialects::ardupilotmega::GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+                q: [1.0, 0.0, 0.0, 0.0],
+                ..Default::default()
+            },
+        );
+        assert_eq!(receiver.receive(&from(1, 1), &status, 1), Inbound::Waiting);
+        let px4 = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            ..Default::default()
+        });
+        let Inbound::Heartbeat { autopilot, .. } = receiver.receive(&from(1, 1), &px4, 2) else {
+            panic!("no heartbeat")
+        };
+        assert!(autopilot.is_err());
+        assert_eq!(
+            receiver.receive(&from(1, 1), &status, 3),
+            Inbound::Rejected(Rejected::UnknownConventions)
+        );
     }
 }

@@ -38,9 +38,9 @@ pub enum Rejected {
     NoPosition,
     #[error("no attitude yet to refer an earth-frame gimbal to")]
     NoAttitude,
-    /// No heartbeat yet from an autopilot whose mount conventions are known, and none
-    /// configured.
-    #[error("a gimbal status before the autopilot's conventions are known (no heartbeat from a known autopilot, none configured)")]
+    /// The heartbeat came from an autopilot whose mount conventions are not known, and none
+    /// are configured.
+    #[error("a gimbal status from an autopilot whose conventions are not known (set `autopilot` or the gimbal keys in the bridge's config)")]
     UnknownConventions,
     /// The first gimbal status of a mount that reports no rates: its rate needs a second.
     #[error("a gimbal status without rates needs the one before it")]

@@ -10,10 +10,7 @@ const UNIX_MS: u64 = 1_000_000;
 
 fn operator() -> (SigningKey, OperatorKey) {
     let signing = SigningKey::from_bytes(&[7u8; 32]);
-    let key = OperatorKey {
-        key_id: 1,
-        public_key_hex: hex::encode(signing.verifying_key().to_bytes()),
-    };
+    let key = OperatorKey::of(1, &signing);
     (signing, key)
 }
 

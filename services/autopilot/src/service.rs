@@ -283,6 +283,30 @@ fn mode_name(autopilot: Option<Autopilot>, custom_mode: u32) -> Name {
     Name::new(name).unwrap_or_default()
 }
 
+/// What a heartbeat with `custom_mode` says of the vehicle, with the engagement's state.
+fn vehicle_status(
+    engagement: &Engagement,
+    autopilot: Option<Autopilot>,
+    custom_mode: u32,
+    armed: bool,
+    now_ns: u64,
+) -> VehicleStatus {
+    let last_override = engagement.last_override();
+    VehicleStatus {
+        autopilot: autopilot.map_or_else(Default::default, Autopilot::kind),
+        armed,
+        custom_mode,
+        mode: mode_name(autopilot, custom_mode),
+        guided: autopilot.is_some_and(|a| a.guided_mode() == custom_mode),
+        engaged: engagement.engaged(now_ns),
+        pilot_override_ns: last_override.map_or(0, |o| o.at_ns),
+        override_mode: last_override
+            .map(|o| mode_name(autopilot, o.mode))
+            .unwrap_or_default(),
+        ..Default::default()
+    }
+}
+
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Result<(), RunError> {
     let link = Link::start(
         config.connection.clone(),
@@ -377,20 +401,8 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                             "the pilot took over: guidance stops until the operator authorizes again"
                         );
                     }
-                    let last_override = engagement.last_override();
-                    let status = VehicleStatus {
-                        autopilot: autopilot.map_or_else(Default::default, Autopilot::kind),
-                        armed,
-                        custom_mode,
-                        mode: mode_name(autopilot, custom_mode),
-                        guided: autopilot.is_some_and(|a| a.guided_mode() == custom_mode),
-                        engaged: engagement.engaged(arrival_ns),
-                        pilot_override_ns: last_override.map_or(0, |o| o.at_ns),
-                        override_mode: last_override
-                            .map(|o| mode_name(autopilot, o.mode))
-                            .unwrap_or_default(),
-                        ..Default::default()
-                    };
+                    let status =
+                        vehicle_status(&engagement, autopilot, custom_mode, armed, arrival_ns);
                     vehicle_statuses.publish(arrival_ns, status)?;
                     if !bridge.streams_requested {
                         bridge.request_streams();

@@ -22,13 +22,11 @@
 //!   sends nothing, so that a ground station can point the mount (every rate command would
 //!   switch the mount back to MAVLINK_TARGETING: `AP_Mount_Backend::set_rate_target`).
 
-use mavlink::dialects::ardupilotmega::{
-    GimbalManagerFlags, MavCmd, MavMessage, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
-};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use trackdrop_messages::{GimbalMode, GimbalRateCommand, GuidanceSetpoint};
 
 use crate::commands::CommandRequest;
-use crate::gimbal::{mount_rates, MountPose};
+use crate::gimbal::{mount_rates, pitchyaw_rates, MountPose};
 use crate::outbound::{guidance, set_mode};
 use crate::profile::{Autopilot, MountConventions};
 use crate::Target;
@@ -255,7 +253,8 @@ impl Engagement {
             }
             self.holds_gimbal = false;
             return vec![
-                Action::Send(self.stop_gimbal()),
+                // Zero rates in the mount's own frames: it holds where it is.
+                Action::Send(pitchyaw_rates(0.0, 0.0, self.target)),
                 Action::Command(self.configure_gimbal(-3.0, "give the gimbal back")),
             ];
         }
@@ -296,20 +295,6 @@ impl Engagement {
             ],
             what,
         }
-    }
-
-    /// Zero rates in the mount's own frames: it holds where it is.
-    fn stop_gimbal(&self) -> MavMessage {
-        MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(GIMBAL_MANAGER_SET_PITCHYAW_DATA {
-            flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
-            pitch: f32::NAN,
-            yaw: f32::NAN,
-            pitch_rate: 0.0,
-            yaw_rate: 0.0,
-            target_system: self.target.system,
-            target_component: self.target.component,
-            gimbal_device_id: self.target.gimbal_device_id,
-        })
     }
 }
 

@@ -119,13 +119,17 @@ impl GimbalReader {
 
     /// The joint rates from the previous status to this one, if they make a rate.
     fn derive(&mut self, now: Joints) -> Option<(f64, f64)> {
-        let previous = self.last.replace(now)?;
-        match now.time_boot_ms.checked_sub(previous.time_boot_ms) {
-            // The same instant twice: the rate stands.
-            Some(0) => {
-                self.last = Some(previous);
-                self.derived
-            }
+        let Some(previous) = self.last else {
+            self.last = Some(now);
+            return None;
+        };
+        let dt = now.time_boot_ms.checked_sub(previous.time_boot_ms);
+        // The same instant twice: the rate stands, from the same base.
+        if dt != Some(0) {
+            self.last = Some(now);
+        }
+        match dt {
+            Some(0) => self.derived,
             Some(dt_ms) if dt_ms <= MAX_RATE_BASE_MS => {
                 let dt_s = f64::from(dt_ms) * 1e-3;
                 let rates = (
@@ -214,18 +218,22 @@ pub fn mount_rates(
     };
     pitch_rate
         .is_finite()
-        .then_some(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(
-            GIMBAL_MANAGER_SET_PITCHYAW_DATA {
-                flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
-                pitch: f32::NAN,
-                yaw: f32::NAN,
-                pitch_rate: pitch_rate as f32,
-                yaw_rate: yaw_rate as f32,
-                target_system: target.system,
-                target_component: target.component,
-                gimbal_device_id: target.gimbal_device_id,
-            },
-        ))
+        .then(|| pitchyaw_rates(pitch_rate, yaw_rate, target))
+}
+
+/// GIMBAL_MANAGER_SET_PITCHYAW with rates only: angles NaN, yaw in the vehicle frame (no
+/// YAW_LOCK, the only flag ArduPilot reads: `AP_Mount::handle_gimbal_manager_set_pitchyaw`).
+pub fn pitchyaw_rates(pitch_rate_rad_s: f64, yaw_rate_rad_s: f64, target: Target) -> MavMessage {
+    MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(GIMBAL_MANAGER_SET_PITCHYAW_DATA {
+        flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+        pitch: f32::NAN,
+        yaw: f32::NAN,
+        pitch_rate: pitch_rate_rad_s as f32,
+        yaw_rate: yaw_rate_rad_s as f32,
+        target_system: target.system,
+        target_component: target.component,
+        gimbal_device_id: target.gimbal_device_id,
+    })
 }
 
 #[cfg(test)]

@@ -7,11 +7,11 @@ use std::f64::consts::FRAC_PI_2;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkReader};
-use nalgebra::{Quaternion, UnitQuaternion};
 use trackdrop_geometry::frames::base_from_cam_rolled;
 use trackdrop_geometry::GimbalJoints;
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::profile::{Autopilot, Overrides};
+use trackdrop_mavlink::state::ned_from_body;
 use trackdrop_mavlink::Target;
 use trackdrop_messages::{GimbalState, UavState};
 
@@ -224,8 +224,7 @@ fn read_as_body_frame_joints_the_mount_holds_its_earth_frame_pitch_while_the_veh
             Inbound::Uav(u) => uav = Some(*u),
             Inbound::Gimbal(g) if (57.0..65.0).contains(&seconds_in(&replay, *i)) => {
                 let Some(u) = uav else { continue };
-                let [w, x, y, z] = u.ned_from_body_wxyz;
-                let body = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+                let body = ned_from_body(&u);
                 let joints = GimbalJoints {
                     yaw_rad: g.yaw_rad,
                     tilt_rad: g.tilt_rad,
@@ -267,9 +266,7 @@ fn uav_state_follows_the_recorded_attitude_and_local_position() {
         };
         states += 1;
         let (a, p) = (attitude.as_ref().unwrap(), position.as_ref().unwrap());
-        let [w, x, y, z] = state.ned_from_body_wxyz;
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
-        let (roll, pitch, yaw) = q.euler_angles();
+        let (roll, pitch, yaw) = ned_from_body(state).euler_angles();
         let close = |ours: f64, theirs: f32| (ours - f64::from(theirs)).abs() < 1e-6;
         assert!(close(roll, a.roll) && close(pitch, a.pitch) && close(yaw, a.yaw));
         assert_eq!(state.body_rates_rad_s[1], f64::from(a.pitchspeed));

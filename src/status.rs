@@ -49,7 +49,7 @@ pub fn run(args: &StatusArgs) -> anyhow::Result<()> {
 
 pub fn render(table: &Health) -> String {
     let mut out = format!(
-        "{:<12} {:<11} {:<9} {:>7} {:>8} {:>9} {:>5} {:>8} {:>8} {:>8} {:>6}\n",
+        "{:<12} {:<11} {:<9} {:>7} {:>8} {:>9} {:>5} {:>8} {:>8} {:>8} {:>6}  {}\n",
         "SERVICE",
         "STATE",
         "REPORTED",
@@ -60,7 +60,8 @@ pub fn render(table: &Health) -> String {
         "IN",
         "OUT",
         "REJECTED",
-        "STALE"
+        "STALE",
+        "REASON"
     );
     for service in table.services.iter() {
         out += &row(service);
@@ -82,7 +83,7 @@ fn row(s: &ServiceHealth) -> String {
         SupervisedState::GaveUp => "gave-up",
     };
     format!(
-        "{:<12} {:<11} {:<9} {:>7} {:>8} {:>9} {:>5} {:>8} {:>8} {:>8} {:>6}\n",
+        "{:<12} {:<11} {:<9} {:>7} {:>8} {:>9} {:>5} {:>8} {:>8} {:>8} {:>6}  {}\n",
         s.name.as_str(),
         state,
         format!("{:?}", s.reported).to_lowercase(),
@@ -93,6 +94,7 @@ fn row(s: &ServiceHealth) -> String {
         s.counters.received,
         s.counters.published,
         s.counters.rejected,
-        s.counters.stale
+        s.counters.stale,
+        s.reason.as_str()
     )
 }

@@ -330,7 +330,13 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
         .collect();
     streams.sort();
     streams.dedup();
-    assert_eq!(streams, vec![30, 32, 33, 285], "{summary}");
+    // The pipeline's four, then the vehicle's status (SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS,
+    // EXTENDED_SYS_STATE, HOME_POSITION, GPS_GLOBAL_ORIGIN).
+    assert_eq!(
+        streams,
+        vec![1, 24, 30, 32, 33, 49, 147, 242, 245, 285],
+        "{summary}"
+    );
     // ArduPilot's servo mount takes the pitch rate in the earth frame and takes the vehicle's
     // lean out itself (`pitch cos(yaw) - roll sin(yaw)` of the script's attitude, rotated to
     // the gimbal's yaw 0.2): the bridge adds the lean's rate to the joint rate it wants.
@@ -469,7 +475,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
         streams.dedup();
         assert_eq!(
             streams,
-            vec![30, 32, 33, 285],
+            vec![1, 24, 30, 32, 33, 49, 147, 242, 245, 285],
             "connection {}: {summary}",
             number + 1
         );
@@ -578,4 +584,92 @@ fn the_bridge_asks_for_its_vehicles_guided_mode_holds_the_heading_and_yields_to_
         assert_eq!(status.override_mode.as_str(), "LOITER");
         assert!(!status.engaged && !status.guided);
     }
+}
+
+/// The bridge's reason, as its heartbeats carry it, once it is `wanted`.
+fn bridge_reason(
+    heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
+    wanted: impl Fn(&Heartbeat) -> bool,
+) -> Option<Heartbeat> {
+    wait_for(Duration::from_secs(20), || {
+        let mut seen = None;
+        while let Some(h) = heartbeats.try_recv().unwrap() {
+            if h.header.source.as_str() == "autopilot" {
+                seen = Some(h);
+            }
+        }
+        seen.filter(|h| wanted(h))
+    })
+}
+
+/// A pymavlink ArduCopter (tests/peers/stream_faults.py) whose gimbal stream is refused, then
+/// silent, then a flood of rejected messages, then good: the bridge says `Degraded` with each
+/// reason in turn, counts the flood under its own reason, and is `Running` once it is good.
+#[test]
+fn a_refused_a_silent_and_a_rejected_stream_each_degrade_the_bridge_with_their_reason() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("stream-faults");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let mut peer = Running {
+        child: Command::new(python())
+            .arg(peer_script("stream_faults.py"))
+            .arg(port.to_string())
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
+    let bridge_config = write(
+        dir.path(),
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n"),
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
+    let mut next_step = || {
+        use std::io::Write;
+        let stdin = peer.child.stdin.as_mut().unwrap();
+        stdin.write_all(b"next\n").unwrap();
+        stdin.flush().unwrap();
+    };
+    let degraded_because =
+        |h: &Heartbeat, why: &str| h.state == ServiceState::Degraded && h.reason.as_str() == why;
+
+    let refused = "autopilot refused the GIMBAL_DEVICE_ATTITUDE_STATUS stream: MAV_RESULT_DENIED";
+    assert!(
+        bridge_reason(&mut heartbeats, |h| degraded_because(h, refused)).is_some(),
+        "no refusal seen"
+    );
+    next_step();
+    let silent = "no GIMBAL_DEVICE_ATTITUDE_STATUS for 2 s";
+    assert!(
+        bridge_reason(&mut heartbeats, |h| degraded_because(h, silent)).is_some(),
+        "the stream was asked for again and never came, unseen"
+    );
+    next_step();
+    // A second of the flood, counted under its own reason (the heartbeat's first, the most
+    // frequent).
+    let flood = "every GIMBAL_DEVICE_ATTITUDE_STATUS is rejected";
+    let rate_rejected = "GIMBAL_DEVICE_ATTITUDE_STATUS rate with a non-finite value";
+    let flooded = bridge_reason(&mut heartbeats, |h| {
+        degraded_because(h, flood)
+            && h.rejections
+                .as_slice()
+                .first()
+                .is_some_and(|r| r.reason.as_str() == rate_rejected && r.count >= 50)
+    });
+    assert!(flooded.is_some(), "the flood of rejected statuses unseen");
+    next_step();
+    let good = bridge_reason(&mut heartbeats, |h| h.state == ServiceState::Running)
+        .expect("never running on a good stream");
+    assert_eq!(good.reason.as_str(), "");
+    drop(peer.child.stdin.take());
+    let status = peer.wait_exit(Duration::from_secs(10));
+    assert!(status.is_some_and(|s| s.success()), "peer: {status:?}");
+    let mut out = String::new();
+    std::io::Read::read_to_string(peer.child.stdout.as_mut().unwrap(), &mut out).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["asked_again"], true, "{summary}");
 }

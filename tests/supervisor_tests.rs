@@ -400,6 +400,24 @@ fn the_shipped_deploy_files_and_every_service_config_they_name_pass_the_check() 
         "{}",
         String::from_utf8_lossy(&provisioned.stderr)
     );
+
+    // The same deploy on a 57600-baud telemetry radio: its four 50 Hz streams alone need about
+    // 90 kbit/s, so the check refuses it, naming the load and the largest streams.
+    let autopilot = deploy.join("flight/autopilot.toml");
+    let shipped = std::fs::read_to_string(&autopilot).unwrap();
+    assert!(shipped.contains(":921600\""), "{shipped}");
+    std::fs::write(&autopilot, shipped.replace(":921600\"", ":57600\"")).unwrap();
+    let radio = check_deploy(&flight);
+    assert_eq!(radio.status.code(), Some(78));
+    let stderr = String::from_utf8_lossy(&radio.stderr);
+    assert!(
+        stderr.contains("autopilot:") && stderr.contains("of 57600 baud"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("GIMBAL_DEVICE_ATTITUDE_STATUS at 50 Hz"),
+        "{stderr}"
+    );
 }
 
 #[test]

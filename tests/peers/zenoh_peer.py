@@ -12,7 +12,7 @@ import time
 
 import zenoh
 
-VERSION = 4
+VERSION = 5
 
 
 def fnv1a32(text):

@@ -3,9 +3,11 @@
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, HEARTBEAT_DATA,
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
+    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
-use mavlink::MavHeader;
+use mavlink::{MavHeader, Message as _};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
@@ -16,6 +18,8 @@ use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::outbound::{self, ReleaseMethod};
 use trackdrop_mavlink::profile::{Autopilot, GimbalAttitude, Overrides, PitchRateFrame};
 use trackdrop_mavlink::state::{heading_rad, ned_from_body};
+use trackdrop_mavlink::link_budget::{ardupilot_own_flows, Direction, Flow, LinkBudget};
+use trackdrop_mavlink::streams::{MessageKind, StreamRates, StreamWatch, WatchConfig};
 use trackdrop_mavlink::Target;
 use trackdrop_messages::{
     topics, GimbalState, Name, ReleaseCommand, ServiceState, Tracks, UavState, VehicleStatus,
@@ -36,8 +40,8 @@ pub struct BridgeConfig {
     /// Our own ids on the link (MAV_COMP_ID_ONBOARD_COMPUTER by default).
     pub system_id: u8,
     pub component_id: u8,
-    /// Rate asked for ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and the gimbal status.
-    pub stream_rate_hz: f64,
+    /// What to ask the autopilot to send, and how often.
+    pub streams: StreamRates,
     /// No heartbeat from the autopilot for this long: the link is lost, state goes stale.
     pub link_timeout_s: f64,
     pub reconnect_s: f64,
@@ -61,6 +65,33 @@ pub struct BridgeConfig {
     pub guidance_gap_s: f64,
     /// CAMERA_TRACKING_GEO_STATUS with the primary track to the GCS; 0 sends none.
     pub geo_status_rate_hz: f64,
+    /// What the link budget counts of the bridge's own sends.
+    pub link: LinkConfig,
+}
+
+/// The bridge forwards what the pipeline sends, at the pipeline's rates: the budget needs them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// The gimbal service commands once a camera frame.
+    pub gimbal_command_hz: f64,
+    /// The planner's rate.
+    pub guidance_hz: f64,
+    /// COMMAND_LONGs a second (mode requests, stream requests, their retries).
+    pub commands_hz: f64,
+    /// A serial link loaded past this share of its baud rate is refused by `--check`.
+    pub max_load: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            gimbal_command_hz: 30.0,
+            guidance_hz: 20.0,
+            commands_hz: 2.0,
+            max_load: 0.8,
+        }
+    }
 }
 
 impl Default for BridgeConfig {
@@ -72,7 +103,7 @@ impl Default for BridgeConfig {
             gimbal_device_id: 0,
             system_id: 1,
             component_id: 191,
-            stream_rate_hz: 50.0,
+            streams: StreamRates::default(),
             link_timeout_s: 2.0,
             reconnect_s: 0.5,
             autopilot: None,
@@ -85,11 +116,63 @@ impl Default for BridgeConfig {
             guided_on_guidance: true,
             guidance_gap_s: EngagementConfig::default().guidance_gap_ns as f64 * 1e-9,
             geo_status_rate_hz: 5.0,
+            link: LinkConfig::default(),
         }
     }
 }
 
 impl BridgeConfig {
+    /// What this config makes the link carry each way (ArduPilot's own traffic where the
+    /// autopilot is not configured: the bridge cannot know before its heartbeat).
+    pub fn link_budget(&self) -> LinkBudget {
+        let mut to_companion: Vec<Flow> = self
+            .streams
+            .streams()
+            .iter()
+            .map(|s| Flow::new(s.kind, s.rate_hz))
+            .collect();
+        to_companion.extend(ardupilot_own_flows(self.link.commands_hz));
+        let to_autopilot = vec![
+            Flow::new(
+                MessageKind::of::<GIMBAL_MANAGER_SET_PITCHYAW_DATA>(),
+                self.link.gimbal_command_hz,
+            ),
+            Flow::new(
+                MessageKind::of::<SET_POSITION_TARGET_LOCAL_NED_DATA>(),
+                self.link.guidance_hz,
+            ),
+            Flow::new(
+                MessageKind::of::<CAMERA_TRACKING_GEO_STATUS_DATA>(),
+                self.geo_status_rate_hz,
+            ),
+            Flow::new(MessageKind::of::<HEARTBEAT_DATA>(), 1.0),
+            Flow::new(MessageKind::of::<COMMAND_LONG_DATA>(), self.link.commands_hz),
+        ];
+        LinkBudget {
+            to_companion: Direction {
+                flows: to_companion,
+            },
+            to_autopilot: Direction {
+                flows: to_autopilot,
+            },
+        }
+    }
+
+    /// The baud rate of a `serial:DEVICE:BAUD` connection; `None` for a network link.
+    fn serial_baud(&self) -> Result<Option<u32>, String> {
+        let Some(serial) = self.connection.strip_prefix("serial:") else {
+            return Ok(None);
+        };
+        let baud = serial.rsplit_once(':').map(|(_, b)| b).unwrap_or_default();
+        match baud.parse::<u32>() {
+            Ok(b) if b > 0 => Ok(Some(b)),
+            _ => Err(format!(
+                "connection = {:?}: a serial link is serial:DEVICE:BAUD",
+                self.connection
+            )),
+        }
+    }
+
     fn overrides(&self) -> Overrides {
         Overrides {
             autopilot: self.autopilot,
@@ -116,8 +199,18 @@ impl ServiceConfig for BridgeConfig {
                 prefixes.join(", ")
             ));
         }
+        self.streams.validate()?;
+        let link = [
+            ("link.gimbal_command_hz", self.link.gimbal_command_hz),
+            ("link.guidance_hz", self.link.guidance_hz),
+            ("link.commands_hz", self.link.commands_hz),
+            ("link.max_load", self.link.max_load),
+        ];
+        trackdrop_runtime::require_positive(&link)?;
+        if let Some(baud) = self.serial_baud()? {
+            self.link_budget().check(baud, self.link.max_load)?;
+        }
         let positive = [
-            ("stream_rate_hz", self.stream_rate_hz),
             ("link_timeout_s", self.link_timeout_s),
             ("reconnect_s", self.reconnect_s),
             ("command_timeout_s", self.command_timeout_s),
@@ -132,18 +225,9 @@ impl ServiceConfig for BridgeConfig {
                 self.geo_status_rate_hz
             ));
         }
-        if self.stream_rate_hz > 400.0 {
-            return Err(format!(
-                "stream_rate_hz = {} is above 400",
-                self.stream_rate_hz
-            ));
-        }
         Ok(())
     }
 }
-
-/// The streams the geolocator and gimbal need.
-const STREAMS: [u32; 4] = [30, 32, 33, 285];
 
 /// Our end of the link: our ids and the sequence number.
 struct Sender {
@@ -176,12 +260,31 @@ struct Bridge<'a> {
     config: &'a BridgeConfig,
     sender: Sender,
     commands: CommandQueue,
+    streams: StreamWatch,
     last_heartbeat_ns: Option<u64>,
-    streams_requested: bool,
 }
 
-/// A command's fate in the log, and a refused one in the counters.
-fn report(event: Event, counters: &SharedCounters) {
+/// A command's fate in the log, and a refused one in the counters; a stream's request's
+/// answer goes to the stream watch.
+fn report(event: Event, streams: &mut StreamWatch, now_ns: u64, counters: &SharedCounters) {
+    let stream_answer = match event {
+        Event::Acknowledged { what, result } => Some((what, Some(result))),
+        Event::GaveUp { what, .. } => Some((what, None)),
+        _ => None,
+    };
+    if let Some((what, result)) = stream_answer {
+        if let Some(stream) = streams.answered(what, result, now_ns) {
+            let (name, rate_hz) = (stream.kind.name, stream.rate_hz);
+            match result {
+                Some(MavResult::MAV_RESULT_ACCEPTED) => {
+                    tracing::info!(stream = name, rate_hz, "stream accepted")
+                }
+                Some(result) => tracing::warn!(stream = name, ?result, "stream refused"),
+                None => tracing::warn!(stream = name, "stream request never acknowledged"),
+            }
+            return;
+        }
+    }
     match event {
         Event::Replaced { what, by } => {
             tracing::warn!(
@@ -225,13 +328,19 @@ impl Bridge<'_> {
             .start(request, now, valid_until_ns, |c, p, k| {
                 sender.command(c, p, k)
             });
-        event.into_iter().for_each(|e| report(e, counters));
+        let streams = &mut self.streams;
+        event
+            .into_iter()
+            .for_each(|e| report(e, streams, now, counters));
     }
 
     fn retry_commands(&mut self, now: u64, counters: &SharedCounters) {
         let sender = &mut self.sender;
         let events = self.commands.retry(now, |c, p, k| sender.command(c, p, k));
-        events.into_iter().for_each(|e| report(e, counters));
+        let streams = &mut self.streams;
+        events
+            .into_iter()
+            .for_each(|e| report(e, streams, now, counters));
     }
 
     /// Carries out what the engagement decided (only while the link is alive).
@@ -253,16 +362,25 @@ impl Bridge<'_> {
             .is_some_and(|t| now.saturating_sub(t) <= timeout)
     }
 
-    fn request_streams(&mut self) {
-        let interval_us = 1e6 / self.config.stream_rate_hz;
-        for id in STREAMS {
-            self.sender.command(
-                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-                [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-                0,
-            );
+    /// Asks for the next stream, one at a time (see `streams`).
+    fn request_streams(&mut self, now: u64, counters: &SharedCounters) {
+        if let Some(request) = self.streams.next_request(now) {
+            self.start_command(request, now, None, counters);
         }
-        self.streams_requested = true;
+    }
+
+    /// Why the bridge cannot serve the pipeline, if it cannot.
+    fn degraded_because(&mut self, now: u64) -> Option<String> {
+        if !self.link_alive(now) {
+            return Some(match self.last_heartbeat_ns {
+                None => "no heartbeat from the autopilot yet".to_owned(),
+                Some(_) => format!(
+                    "no heartbeat from the autopilot for over {} s",
+                    self.config.link_timeout_s
+                ),
+            });
+        }
+        self.streams.verdict(now)
     }
 }
 
@@ -332,8 +450,8 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             timeout_ns: (config.command_timeout_s * 1e9) as u64,
             retries: config.command_retries,
         }),
+        streams: StreamWatch::new(config.streams.streams(), WatchConfig::default()),
         last_heartbeat_ns: None,
-        streams_requested: false,
     };
     let overrides = config.overrides();
     let mut engagement = Engagement::new(
@@ -357,7 +475,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     let mut receiver = Receiver::new(target, overrides);
     let mut unknown_logged = false;
     let mut next_heartbeat_ns = 0;
-    node.set_state(ServiceState::Degraded)?;
+    node.degrade(&"no heartbeat from the autopilot yet")?;
 
     while !node.should_stop() {
         let now = node.now_ns();
@@ -371,6 +489,10 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             let inbound = receiver.receive(&header, &message, arrival_ns);
             if inbound != Inbound::Foreign {
                 counters.received();
+                let good = !matches!(inbound, Inbound::Rejected(_));
+                bridge
+                    .streams
+                    .arrived(message.message_id(), good, arrival_ns);
             }
             match inbound {
                 Inbound::Uav(state) => {
@@ -404,13 +526,10 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                     let status =
                         vehicle_status(&engagement, autopilot, custom_mode, armed, arrival_ns);
                     vehicle_statuses.publish(arrival_ns, status)?;
-                    if !bridge.streams_requested {
-                        bridge.request_streams();
-                    }
                 }
                 Inbound::Ack { command, result } => {
                     if let Some(event) = bridge.commands.acknowledged(command, result) {
-                        report(event, &counters);
+                        report(event, &mut bridge.streams, arrival_ns, &counters);
                     }
                 }
                 Inbound::Text { severity, text } => {
@@ -429,16 +548,15 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
             counters.reject(&"bytes on the link that make no MAVLink message");
         }
         let alive = bridge.link_alive(now);
-        if !alive {
-            // Ask for the streams again when the link comes back (the autopilot may have
-            // rebooted and forgotten them).
-            bridge.streams_requested = false;
-        }
-        node.set_state(if alive {
-            ServiceState::Running
+        if alive {
+            bridge.request_streams(now, &counters);
         } else {
-            ServiceState::Degraded
-        })?;
+            bridge.streams.reset();
+        }
+        match bridge.degraded_because(now) {
+            Some(why) => node.degrade(&why)?,
+            None => node.set_state(ServiceState::Running)?,
+        }
 
         let mount = overrides.mount(receiver.autopilot());
         node.drain(&mut rate_commands, |c| {

@@ -117,10 +117,13 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &CameraConfig) -> Re
                     tracing::info!(source = %what, "end of the video file");
                     return Ok(());
                 }
+                node.degrade(&"the camera stopped streaming; opening it again")?;
             }
-            Err(e) => tracing::warn!(error = %e, retry_s = config.retry_s, "camera unavailable"),
+            Err(e) => {
+                tracing::warn!(error = %e, retry_s = config.retry_s, "camera unavailable");
+                node.degrade(&format_args!("camera unavailable: {e}"))?;
+            }
         }
-        node.set_state(ServiceState::Degraded)?;
         pause(node, retry)?;
     }
     Ok(())

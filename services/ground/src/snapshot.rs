@@ -74,6 +74,8 @@ pub struct Service {
     pub pid: u32,
     pub restarts: u32,
     pub rejected: u64,
+    /// Why the service reports itself degraded.
+    pub reason: String,
 }
 
 /// The simulator's truth, shown in SIL only.
@@ -203,6 +205,7 @@ impl Snapshot {
                 pid: s.pid,
                 restarts: s.restarts,
                 rejected: s.counters.rejected,
+                reason: s.reason.as_str().to_owned(),
             })
             .collect();
     }

@@ -78,7 +78,7 @@ pub fn run<T: Transport>(
             Ok(()) => tracing::warn!(action = ?command.action, track = command.target_track_id, "operator command accepted"),
             Err(e) => {
                 tracing::warn!(error = %e, "operator command refused");
-                counters.rejected();
+                counters.count_rejection(&format!("operator command refused: {e}"));
             }
         })?;
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;

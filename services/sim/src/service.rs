@@ -221,7 +221,7 @@ pub fn run<T: Transport>(
             if config.stop_at_end {
                 break;
             }
-            node.set_state(ServiceState::Degraded)?;
+            node.degrade(&"the scenario has ended")?;
         }
         let next_step = Duration::from_secs_f64((t + scenario.step_s - wall_s).max(0.0));
         std::thread::sleep(

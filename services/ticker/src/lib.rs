@@ -80,11 +80,10 @@ pub fn run<T: Transport>(
             last_answer_ns = now;
         })?;
         let answered = now.saturating_sub(last_answer_ns) <= timeout_ns;
-        node.set_state(if answered {
-            ServiceState::Running
-        } else {
-            ServiceState::Degraded
-        })?;
+        match answered {
+            true => node.set_state(ServiceState::Running)?,
+            false => node.degrade(&"no pong within the timeout")?,
+        }
         node.keep_alive()?;
         let until_ping = Duration::from_nanos(next_ping_ns.saturating_sub(node.now_ns()));
         node.wait(&[pongs.waker()], until_ping)?;

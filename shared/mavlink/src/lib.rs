@@ -11,9 +11,11 @@ pub mod commands;
 pub mod engagement;
 pub mod gimbal;
 pub mod inbound;
+pub mod link_budget;
 pub mod outbound;
 pub mod profile;
 pub mod state;
+pub mod streams;
 pub mod units;
 
 /// Who the bridge talks to.

@@ -29,6 +29,22 @@ pub struct Counters {
     pub stale: u64,
 }
 
+/// Why a service is not `Running` as it should, or why it rejected input: one short line.
+pub type Reason = FixedStr<96>;
+
+/// How many rejected inputs had one reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct RejectionCount {
+    /// The reason with its numbers left out, so that one kind of fault is one line.
+    pub reason: Reason,
+    pub count: u64,
+}
+
+/// The reasons a heartbeat carries: the most frequent, so that one flood cannot hide the rest
+/// (the counters' `rejected` holds the total).
+pub const MAX_REJECTION_REASONS: usize = 6;
+
 /// Published by every service at a fixed rate; `header.source` names it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
@@ -37,6 +53,10 @@ pub struct Heartbeat {
     pub state: ServiceState,
     pub pid: u32,
     pub counters: Counters,
+    /// Why the state is `Degraded`; empty otherwise.
+    pub reason: Reason,
+    /// Rejected inputs by reason, most frequent first.
+    pub rejections: BoundedVec<RejectionCount, MAX_REJECTION_REASONS>,
 }
 
 /// The supervisor's view of one service.
@@ -66,6 +86,8 @@ pub struct ServiceHealth {
     pub heartbeat_age_ns: u64,
     pub last_exit_code: i32,
     pub counters: Counters,
+    /// The service's own reason for its reported state, from its last heartbeat.
+    pub reason: Reason,
 }
 
 pub const MAX_SUPERVISED_SERVICES: usize = 16;

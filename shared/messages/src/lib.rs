@@ -33,8 +33,8 @@ pub use diagnostics::Ping;
 pub use fixed_str::{FixedStr, FixedStrError, Name};
 pub use header::Header;
 pub use health::{
-    Counters, EventKind, Health, Heartbeat, ServiceEvent, ServiceHealth, ServiceState,
-    SupervisedState, MAX_SUPERVISED_SERVICES,
+    Counters, EventKind, Health, Heartbeat, Reason, RejectionCount, ServiceEvent, ServiceHealth,
+    ServiceState, SupervisedState, MAX_REJECTION_REASONS, MAX_SUPERVISED_SERVICES,
 };
 pub use operator::{CredentialScheme, Credentials, OperatorAction, OperatorCommand};
 pub use perception::{Detection, Detections, Observation, PlatformFeatures, MAX_DETECTIONS};
@@ -49,7 +49,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire and shared-memory layout. Bump it on any change to a message's fields;
 /// the golden-bytes tests in `wire` fail until the pinned bytes are renewed on purpose.
-pub const SCHEMA_VERSION: u16 = 4;
+pub const SCHEMA_VERSION: u16 = 5;
 
 /// A message that can travel on a topic: plain data, shareable in place, serializable.
 pub trait Message:

@@ -3,7 +3,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use trackdrop_bus::{OpenError, ReceiveError, SendError, Subscriber, Transport, WaitError, Wake};
-use trackdrop_messages::{topics, Heartbeat, Message, Name, ServiceState, Topic};
+use trackdrop_messages::{topics, Heartbeat, Message, Name, Reason, ServiceState, Topic};
 
 use crate::{Clock, Outbox, RunError, SharedCounters, StopFlag};
 
@@ -27,6 +27,7 @@ struct Heart<P> {
     period_ns: u64,
     next_beat_ns: u64,
     state: ServiceState,
+    reason: Reason,
 }
 
 impl<T: Transport> ServiceNode<T> {
@@ -44,6 +45,7 @@ impl<T: Transport> ServiceNode<T> {
             period_ns: DEFAULT_HEARTBEAT_PERIOD.as_nanos() as u64,
             next_beat_ns: clock.now_ns(),
             state: ServiceState::Starting,
+            reason: Reason::default(),
         };
         Ok(Self {
             bus,
@@ -105,11 +107,26 @@ impl<T: Transport> ServiceNode<T> {
         self.bus.subscriber(topic)
     }
 
-    /// Changes the reported state; a change is announced at once, not at the next beat.
+    /// Changes the reported state, with no reason; a change is announced at once, not at the
+    /// next beat.
     pub fn set_state(&self, state: ServiceState) -> Result<(), SendError> {
+        self.report(state, Reason::default())
+    }
+
+    /// Reports `Degraded` and why (the first reason, when several hold); a new reason is
+    /// announced at once, like a new state.
+    pub fn degrade(&self, why: &dyn core::fmt::Display) -> Result<(), SendError> {
+        self.report(ServiceState::Degraded, Reason::truncated(&why.to_string()))
+    }
+
+    fn report(&self, state: ServiceState, reason: Reason) -> Result<(), SendError> {
         let mut heart = self.heart.borrow_mut();
-        if state != heart.state {
+        if (state, reason) != (heart.state, heart.reason) {
+            if state == ServiceState::Degraded && reason != heart.reason {
+                tracing::warn!("degraded: {reason}");
+            }
             heart.state = state;
+            heart.reason = reason;
             self.beat(&mut heart)?;
         }
         Ok(())
@@ -131,6 +148,8 @@ impl<T: Transport> ServiceNode<T> {
             state: heart.state,
             pid: std::process::id(),
             counters: self.counters.snapshot(),
+            reason: heart.reason,
+            rejections: self.counters.rejections(),
             ..Default::default()
         };
         heart.outbox.publish(now, beat)

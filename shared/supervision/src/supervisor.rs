@@ -68,9 +68,19 @@ impl Supervised {
             Phase::Down { gave_up: false } => SupervisedState::Stopped,
             Phase::Down { gave_up: true } => SupervisedState::GaveUp,
         };
-        let (age, reported, counters) = match &self.heartbeat {
-            Some((at, beat)) => (now_ns.saturating_sub(*at), beat.state, beat.counters),
-            None => (u64::MAX, ServiceState::Starting, Default::default()),
+        let (age, reported, counters, reason) = match &self.heartbeat {
+            Some((at, beat)) => (
+                now_ns.saturating_sub(*at),
+                beat.state,
+                beat.counters,
+                beat.reason,
+            ),
+            None => (
+                u64::MAX,
+                ServiceState::Starting,
+                Default::default(),
+                Default::default(),
+            ),
         };
         ServiceHealth {
             name: Name::truncated(&self.spec.name),
@@ -81,6 +91,7 @@ impl Supervised {
             heartbeat_age_ns: age,
             last_exit_code: self.last_exit_code,
             counters,
+            reason,
         }
     }
 }

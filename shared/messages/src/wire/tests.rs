@@ -122,6 +122,12 @@ fn every_message_type_round_trips() {
             rejected: 3,
             stale: 4,
         },
+        reason: FixedStr::truncated("no GIMBAL_DEVICE_ATTITUDE_STATUS for 2 s"),
+        rejections: BoundedVec::from_iter_truncating([RejectionCount {
+            reason: FixedStr::truncated("ATTITUDE with a non-finite value"),
+            count: 3,
+        }])
+        .0,
     });
     let mut health = Health::default();
     health
@@ -160,7 +166,7 @@ fn ping_encoding_is_pinned() {
     assert_eq!(
         hex(&encode(&ping).unwrap()),
         concat!(
-            "0400",             // schema version 4
+            "0500",             // schema version 5
             "cdc1daae",         // FNV-1a of "trackdrop::Ping" (0xaedac1cd)
             "0000",             // reserved
             "07ca9a3b00000000", // stamp_ns
@@ -180,7 +186,7 @@ fn tracks_encoding_is_pinned() {
 }
 
 const GOLDEN_TRACKS: &str = concat!(
-    "040059076d1f0000", // envelope: version 4, FNV-1a of "trackdrop::Tracks"
+    "050059076d1f0000", // envelope: version 5, FNV-1a of "trackdrop::Tracks"
     "07ca9a3b000000002a000000000000000600000000000000667573696f6e", // header
     "0700000001", // primary_id 7, has_primary
     "0100000000000000", // 1 track

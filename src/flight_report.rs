@@ -50,6 +50,8 @@ struct Flight {
     /// The simulator's UAV position (stamp, NED) at 50 Hz, to see where the release happened.
     uav_truth: Vec<(u64, [f64; 3])>,
     heartbeats: BTreeMap<String, Value>,
+    /// The autopilot's answers: (command, outcome) -> count.
+    acks: BTreeMap<(String, String), u64>,
     messages: u64,
     truncated: Option<String>,
 }
@@ -152,6 +154,36 @@ impl Flight {
                     format!("miss {:.2} m", f64_of(&v["miss_m"])),
                 );
                 self.impact = Some(v);
+            }
+            t if t == topics::COMMAND_ACK.name() => {
+                let what = v["what"].as_str().unwrap_or("?").to_owned();
+                let outcome = v["outcome"].as_str().unwrap_or("?").to_owned();
+                if what == "release" {
+                    let attempts = v["attempts"].as_u64().unwrap_or(0);
+                    let event = match outcome.as_str() {
+                        "Accepted" => "release accepted by the autopilot",
+                        "InProgress" => "release in progress on the autopilot",
+                        _ => "release not accepted",
+                    };
+                    self.event(stamp, event, format!("{outcome}, {attempts} sent"));
+                }
+                *self.acks.entry((what, outcome)).or_default() += 1;
+            }
+            t if t == topics::PAYLOAD.name() && v["state"] == "Released" => {
+                let released = v["released_ns"].as_u64().unwrap_or(stamp);
+                let requested = v["requested_ns"].as_u64().unwrap_or(0);
+                let after = match requested {
+                    0 => String::new(),
+                    r => format!(
+                        ", {:.0} ms after the command",
+                        released.saturating_sub(r) as f64 * 1e-6
+                    ),
+                };
+                self.event(
+                    released,
+                    "payload released (autopilot)",
+                    format!("{}{after}", v["evidence"].as_str().unwrap_or("?")),
+                );
             }
             t if t == topics::HEARTBEAT.name() => {
                 if let Some(source) = v["header"]["source"].as_str() {
@@ -325,20 +357,54 @@ fn render(flight: &Flight, log: &Path) -> String {
         };
         let _ = writeln!(out, "| {name} | {} | {rate:.1} |", t.count);
     }
+    if !flight.acks.is_empty() {
+        let _ = writeln!(
+            out,
+            "\n## Autopilot's answers\n\n| command | outcome | times |\n|---|---|---:|"
+        );
+        for ((what, outcome), n) in &flight.acks {
+            let _ = writeln!(out, "| {what} | {outcome} | {n} |");
+        }
+    }
     let _ = writeln!(
         out,
-        "\n## Services (last heartbeat)\n\n| service | state | received | published | rejected | stale |\n|---|---|---:|---:|---:|---:|"
+        "\n## Services (last heartbeat)\n\n| service | state | received | published | rejected | stale | reason |\n|---|---|---:|---:|---:|---:|---|"
     );
     for (name, beat) in &flight.heartbeats {
         let c = &beat["counters"];
         let _ = writeln!(
             out,
-            "| {name} | {} | {} | {} | {} | {} |",
+            "| {name} | {} | {} | {} | {} | {} | {} |",
             beat["state"].as_str().unwrap_or("?"),
             c["received"],
             c["published"],
             c["rejected"],
-            c["stale"]
+            c["stale"],
+            beat["reason"].as_str().unwrap_or("")
+        );
+    }
+    let rejections: Vec<String> = flight
+        .heartbeats
+        .iter()
+        .flat_map(|(name, beat)| {
+            beat["rejections"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .map(move |r| {
+                    format!(
+                        "- {name}: {} ({})",
+                        r["reason"].as_str().unwrap_or("?"),
+                        r["count"]
+                    )
+                })
+        })
+        .collect();
+    if !rejections.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nRejected input by reason:\n\n{}",
+            rejections.join("\n")
         );
     }
     out

@@ -12,8 +12,9 @@ use common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{
-    topics, AutopilotKind, GimbalMode, GimbalRateCommand, GuidanceSetpoint, Heartbeat, Name,
-    PayloadPhase, ReleaseCommand, ServiceState, SimTruth, Track, TrackStatus, Tracks,
+    topics, AutopilotKind, CommandOutcome, GimbalMode, GimbalRateCommand, GpsFix, GuidanceSetpoint,
+    Heartbeat, LandedState, Name, PayloadPhase, PayloadState, ReleaseCommand, ReleaseEvidence,
+    ServiceState, SimTruth, Track, TrackStatus, Tracks,
 };
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
@@ -64,6 +65,9 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();
     let mut truth = bus.subscriber(topics::SIM_TRUTH).unwrap();
     let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let mut payloads = bus.subscriber(topics::PAYLOAD).unwrap();
+    let mut acks = bus.subscriber(topics::COMMAND_ACK).unwrap();
+    let mut statuses = bus.subscriber(topics::VEHICLE_STATUS).unwrap();
     let name = Name::new("test").unwrap();
     let mut rates = Outbox::new(
         bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
@@ -183,10 +187,48 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
             },
         )
         .unwrap();
-    latest(&mut truth, Duration::from_secs(3), |t| {
+    let off = latest(&mut truth, Duration::from_secs(3), |t| {
         t.payload != PayloadPhase::Carried
     })
     .expect("the payload left the hook");
+    // On the bus: the autopilot accepted it at once, and said the load was off only once it
+    // was (the simulator's gripper takes its travel time, as ArduPilot's servo does).
+    let released = latest(&mut payloads, Duration::from_secs(3), |p| {
+        p.state == PayloadState::Released
+    })
+    .expect("the payload's release on the bus");
+    assert_eq!(released.outcome, CommandOutcome::Accepted, "{released:?}");
+    assert_eq!(released.evidence, ReleaseEvidence::StatusText);
+    assert!(
+        released.requested_ns <= released.sent_ns
+            && released.sent_ns <= released.answered_ns
+            && released.answered_ns <= released.released_ns,
+        "{released:?}"
+    );
+    assert!(
+        released.released_ns + 100_000_000 >= off.released_at_ns,
+        "released at {} on the bus, {} in truth",
+        released.released_ns,
+        off.released_at_ns
+    );
+    let ack = latest(&mut acks, Duration::from_secs(1), |a| {
+        a.what.as_str() == "release"
+    })
+    .expect("the release's COMMAND_ACK on the bus");
+    assert_eq!((ack.outcome, ack.attempts), (CommandOutcome::Accepted, 1));
+    // The vehicle's status from the simulator's SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS,
+    // EXTENDED_SYS_STATE and HOME_POSITION: flying on a draining battery with a 3D fix.
+    let status = latest(&mut statuses, Duration::from_secs(8), |v| {
+        v.home.known && v.battery.consumed_mah > 0.0 && v.landed != LandedState::Unknown
+    })
+    .expect("the vehicle's status");
+    assert_eq!(status.landed, LandedState::InAir, "{status:?}");
+    assert_eq!((status.gps_fix, status.satellites), (GpsFix::Fix3d, 14));
+    assert!(
+        (14.0..16.9).contains(&status.battery.voltage_v),
+        "{status:?}"
+    );
+    assert!((status.battery.current_a - 18.0).abs() < 1e-9, "{status:?}");
 
     // The autopilot goes away: the bridge says so, and the state stops.
     sim.signal(libc::SIGKILL);

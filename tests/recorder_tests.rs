@@ -12,8 +12,9 @@ use opencv::prelude::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_messages::{
-    topics, Detections, FrameHeader, GimbalMode, GimbalRateCommand, Header, Name, PayloadPhase,
-    PixelEncoding, PlannerState, ReleaseCommand, ReleasePlan, SimTruth, UavState,
+    topics, CommandAck, CommandOutcome, Detections, FrameHeader, GimbalMode, GimbalRateCommand,
+    Header, Name, PayloadPhase, PayloadState, PayloadStatus, PixelEncoding, PlannerState,
+    ReleaseCommand, ReleaseEvidence, ReleasePlan, SimTruth, UavState,
 };
 use trackdrop_record::{LogReader, LogWriter, FRAME_TOPIC, IMAGE_TOPIC};
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
@@ -225,6 +226,27 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
     };
     log.message(topics::RELEASE_COMMAND.name(), 0, &release)
         .unwrap();
+    // The autopilot accepted it on the second attempt at 4.55 s and said the load was off at
+    // 5.05 s, 550 ms after the command.
+    let accepted = CommandAck {
+        header: header(4_550 * ms),
+        what: Name::new("release").unwrap(),
+        outcome: CommandOutcome::Accepted,
+        attempts: 2,
+    };
+    log.message(topics::COMMAND_ACK.name(), 0, &accepted)
+        .unwrap();
+    let released = PayloadStatus {
+        header: header(5_060 * ms),
+        state: PayloadState::Released,
+        requested_ns: 4_500 * ms,
+        sent_ns: 4_500 * ms,
+        answered_ns: 4_550 * ms,
+        released_ns: 5_050 * ms,
+        evidence: ReleaseEvidence::StatusText,
+        ..Default::default()
+    };
+    log.message(topics::PAYLOAD.name(), 0, &released).unwrap();
     let truth = SimTruth {
         header: header(6_500 * ms),
         payload: PayloadPhase::Landed,
@@ -245,6 +267,17 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
     assert!(output.status.success(), "{text}");
     assert!(text.contains("| 3.50 | release | track 2 |"), "{text}");
     assert!(text.contains("| 5.50 | impact | miss 0.50 m |"), "{text}");
+    assert!(
+        text.contains("| 3.55 | release accepted by the autopilot | Accepted, 2 sent |"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "| 4.05 | payload released (autopilot) | StatusText, 550 ms after the command |"
+        ),
+        "{text}"
+    );
+    assert!(text.contains("| release | Accepted | 1 |"), "{text}");
     assert!(text.contains("**MISS DISTANCE 0.50 m**"), "{text}");
     assert!(
         text.contains("predicted impact   (40.00, 1.00) m NE"),

@@ -15,14 +15,16 @@ use trackdrop_mavlink::commands::{CommandQueue, CommandRequest, Event, QueueConf
 use trackdrop_mavlink::engagement::{Action, Engagement, EngagementConfig};
 use trackdrop_mavlink::gimbal::MountPose;
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
+use trackdrop_mavlink::link_budget::{ardupilot_own_flows, Direction, Flow, LinkBudget};
 use trackdrop_mavlink::outbound::{self, ReleaseMethod};
+use trackdrop_mavlink::payload::PayloadTracker;
 use trackdrop_mavlink::profile::{Autopilot, GimbalAttitude, Overrides, PitchRateFrame};
 use trackdrop_mavlink::state::{heading_rad, ned_from_body};
-use trackdrop_mavlink::link_budget::{ardupilot_own_flows, Direction, Flow, LinkBudget};
-use trackdrop_mavlink::streams::{MessageKind, StreamRates, StreamWatch, WatchConfig};
+use trackdrop_mavlink::streams::{MessageKind, Stream, StreamRates, StreamWatch, WatchConfig};
 use trackdrop_mavlink::Target;
 use trackdrop_messages::{
-    topics, GimbalState, Name, ReleaseCommand, ServiceState, Tracks, UavState, VehicleStatus,
+    topics, CommandAck, CommandOutcome, GimbalState, Name, ReleaseCommand, ServiceState, Tracks,
+    UavState, VehicleStatus,
 };
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode, SharedCounters};
 
@@ -54,6 +56,8 @@ pub struct BridgeConfig {
     pub release: ReleaseMethod,
     pub command_timeout_s: f64,
     pub command_retries: u32,
+    /// How long a command answered IN_PROGRESS may take to its final answer.
+    pub command_in_progress_s: f64,
     /// A release is sent, or sent again, only this long after the planner decided it: later,
     /// the payload would fall short of or beyond where the planner aimed (4 m/s closing makes
     /// 0.1 s 0.4 m), so a link that was down at the moment costs the drop, not the aim.
@@ -112,6 +116,7 @@ impl Default for BridgeConfig {
             release: ReleaseMethod::default(),
             command_timeout_s: 0.5,
             command_retries: 3,
+            command_in_progress_s: 10.0,
             release_valid_s: 0.15,
             guided_on_guidance: true,
             guidance_gap_s: EngagementConfig::default().guidance_gap_ns as f64 * 1e-9,
@@ -146,7 +151,10 @@ impl BridgeConfig {
                 self.geo_status_rate_hz,
             ),
             Flow::new(MessageKind::of::<HEARTBEAT_DATA>(), 1.0),
-            Flow::new(MessageKind::of::<COMMAND_LONG_DATA>(), self.link.commands_hz),
+            Flow::new(
+                MessageKind::of::<COMMAND_LONG_DATA>(),
+                self.link.commands_hz,
+            ),
         ];
         LinkBudget {
             to_companion: Direction {
@@ -214,6 +222,7 @@ impl ServiceConfig for BridgeConfig {
             ("link_timeout_s", self.link_timeout_s),
             ("reconnect_s", self.reconnect_s),
             ("command_timeout_s", self.command_timeout_s),
+            ("command_in_progress_s", self.command_in_progress_s),
             ("release_valid_s", self.release_valid_s),
             ("guidance_gap_s", self.guidance_gap_s),
         ];
@@ -261,30 +270,17 @@ struct Bridge<'a> {
     sender: Sender,
     commands: CommandQueue,
     streams: StreamWatch,
+    payload: PayloadTracker,
+    /// Command outcomes to publish.
+    acks: Vec<CommandAck>,
     last_heartbeat_ns: Option<u64>,
 }
 
-/// A command's fate in the log, and a refused one in the counters; a stream's request's
-/// answer goes to the stream watch.
-fn report(event: Event, streams: &mut StreamWatch, now_ns: u64, counters: &SharedCounters) {
-    let stream_answer = match event {
-        Event::Acknowledged { what, result } => Some((what, Some(result))),
-        Event::GaveUp { what, .. } => Some((what, None)),
-        _ => None,
-    };
-    if let Some((what, result)) = stream_answer {
-        if let Some(stream) = streams.answered(what, result, now_ns) {
-            let (name, rate_hz) = (stream.kind.name, stream.rate_hz);
-            match result {
-                Some(MavResult::MAV_RESULT_ACCEPTED) => {
-                    tracing::info!(stream = name, rate_hz, "stream accepted")
-                }
-                Some(result) => tracing::warn!(stream = name, ?result, "stream refused"),
-                None => tracing::warn!(stream = name, "stream request never acknowledged"),
-            }
-            return;
-        }
-    }
+/// What the release command is called in the log, the queue and the acknowledgements.
+const RELEASE: &str = "release";
+
+/// A command's fate in the log, and a refused one in the counters.
+fn log(event: Event, counters: &SharedCounters) {
     match event {
         Event::Replaced { what, by } => {
             tracing::warn!(
@@ -305,42 +301,83 @@ fn report(event: Event, streams: &mut StreamWatch, now_ns: u64, counters: &Share
         Event::Acknowledged {
             what,
             result: MavResult::MAV_RESULT_ACCEPTED,
+            ..
         } => tracing::info!(command = what, "accepted by the autopilot"),
-        Event::Acknowledged { what, result } => {
+        Event::Acknowledged {
+            what,
+            result: MavResult::MAV_RESULT_IN_PROGRESS,
+            ..
+        } => tracing::info!(command = what, "in progress on the autopilot"),
+        Event::Acknowledged { what, result, .. } => {
             tracing::error!(command = what, ?result, "refused by the autopilot")
         }
     }
 }
 
+/// A stream request's answer in the log.
+fn log_stream(stream: Stream, outcome: CommandOutcome) {
+    let (name, rate_hz) = (stream.kind.name, stream.rate_hz);
+    match outcome {
+        CommandOutcome::Accepted => tracing::info!(stream = name, rate_hz, "stream accepted"),
+        CommandOutcome::NoAnswer => {
+            tracing::warn!(stream = name, "stream request never acknowledged")
+        }
+        outcome => tracing::warn!(stream = name, ?outcome, "stream refused"),
+    }
+}
+
 impl Bridge<'_> {
+    /// Where a command's event goes: a stream request's answer to the stream watch, the
+    /// release's to the payload, every outcome to the bus, and each to the log.
+    fn settle(&mut self, event: Event, now_ns: u64, counters: &SharedCounters) {
+        let Some((what, outcome, attempts)) = event.outcome() else {
+            return log(event, counters);
+        };
+        match self.streams.answered(what, outcome, now_ns) {
+            Some(stream) => log_stream(stream, outcome),
+            None => log(event, counters),
+        }
+        if what == RELEASE {
+            self.payload.answered(outcome, now_ns);
+        }
+        let mut ack = CommandAck {
+            what: Name::truncated(what),
+            outcome,
+            attempts,
+            ..Default::default()
+        };
+        ack.header.stamp_ns = now_ns;
+        self.acks.push(ack);
+    }
+
     /// Sends `request` and waits for its ACK; one that is already past `valid_until_ns` (the
-    /// planner decided it too long ago) is counted and not sent.
+    /// planner decided it too long ago) is counted and not sent (false).
     fn start_command(
         &mut self,
         request: CommandRequest,
         now: u64,
         valid_until_ns: Option<u64>,
         counters: &SharedCounters,
-    ) {
+    ) -> bool {
         let sender = &mut self.sender;
         let event = self
             .commands
             .start(request, now, valid_until_ns, |c, p, k| {
                 sender.command(c, p, k)
             });
-        let streams = &mut self.streams;
-        event
-            .into_iter()
-            .for_each(|e| report(e, streams, now, counters));
+        let sent = !matches!(event, Some(Event::ArrivedLate { .. }));
+        if let Some(event) = event {
+            self.settle(event, now, counters);
+        }
+        sent
     }
 
     fn retry_commands(&mut self, now: u64, counters: &SharedCounters) {
         let sender = &mut self.sender;
         let events = self.commands.retry(now, |c, p, k| sender.command(c, p, k));
-        let streams = &mut self.streams;
-        events
-            .into_iter()
-            .for_each(|e| report(e, streams, now, counters));
+        for event in events {
+            self.settle(event, now, counters);
+        }
     }
 
     /// Carries out what the engagement decided (only while the link is alive).
@@ -350,7 +387,9 @@ impl Bridge<'_> {
                 Action::Send(message) => {
                     self.sender.send(&message);
                 }
-                Action::Command(request) => self.start_command(request, now, None, counters),
+                Action::Command(request) => {
+                    self.start_command(request, now, None, counters);
+                }
                 Action::Refused(why) => counters.reject(&why),
             }
         }
@@ -367,6 +406,25 @@ impl Bridge<'_> {
         if let Some(request) = self.streams.next_request(now) {
             self.start_command(request, now, None, counters);
         }
+    }
+
+    /// The planner's release: sent unless decided too long ago, and followed to the payload.
+    fn release(&mut self, command: &ReleaseCommand, now: u64, counters: &SharedCounters) {
+        tracing::warn!(
+            track = command.track_id,
+            plan = command.plan_seq,
+            predicted_miss_m = command.predicted_miss_m,
+            "release command from the planner"
+        );
+        let (mav_command, params) = outbound::release(self.config.release);
+        let valid_until = command.header.stamp_ns + (self.config.release_valid_s * 1e9) as u64;
+        let request = CommandRequest {
+            command: mav_command,
+            params,
+            what: RELEASE,
+        };
+        let sent = self.start_command(request, now, Some(valid_until), counters);
+        self.payload.requested(command, sent.then_some(now));
     }
 
     /// Why the bridge cannot serve the pipeline, if it cannot.
@@ -404,13 +462,14 @@ fn mode_name(autopilot: Option<Autopilot>, custom_mode: u32) -> Name {
 /// What a heartbeat with `custom_mode` says of the vehicle, with the engagement's state.
 fn vehicle_status(
     engagement: &Engagement,
-    autopilot: Option<Autopilot>,
+    receiver: &Receiver,
     custom_mode: u32,
     armed: bool,
     now_ns: u64,
 ) -> VehicleStatus {
+    let autopilot = receiver.autopilot();
     let last_override = engagement.last_override();
-    VehicleStatus {
+    let mut status = VehicleStatus {
         autopilot: autopilot.map_or_else(Default::default, Autopilot::kind),
         armed,
         custom_mode,
@@ -422,7 +481,9 @@ fn vehicle_status(
             .map(|o| mode_name(autopilot, o.mode))
             .unwrap_or_default(),
         ..Default::default()
-    }
+    };
+    receiver.vehicle().fill(&mut status);
+    status
 }
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Result<(), RunError> {
@@ -449,8 +510,11 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         commands: CommandQueue::new(QueueConfig {
             timeout_ns: (config.command_timeout_s * 1e9) as u64,
             retries: config.command_retries,
+            in_progress_timeout_ns: (config.command_in_progress_s * 1e9) as u64,
         }),
         streams: StreamWatch::new(config.streams.streams(), WatchConfig::default()),
+        payload: PayloadTracker::new(config.release),
+        acks: Vec::new(),
         last_heartbeat_ns: None,
     };
     let overrides = config.overrides();
@@ -465,6 +529,9 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     let mut uav_states = node.outbox(topics::UAV_STATE)?;
     let mut gimbal_states = node.outbox(topics::GIMBAL_STATE)?;
     let mut vehicle_statuses = node.outbox(topics::VEHICLE_STATUS)?;
+    let mut command_acks = node.outbox(topics::COMMAND_ACK)?;
+    let mut payloads = node.outbox(topics::PAYLOAD)?;
+    let mut next_payload_ns = 0;
     let mut rate_commands = node.subscriber(topics::GIMBAL_RATE_COMMAND)?;
     let mut guidance = node.subscriber(topics::GUIDANCE_SETPOINT)?;
     let mut releases = node.subscriber(topics::RELEASE_COMMAND)?;
@@ -493,6 +560,9 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 bridge
                     .streams
                     .arrived(message.message_id(), good, arrival_ns);
+                if let MavMessage::SERVO_OUTPUT_RAW(servo) = &message {
+                    bridge.payload.servo(servo, arrival_ns);
+                }
             }
             match inbound {
                 Inbound::Uav(state) => {
@@ -524,16 +594,17 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                         );
                     }
                     let status =
-                        vehicle_status(&engagement, autopilot, custom_mode, armed, arrival_ns);
+                        vehicle_status(&engagement, &receiver, custom_mode, armed, arrival_ns);
                     vehicle_statuses.publish(arrival_ns, status)?;
                 }
                 Inbound::Ack { command, result } => {
-                    if let Some(event) = bridge.commands.acknowledged(command, result) {
-                        report(event, &mut bridge.streams, arrival_ns, &counters);
+                    if let Some(event) = bridge.commands.acknowledged(command, result, arrival_ns) {
+                        bridge.settle(event, arrival_ns, &counters);
                     }
                 }
                 Inbound::Text { severity, text } => {
-                    tracing::info!(?severity, "autopilot: {text}")
+                    tracing::info!(?severity, "autopilot: {text}");
+                    bridge.payload.text(&text, arrival_ns);
                 }
                 Inbound::Rejected(e) => counters.reject(&e),
                 Inbound::Waiting | Inbound::Unused | Inbound::Foreign => {}
@@ -576,22 +647,16 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         let mut release: Option<ReleaseCommand> = None;
         node.drain(&mut releases, |r| release = Some(r))?;
         if let Some(r) = release {
-            tracing::warn!(
-                track = r.track_id,
-                plan = r.plan_seq,
-                predicted_miss_m = r.predicted_miss_m,
-                "release command from the planner"
-            );
-            let (command, params) = outbound::release(config.release);
-            let valid_until = r.header.stamp_ns + (config.release_valid_s * 1e9) as u64;
-            let request = CommandRequest {
-                command,
-                params,
-                what: "release",
-            };
-            bridge.start_command(request, now, Some(valid_until), &counters);
+            bridge.release(&r, now, &counters);
         }
         bridge.retry_commands(now, &counters);
+        for ack in bridge.acks.drain(..) {
+            command_acks.publish(ack.header.stamp_ns, ack)?;
+        }
+        if bridge.payload.take_changed() || now >= next_payload_ns {
+            payloads.publish(now, bridge.payload.status())?;
+            next_payload_ns = now + 1_000_000_000;
+        }
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         if config.geo_status_rate_hz > 0.0 && alive && now >= next_geo_status_ns {
             if let (Some(t), Some(u)) = (&tracks, &uav) {

@@ -98,6 +98,8 @@ fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Resul
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
     let mut plans = bus.subscriber(topics::RELEASE_PLAN)?;
+    let mut statuses = bus.subscriber(topics::VEHICLE_STATUS)?;
+    let mut payloads = bus.subscriber(topics::PAYLOAD)?;
     let mut health = bus.subscriber(topics::HEALTH)?;
     let mut events = bus.subscriber(topics::SERVICE_EVENT)?;
     let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
@@ -108,6 +110,8 @@ fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Resul
             + fold(&mut gimbal, |m| s.gimbal(m))?
             + fold(&mut tracks, |m| s.tracks(m))?
             + fold(&mut plans, |m| s.plan(m))?
+            + fold(&mut statuses, |m| s.vehicle_status(m))?
+            + fold(&mut payloads, |m| s.payload(m))?
             + fold(&mut health, |m| s.health(m))?
             + fold(&mut events, |m| s.event(m))?
             + fold(&mut truth, |m| s.truth(m))?

@@ -5,8 +5,8 @@ use std::collections::VecDeque;
 
 use serde::Serialize;
 use trackdrop_messages::{
-    CameraThumbnail, GimbalState, Health, PayloadPhase, ReleasePlan, ServiceEvent, SimTruth,
-    TrackStatus, Tracks, UavState,
+    CameraThumbnail, GimbalState, Health, PayloadPhase, PayloadState, PayloadStatus, ReleasePlan,
+    ServiceEvent, SimTruth, TrackStatus, Tracks, UavState, VehicleStatus,
 };
 
 /// Points kept per drawn track (at `TRAIL_PERIOD_NS`, five minutes).
@@ -78,6 +78,25 @@ pub struct Service {
     pub reason: String,
 }
 
+/// What the autopilot says of the vehicle.
+#[derive(Debug, Clone, Serialize)]
+pub struct Vehicle {
+    pub armed: bool,
+    pub mode: String,
+    pub landed: String,
+    pub gps: String,
+    pub battery: String,
+}
+
+/// The payload's release, with its times since the release command (ms).
+#[derive(Debug, Clone, Serialize)]
+pub struct Payload {
+    pub state: String,
+    pub outcome: String,
+    pub answered_after_ms: Option<f64>,
+    pub released_after_ms: Option<f64>,
+}
+
 /// The simulator's truth, shown in SIL only.
 #[derive(Debug, Clone, Serialize)]
 pub struct Truth {
@@ -113,6 +132,8 @@ pub struct Snapshot {
     pub target: Option<Target>,
     pub target_trail: Trail,
     pub plan: Option<Plan>,
+    pub vehicle_status: Option<Vehicle>,
+    pub payload: Option<Payload>,
     pub services: Vec<Service>,
     pub events: VecDeque<String>,
     pub truth: Option<Truth>,
@@ -190,6 +211,43 @@ impl Snapshot {
             predicted_miss_m: p.predicted_miss_m,
             predicted_cep_m: p.predicted_cep_m,
             time_to_release_s: p.time_to_release_s,
+        });
+    }
+
+    pub fn vehicle_status(&mut self, v: &VehicleStatus) {
+        self.seen(v.header.stamp_ns);
+        let b = v.battery;
+        let battery = match (b.voltage_v.is_finite(), b.remaining_pct.is_finite()) {
+            (true, true) => format!("{:.1} V, {:.0}%", b.voltage_v, b.remaining_pct),
+            (true, false) => format!("{:.1} V", b.voltage_v),
+            _ => "-".to_owned(),
+        };
+        let gps = match v.satellites {
+            u8::MAX => name(v.gps_fix),
+            n => format!("{:?}, {n} satellites", v.gps_fix),
+        };
+        self.vehicle_status = Some(Vehicle {
+            armed: v.armed,
+            mode: v.mode.as_str().to_owned(),
+            landed: name(v.landed),
+            gps,
+            battery,
+        });
+    }
+
+    pub fn payload(&mut self, p: &PayloadStatus) {
+        self.seen(p.header.stamp_ns);
+        let after = |ns: u64| {
+            (ns > 0 && p.requested_ns > 0).then(|| ns.saturating_sub(p.requested_ns) as f64 * 1e-6)
+        };
+        self.payload = Some(Payload {
+            state: name(p.state),
+            outcome: match p.state {
+                PayloadState::Held => String::new(),
+                _ => name(p.outcome),
+            },
+            answered_after_ms: after(p.answered_ns),
+            released_after_ms: after(p.released_ns),
         });
     }
 

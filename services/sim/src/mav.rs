@@ -11,10 +11,12 @@
 use std::collections::BTreeMap;
 
 use mavlink::dialects::ardupilotmega::{
-    GimbalDeviceErrorFlags, GimbalDeviceFlags, GimbalManagerFlags, MavAutopilot, MavCmd, MavFrame,
-    MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask,
-    ATTITUDE_DATA, COMMAND_ACK_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GLOBAL_POSITION_INT_DATA,
-    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA,
+    GimbalDeviceErrorFlags, GimbalDeviceFlags, GimbalManagerFlags, GpsFixType, MavAutopilot,
+    MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState,
+    MavType, MavVtolState, PositionTargetTypemask, ATTITUDE_DATA, BATTERY_STATUS_DATA,
+    COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
+    GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -22,12 +24,15 @@ use trackdrop_control::Rates;
 use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::GimbalJoints;
+use trackdrop_mavlink::payload::GRIPPER_RELEASED_TEXT;
 use trackdrop_mavlink::profile::Autopilot as Profile;
 use trackdrop_mavlink::units::{
     cm_s_from_m_s, deg_e7_from_deg, deg_from_deg_e7, mm_from_m, pitch_from_tilt, tilt_from_pitch,
 };
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget, Refusal};
+use trackdrop_sim::battery::{self, Battery};
 use trackdrop_sim::mount::MountKind;
+use trackdrop_sim::payload::Payload;
 use trackdrop_sim::scenario::AutopilotSpec;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::{GimbalReading, World};
@@ -41,8 +46,13 @@ const GRIPPER_SERVO: u32 = 9;
 const GRIPPER_RELEASE_PWM: f32 = 1100.0;
 
 const HEARTBEAT_ID: u32 = 0;
-/// What can be streamed: the state messages a GCS and the bridge ask for.
+/// What can be streamed: the state messages a GCS and the bridge ask for, at the default rate
+/// until asked otherwise.
 const STREAMED: [u32; 4] = [30, 32, 33, 285];
+/// The vehicle's status (SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS, GPS_GLOBAL_ORIGIN,
+/// HOME_POSITION, EXTENDED_SYS_STATE): sent only once asked for, as ArduCopter, whose stream
+/// groups all default to 0 Hz on a companion's port.
+const STATUS: [u32; 6] = [1, 24, 147, 49, 242, 245];
 
 /// A message to send, from the autopilot component, `delay_s` from now (sensor latency).
 #[derive(Debug, Clone, PartialEq)]
@@ -100,6 +110,11 @@ pub struct MavlinkFace {
     /// Gimbal targets stay as they are for a field given as NaN.
     gimbal_joints: GimbalJoints,
     mount: MountKind,
+    battery: Battery,
+    /// World time the battery was last drained to.
+    battery_at_s: f64,
+    /// "Gripper load released" was said.
+    released_said: bool,
     pub counters: FaceCounters,
 }
 
@@ -119,6 +134,9 @@ impl MavlinkFace {
             default_period_s: 1.0 / spec.default_rate_hz,
             gimbal_joints: GimbalJoints::default(),
             mount: spec.mount,
+            battery: Battery::default(),
+            battery_at_s: 0.0,
+            released_said: false,
             counters: FaceCounters::default(),
         }
     }
@@ -126,6 +144,9 @@ impl MavlinkFace {
     fn period_s(&self, id: u32) -> Option<f64> {
         if id == HEARTBEAT_ID {
             return Some(1.0);
+        }
+        if STATUS.contains(&id) {
+            return self.intervals.get(&id).copied().flatten();
         }
         self.intervals
             .get(&id)
@@ -299,7 +320,7 @@ impl MavlinkFace {
         let result = match command {
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 let id = p[0] as u32;
-                if STREAMED.contains(&id) {
+                if STREAMED.contains(&id) || STATUS.contains(&id) {
                     let period = match p[1] {
                         i if i < 0.0 => None,
                         0.0 => Some(self.default_period_s),
@@ -392,7 +413,7 @@ impl MavlinkFace {
             Ok(()) => {
                 extra.push(status(
                     MavSeverity::MAV_SEVERITY_INFO,
-                    "Gripper load released",
+                    "Gripper load releasing",
                 ));
                 MavResult::MAV_RESULT_ACCEPTED
             }
@@ -410,7 +431,15 @@ impl MavlinkFace {
     pub fn due(&mut self, autopilot: &Autopilot, world: &mut World) -> Vec<Outgoing> {
         let now = world.time_s();
         let mut out = Vec::new();
-        for id in std::iter::once(HEARTBEAT_ID).chain(STREAMED) {
+        if !self.released_said && world.payload() != &Payload::Carried {
+            // ArduPilot's gripper says so once its servo has moved, not at the command.
+            self.released_said = true;
+            out.push(status(
+                MavSeverity::MAV_SEVERITY_INFO,
+                GRIPPER_RELEASED_TEXT,
+            ));
+        }
+        for id in std::iter::once(HEARTBEAT_ID).chain(STREAMED).chain(STATUS) {
             let Some(period) = self.period_s(id) else {
                 continue;
             };
@@ -425,8 +454,11 @@ impl MavlinkFace {
     }
 
     /// One message by id, as the autopilot would report it now.
-    fn message(&self, id: u32, autopilot: &Autopilot, world: &mut World) -> Option<Outgoing> {
+    fn message(&mut self, id: u32, autopilot: &Autopilot, world: &mut World) -> Option<Outgoing> {
         match id {
+            1 | 24 | 147 | 49 | 242 | 245 => {
+                Some(Outgoing::now(self.vehicle_status(id, autopilot, world)))
+            }
             HEARTBEAT_ID => Some(Outgoing::now(heartbeat(autopilot))),
             30 | 32 | 33 => {
                 let (reading, delay_s) = world.read_state();
@@ -484,6 +516,91 @@ impl MavlinkFace {
                 })
             }
             _ => None,
+        }
+    }
+}
+
+impl MavlinkFace {
+    /// One of the vehicle's status messages, as ArduCopter fills it
+    /// (`GCS_MAVLINK::send_sys_status`, `send_battery_status`, `AP_GPS::send_mavlink_gps_raw`,
+    /// `GCS_MAVLINK_Copter::landed_state`); the battery drains up to now first.
+    fn vehicle_status(&mut self, id: u32, autopilot: &Autopilot, world: &World) -> MavMessage {
+        let now = world.time_s();
+        let airborne = Autopilot::airborne(world);
+        let current_a = battery::current_a(autopilot.armed(), airborne);
+        self.battery.drain(current_a, now - self.battery_at_s);
+        self.battery_at_s = now;
+        let voltage_mv = (self.battery.voltage_v(current_a) * 1e3).round() as u16;
+        let current_ca = (current_a * 100.0).round() as i16;
+        let remaining = (self.battery.charge() * 100.0).round() as i8;
+        let home = |h: Wgs84| {
+            let (latitude, longitude) = (
+                deg_e7_from_deg(h.latitude_deg).unwrap_or_default(),
+                deg_e7_from_deg(h.longitude_deg).unwrap_or_default(),
+            );
+            (latitude, longitude, mm_from_m(h.altitude_m))
+        };
+        match id {
+            1 => MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                voltage_battery: voltage_mv,
+                current_battery: current_ca,
+                battery_remaining: remaining,
+                ..Default::default()
+            }),
+            24 => {
+                let vehicle = world.vehicle();
+                let (lat, lon, alt) = home(self.home.to_wgs84(&vehicle.position_ned_m));
+                MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                    time_usec: (now * 1e6) as u64,
+                    fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    lat,
+                    lon,
+                    alt,
+                    eph: 80,
+                    epv: 120,
+                    satellites_visible: 14,
+                    ..Default::default()
+                })
+            }
+            147 => {
+                let mut voltages = [u16::MAX; 10];
+                voltages[0] = voltage_mv;
+                MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+                    id: 0,
+                    voltages,
+                    current_battery: current_ca,
+                    current_consumed: self.battery.consumed_mah().round() as i32,
+                    battery_remaining: remaining,
+                    ..Default::default()
+                })
+            }
+            49 => {
+                let (latitude, longitude, altitude) = home(self.home.0);
+                MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
+                    latitude,
+                    longitude,
+                    altitude,
+                    ..Default::default()
+                })
+            }
+            242 => {
+                let (latitude, longitude, altitude) = home(self.home.0);
+                MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                    latitude,
+                    longitude,
+                    altitude,
+                    q: [1.0, 0.0, 0.0, 0.0],
+                    ..Default::default()
+                })
+            }
+            _ => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_MC,
+                landed_state: match (autopilot.armed() && airborne, autopilot.mode()) {
+                    (false, _) => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                    (true, FlightMode::Land) => MavLandedState::MAV_LANDED_STATE_LANDING,
+                    (true, _) => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                },
+            }),
         }
     }
 }

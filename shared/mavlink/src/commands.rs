@@ -4,6 +4,7 @@
 //! so a moment without a link does not use up a retry.
 
 use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
+use trackdrop_messages::CommandOutcome;
 
 /// A command to send and wait on: what it is called in the log, too.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,6 +20,9 @@ pub struct QueueConfig {
     pub timeout_ns: u64,
     /// Sends after the first before giving up.
     pub retries: u32,
+    /// How long a command the autopilot answered IN_PROGRESS may take to its final answer
+    /// (PX4's gripper answers ACCEPTED after its `PD_GRIPPER_TO`).
+    pub in_progress_timeout_ns: u64,
 }
 
 /// What became of a command, for the log and the counters.
@@ -33,12 +37,46 @@ pub enum Event {
     ArrivedLate { what: &'static str, late_ms: u64 },
     /// Its validity ran out while it waited for an ACK.
     Expired { what: &'static str, attempts: u32 },
-    /// No ACK after every retry.
+    /// No ACK after every retry (or no final one after IN_PROGRESS).
     GaveUp { what: &'static str, attempts: u32 },
+    /// An answer; IN_PROGRESS is not the last one.
     Acknowledged {
         what: &'static str,
         result: MavResult,
+        attempts: u32,
     },
+}
+
+impl Event {
+    /// The command's end as the bus says it, with its name and attempts; `None` for an event
+    /// that ends nothing (a replaced command is superseded, not answered).
+    pub fn outcome(&self) -> Option<(&'static str, CommandOutcome, u32)> {
+        match *self {
+            Event::Replaced { .. } => None,
+            Event::ArrivedLate { what, .. } => Some((what, CommandOutcome::TooLate, 0)),
+            Event::Expired { what, attempts } => Some((what, CommandOutcome::TooLate, attempts)),
+            Event::GaveUp { what, attempts } => Some((what, CommandOutcome::NoAnswer, attempts)),
+            Event::Acknowledged {
+                what,
+                result,
+                attempts,
+            } => Some((what, outcome_of(result), attempts)),
+        }
+    }
+}
+
+/// MAV_RESULT as the bus says it.
+pub fn outcome_of(result: MavResult) -> CommandOutcome {
+    match result {
+        MavResult::MAV_RESULT_ACCEPTED => CommandOutcome::Accepted,
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => CommandOutcome::TemporarilyRejected,
+        MavResult::MAV_RESULT_DENIED => CommandOutcome::Denied,
+        MavResult::MAV_RESULT_UNSUPPORTED => CommandOutcome::Unsupported,
+        MavResult::MAV_RESULT_FAILED => CommandOutcome::Failed,
+        MavResult::MAV_RESULT_IN_PROGRESS => CommandOutcome::InProgress,
+        MavResult::MAV_RESULT_CANCELLED => CommandOutcome::Cancelled,
+        _ => CommandOutcome::Other,
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +87,8 @@ struct Pending {
     delivered: bool,
     attempts: u32,
     valid_until_ns: Option<u64>,
+    /// Answered IN_PROGRESS: the autopilot has it; no more sends, wait for the final answer.
+    in_progress: bool,
 }
 
 /// At most one command of each kind waits: a newer one replaces its own kind only, so a gimbal
@@ -97,6 +137,7 @@ impl CommandQueue {
             delivered,
             attempts: u32::from(delivered),
             valid_until_ns,
+            in_progress: false,
         });
         replaced
     }
@@ -110,8 +151,19 @@ impl CommandQueue {
         mut send: impl FnMut(MavCmd, [f32; 7], u8) -> bool,
     ) -> Vec<Event> {
         let (timeout, retries) = (self.config.timeout_ns, self.config.retries);
+        let in_progress_timeout = self.config.in_progress_timeout_ns;
         let mut events = Vec::new();
         self.pending.retain_mut(|p| {
+            if p.in_progress {
+                let waiting = now_ns.saturating_sub(p.sent_ns) < in_progress_timeout;
+                if !waiting {
+                    events.push(Event::GaveUp {
+                        what: p.request.what,
+                        attempts: p.attempts,
+                    });
+                }
+                return waiting;
+            }
             // A command that went out may still be acknowledged late, valid or not.
             if p.delivered && now_ns.saturating_sub(p.sent_ns) < timeout {
                 return true;
@@ -140,16 +192,31 @@ impl CommandQueue {
         events
     }
 
-    /// A COMMAND_ACK: the waiting command of that kind, if any, is done.
-    pub fn acknowledged(&mut self, command: MavCmd, result: MavResult) -> Option<Event> {
+    /// A COMMAND_ACK: the waiting command of that kind, if any, is done (or, answered
+    /// IN_PROGRESS, waits for its final answer from now on).
+    pub fn acknowledged(
+        &mut self,
+        command: MavCmd,
+        result: MavResult,
+        now_ns: u64,
+    ) -> Option<Event> {
         let i = self
             .pending
             .iter()
             .position(|p| p.request.command == command)?;
-        Some(Event::Acknowledged {
-            what: self.pending.remove(i).request.what,
+        let p = &mut self.pending[i];
+        let event = Event::Acknowledged {
+            what: p.request.what,
             result,
-        })
+            attempts: p.attempts,
+        };
+        if result == MavResult::MAV_RESULT_IN_PROGRESS {
+            p.in_progress = true;
+            p.sent_ns = now_ns;
+        } else {
+            self.pending.remove(i);
+        }
+        Some(event)
     }
 }
 
@@ -163,6 +230,7 @@ mod tests {
         CommandQueue::new(QueueConfig {
             timeout_ns: 100 * MS,
             retries: 2,
+            in_progress_timeout_ns: 1_000 * MS,
         })
     }
 
@@ -261,15 +329,59 @@ mod tests {
         );
         let accepted = MavResult::MAV_RESULT_ACCEPTED;
         assert_eq!(
-            q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, accepted),
+            q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, accepted, 0),
             Some(Event::Acknowledged {
                 what: "release",
-                result: accepted
+                result: accepted,
+                attempts: 1
             })
         );
-        assert_eq!(q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, accepted), None);
+        assert_eq!(
+            q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, accepted, 0),
+            None
+        );
         assert!(q
-            .acknowledged(MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, accepted)
+            .acknowledged(MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, accepted, 0)
             .is_some());
+    }
+
+    #[test]
+    fn in_progress_stops_the_retries_and_waits_for_the_final_answer() {
+        let mut q = queue();
+        let mut sends = 0;
+        let release = request(MavCmd::MAV_CMD_DO_GRIPPER, "release");
+        q.start(release, 0, Some(150 * MS), |_, _, _| {
+            sends += 1;
+            true
+        });
+        let in_progress = MavResult::MAV_RESULT_IN_PROGRESS;
+        let event = q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, in_progress, 50 * MS);
+        assert_eq!(
+            event.and_then(|e| e.outcome()),
+            Some(("release", CommandOutcome::InProgress, 1))
+        );
+        // Past the ACK timeout and the release's validity: the autopilot has it, so neither
+        // a retry nor an expiry, until the final answer.
+        for t in [200, 500, 900] {
+            assert!(q.retry(t * MS, |_, _, _| panic!("sent again")).is_empty());
+        }
+        let accepted = MavResult::MAV_RESULT_ACCEPTED;
+        assert_eq!(
+            q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, accepted, 950 * MS)
+                .and_then(|e| e.outcome()),
+            Some(("release", CommandOutcome::Accepted, 1))
+        );
+        assert_eq!(sends, 1);
+        // Without a final answer it ends unanswered once the in-progress wait is over.
+        q.start(release, 0, None, |_, _, _| true);
+        q.acknowledged(MavCmd::MAV_CMD_DO_GRIPPER, in_progress, 0);
+        assert!(q.retry(999 * MS, |_, _, _| true).is_empty());
+        assert_eq!(
+            q.retry(1_000 * MS, |_, _, _| true),
+            [Event::GaveUp {
+                what: "release",
+                attempts: 1
+            }]
+        );
     }
 }

@@ -12,6 +12,7 @@ use crate::boot_clock::BootClock;
 use crate::gimbal::GimbalReader;
 use crate::profile::{Autopilot, Overrides, UnknownAutopilot};
 use crate::state::StateAssembler;
+use crate::vehicle::VehicleReader;
 use crate::{Rejected, Target};
 
 /// What one message means for the bridge.
@@ -56,6 +57,7 @@ pub struct Receiver {
     boot: BootClock,
     assembler: StateAssembler,
     gimbal: GimbalReader,
+    vehicle: VehicleReader,
 }
 
 /// How far back the least delayed message sets the boot clock's offset.
@@ -73,7 +75,13 @@ impl Receiver {
             boot: BootClock::new(BOOT_WINDOW_NS),
             assembler: StateAssembler::new(MAX_POSITION_AGE_NS),
             gimbal: GimbalReader::default(),
+            vehicle: VehicleReader::default(),
         }
+    }
+
+    /// The latest of what the autopilot said of the vehicle (battery, GNSS, landed, home).
+    pub fn vehicle(&self) -> &VehicleReader {
+        &self.vehicle
     }
 
     /// The autopilot whose conventions apply: configured, or detected from its heartbeat.
@@ -164,6 +172,12 @@ impl Receiver {
                     .trim_end_matches('\0')
                     .to_owned(),
             },
+            // Only the autopilot speaks for the vehicle (a gimbal or a camera may send its
+            // own SYS_STATUS).
+            _ if header.component_id == self.target.component => {
+                self.vehicle.read(message);
+                Inbound::Unused
+            }
             _ => Inbound::Unused,
         }
     }

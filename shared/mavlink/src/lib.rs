@@ -13,10 +13,12 @@ pub mod gimbal;
 pub mod inbound;
 pub mod link_budget;
 pub mod outbound;
+pub mod payload;
 pub mod profile;
 pub mod state;
 pub mod streams;
 pub mod units;
+pub mod vehicle;
 
 /// Who the bridge talks to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -9,12 +9,13 @@
 use std::collections::VecDeque;
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavResult, ATTITUDE_DATA, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA,
+    MavCmd, ATTITUDE_DATA, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA,
     GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA,
     GPS_RAW_INT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, SYS_STATUS_DATA,
 };
 use mavlink::MessageData;
 use serde::{Deserialize, Serialize};
+use trackdrop_messages::CommandOutcome;
 
 use crate::commands::CommandRequest;
 
@@ -171,7 +172,7 @@ impl StreamRates {
 pub enum Answer {
     NotAsked,
     Accepted,
-    Refused(MavResult),
+    Refused(CommandOutcome),
     /// No ACK after every retry.
     Unanswered,
 }
@@ -273,23 +274,18 @@ impl StreamWatch {
         })
     }
 
-    /// The request for the stream named `what` was answered (`None`: given up without an
-    /// ACK). Returns the stream, or `None` when `what` is not one of ours.
-    pub fn answered(
-        &mut self,
-        what: &str,
-        result: Option<MavResult>,
-        now_ns: u64,
-    ) -> Option<Stream> {
+    /// The request for the stream named `what` ended with `outcome`. Returns the stream, or
+    /// `None` when `what` is not one of ours.
+    pub fn answered(&mut self, what: &str, outcome: CommandOutcome, now_ns: u64) -> Option<Stream> {
         let s = self
             .streams
             .iter_mut()
             .find(|s| s.stream.kind.name == what && s.waiting)?;
         s.waiting = false;
-        s.answer = match result {
-            Some(MavResult::MAV_RESULT_ACCEPTED) => Answer::Accepted,
-            Some(refused) => Answer::Refused(refused),
-            None => Answer::Unanswered,
+        s.answer = match outcome {
+            CommandOutcome::Accepted => Answer::Accepted,
+            CommandOutcome::NoAnswer => Answer::Unanswered,
+            refused => Answer::Refused(refused),
         };
         s.answered_ns = now_ns;
         Some(s.stream)
@@ -364,7 +360,7 @@ mod tests {
     }
 
     /// Answers every request with `answer(name)`, as an autopilot would one by one.
-    fn ask_all(watch: &mut StreamWatch, now: u64, answer: impl Fn(&str) -> Option<MavResult>) {
+    fn ask_all(watch: &mut StreamWatch, now: u64, answer: impl Fn(&str) -> CommandOutcome) {
         while let Some(request) = watch.next_request(now) {
             assert_eq!(request.command, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL);
             assert!(
@@ -395,7 +391,7 @@ mod tests {
     #[test]
     fn streams_that_come_as_asked_give_no_reason() {
         let mut w = watch();
-        ask_all(&mut w, 0, |_| Some(MavResult::MAV_RESULT_ACCEPTED));
+        ask_all(&mut w, 0, |_| CommandOutcome::Accepted);
         for id in [30, 32, 33, 285] {
             feed(&mut w, id, 50, true, 0, 3 * S);
         }
@@ -406,12 +402,12 @@ mod tests {
     fn a_refused_required_stream_is_a_reason_and_is_asked_again_later() {
         let mut w = watch();
         ask_all(&mut w, 0, |name| match name {
-            "GIMBAL_DEVICE_ATTITUDE_STATUS" => Some(MavResult::MAV_RESULT_DENIED),
-            _ => Some(MavResult::MAV_RESULT_ACCEPTED),
+            "GIMBAL_DEVICE_ATTITUDE_STATUS" => CommandOutcome::Denied,
+            _ => CommandOutcome::Accepted,
         });
         assert_eq!(
             w.verdict(MS).as_deref(),
-            Some("autopilot refused the GIMBAL_DEVICE_ATTITUDE_STATUS stream: MAV_RESULT_DENIED")
+            Some("autopilot refused the GIMBAL_DEVICE_ATTITUDE_STATUS stream: Denied")
         );
         assert!(w.next_request(4 * S).is_none());
         assert_eq!(
@@ -428,8 +424,8 @@ mod tests {
     fn a_refused_status_stream_is_no_reason() {
         let mut w = watch();
         ask_all(&mut w, 0, |name| match name {
-            "EXTENDED_SYS_STATE" => Some(MavResult::MAV_RESULT_UNSUPPORTED),
-            _ => Some(MavResult::MAV_RESULT_ACCEPTED),
+            "EXTENDED_SYS_STATE" => CommandOutcome::Unsupported,
+            _ => CommandOutcome::Accepted,
         });
         for id in [30, 32, 33, 285] {
             feed(&mut w, id, 50, true, 0, 3 * S);
@@ -441,7 +437,7 @@ mod tests {
     fn an_unanswered_request_is_a_reason() {
         let mut w = watch();
         let first = w.next_request(0).unwrap();
-        w.answered(first.what, None, S);
+        w.answered(first.what, CommandOutcome::NoAnswer, S);
         assert_eq!(
             w.verdict(S).as_deref(),
             Some("no ACK to the ATTITUDE stream request")
@@ -451,7 +447,7 @@ mod tests {
     #[test]
     fn a_silent_a_rejected_and_a_thin_stream_are_told_apart() {
         let mut w = watch();
-        ask_all(&mut w, 0, |_| Some(MavResult::MAV_RESULT_ACCEPTED));
+        ask_all(&mut w, 0, |_| CommandOutcome::Accepted);
         // Within the first window nothing is judged.
         assert_eq!(w.verdict(S), None);
         feed(&mut w, 30, 50, true, 0, 10 * S);
@@ -484,7 +480,7 @@ mod tests {
     #[test]
     fn a_lost_link_asks_for_everything_again() {
         let mut w = watch();
-        ask_all(&mut w, 0, |_| Some(MavResult::MAV_RESULT_ACCEPTED));
+        ask_all(&mut w, 0, |_| CommandOutcome::Accepted);
         assert!(w.next_request(S).is_none());
         w.reset();
         assert_eq!(w.next_request(S).map(|r| r.what), Some("ATTITUDE"));

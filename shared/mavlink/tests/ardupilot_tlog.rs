@@ -13,7 +13,7 @@ use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::profile::{Autopilot, Overrides};
 use trackdrop_mavlink::state::ned_from_body;
 use trackdrop_mavlink::Target;
-use trackdrop_messages::{GimbalState, UavState};
+use trackdrop_messages::{GimbalState, GpsFix, UavState, VehicleStatus};
 
 const TLOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -282,4 +282,45 @@ fn uav_state_follows_the_recorded_attitude_and_local_position() {
     // (35 s in).
     assert!(states > 1_700, "{states} states");
     assert_eq!(states, attitudes_after_origin);
+}
+
+/// SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT, GPS_GLOBAL_ORIGIN and HOME_POSITION of the real
+/// ArduCopter, as the vehicle's status says them: home and the EKF origin where SITL was
+/// started (-35.363261, 149.165230, 584 m), SITL's GPS fix and its simulated battery.
+#[test]
+fn the_recorded_vehicle_status_has_its_home_origin_fix_and_battery() {
+    let target = Target {
+        system: 1,
+        component: 1,
+        gimbal_device_id: 0,
+    };
+    let mut receiver = Receiver::new(target, Overrides::default());
+    for r in records() {
+        receiver.receive(&r.header, &r.message, r.arrival_ns);
+    }
+    let mut status = VehicleStatus::default();
+    receiver.vehicle().fill(&mut status);
+    for point in [status.home, status.ekf_origin] {
+        assert!(point.known, "{status:?}");
+        assert!((point.latitude_deg + 35.363261).abs() < 1e-6, "{point:?}");
+        assert!((point.longitude_deg - 149.165230).abs() < 1e-6, "{point:?}");
+        assert!((point.altitude_amsl_m - 584.0).abs() < 1.0, "{point:?}");
+    }
+    assert!(
+        matches!(
+            status.gps_fix,
+            GpsFix::Fix3d | GpsFix::RtkFixed | GpsFix::Dgps
+        ),
+        "{status:?}"
+    );
+    assert!((6..255).contains(&status.satellites), "{status:?}");
+    let battery = status.battery;
+    assert!(
+        (10.0..13.0).contains(&battery.voltage_v) && battery.current_a >= 0.0,
+        "{battery:?}"
+    );
+    assert!(
+        (0.0..=100.0).contains(&battery.remaining_pct) && battery.consumed_mah >= 0.0,
+        "{battery:?}"
+    );
 }

@@ -16,6 +16,7 @@ mod fixed_str;
 mod header;
 mod health;
 mod operator;
+mod payload;
 mod perception;
 mod state;
 mod topic;
@@ -37,8 +38,12 @@ pub use health::{
     ServiceState, SupervisedState, MAX_REJECTION_REASONS, MAX_SUPERVISED_SERVICES,
 };
 pub use operator::{CredentialScheme, Credentials, OperatorAction, OperatorCommand};
+pub use payload::{CommandAck, CommandOutcome, PayloadState, PayloadStatus, ReleaseEvidence};
 pub use perception::{Detection, Detections, Observation, PlatformFeatures, MAX_DETECTIONS};
-pub use state::{AltitudeSource, AutopilotKind, GimbalState, UavState, VehicleStatus};
+pub use state::{
+    AltitudeSource, AutopilotKind, Battery, GeoPoint, GimbalState, GpsFix, LandedState, UavState,
+    VehicleStatus,
+};
 pub use topic::{
     topics, visit_topic, FrameTopic, Topic, TopicVisitor, UnknownTopic, MESSAGE_TOPIC_NAMES,
 };

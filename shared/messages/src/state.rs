@@ -65,7 +65,60 @@ pub enum AutopilotKind {
     ArduRover,
 }
 
-/// What the autopilot's heartbeat says of the vehicle, and whether the bridge is flying it.
+/// On the ground or in the air, as the autopilot judges it (EXTENDED_SYS_STATE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub enum LandedState {
+    /// Not reported (the stream was refused or has not come yet).
+    #[default]
+    Unknown,
+    OnGround,
+    InAir,
+    TakingOff,
+    Landing,
+}
+
+/// The GNSS receiver's fix (GPS_RAW_INT's `fix_type`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub enum GpsFix {
+    /// Not reported.
+    #[default]
+    Unknown,
+    NoGps,
+    NoFix,
+    Fix2d,
+    Fix3d,
+    Dgps,
+    RtkFloat,
+    RtkFixed,
+    Static,
+    Ppp,
+}
+
+/// A point in WGS84 that the autopilot may not have yet.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct GeoPoint {
+    /// False until the autopilot reported it; the coordinates are 0 until then.
+    pub known: bool,
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    pub altitude_amsl_m: f64,
+}
+
+/// The flight battery; NaN for what the autopilot does not know.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct Battery {
+    pub voltage_v: f64,
+    pub current_a: f64,
+    pub remaining_pct: f64,
+    pub consumed_mah: f64,
+}
+
+/// What the autopilot says of the vehicle (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT,
+/// EXTENDED_SYS_STATE, GPS_GLOBAL_ORIGIN, HOME_POSITION), and whether the bridge is flying it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 pub struct VehicleStatus {
@@ -84,6 +137,14 @@ pub struct VehicleStatus {
     pub pilot_override_ns: u64,
     /// The mode it was switched to then.
     pub override_mode: Name,
+    pub landed: LandedState,
+    pub gps_fix: GpsFix,
+    /// Satellites in use; 255 when not reported.
+    pub satellites: u8,
+    pub battery: Battery,
+    /// Where the autopilot's local NED frame (and so every `position_ned_m`) is anchored.
+    pub ekf_origin: GeoPoint,
+    pub home: GeoPoint,
 }
 
 impl_message!(UavState, GimbalState, VehicleStatus);

@@ -64,6 +64,8 @@ pub mod topics {
     pub const UAV_STATE: Topic<UavState> = Topic::new("autopilot/uav_state");
     pub const GIMBAL_STATE: Topic<GimbalState> = Topic::new("autopilot/gimbal_state");
     pub const VEHICLE_STATUS: Topic<VehicleStatus> = Topic::new("autopilot/vehicle_status");
+    pub const COMMAND_ACK: Topic<CommandAck> = Topic::new("autopilot/command_ack");
+    pub const PAYLOAD: Topic<PayloadStatus> = Topic::new("autopilot/payload");
     pub const OBSERVATIONS: Topic<Observation> = Topic::new("geolocator/observations");
     pub const TRACKS: Topic<Tracks> = Topic::new("fusion/tracks");
     pub const GIMBAL_RATE_COMMAND: Topic<GimbalRateCommand> = Topic::new("gimbal/rate_command");
@@ -116,6 +118,8 @@ message_topics!(
     UAV_STATE,
     GIMBAL_STATE,
     VEHICLE_STATUS,
+    COMMAND_ACK,
+    PAYLOAD,
     OBSERVATIONS,
     TRACKS,
     GIMBAL_RATE_COMMAND,

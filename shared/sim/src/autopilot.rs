@@ -128,7 +128,7 @@ impl Autopilot {
         self.armed = arm;
     }
 
-    fn airborne(world: &World) -> bool {
+    pub fn airborne(world: &World) -> bool {
         world.config().ground_down_m - world.vehicle().position_ned_m.z > 0.5
     }
 

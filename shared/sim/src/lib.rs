@@ -6,6 +6,7 @@
 //! `trackdrop-render` crate, the MAVLink face is the `trackdrop-sim` service.
 
 pub mod autopilot;
+pub mod battery;
 pub mod mount;
 pub mod observations;
 pub mod payload;

@@ -289,12 +289,29 @@ fn the_gripper_releases_once_after_its_travel_time() {
     );
     assert_eq!(released, MavResult::MAV_RESULT_ACCEPTED);
     let t0 = sitl.world.time_s();
-    sitl.fly(0.045);
+    let text = |m: &MavMessage| match m {
+        MavMessage::STATUSTEXT(t) => t.text.to_str().ok().map(|t| t.to_owned()),
+        _ => None,
+    };
+    let travel = sitl.fly(0.045);
     assert!(matches!(
         sitl.world.payload(),
         trackdrop_sim::payload::Payload::Carried
     ));
-    sitl.fly(0.01);
+    assert!(
+        travel
+            .iter()
+            .filter_map(text)
+            .all(|t| t != GRIPPER_RELEASED_TEXT),
+        "the load is still on"
+    );
+    let off = sitl.fly(0.01);
+    assert!(
+        off.iter()
+            .filter_map(text)
+            .any(|t| t == GRIPPER_RELEASED_TEXT),
+        "ArduPilot says so once the servo has moved"
+    );
     let trackdrop_sim::payload::Payload::Falling {
         released_at_s: released_at,
         ..
@@ -408,4 +425,79 @@ fn every_flight_mode_is_an_arducopter_mode_by_its_number() {
         assert_eq!(super::mode_from_custom(number), Some(mode));
     }
     assert_eq!(super::mode_from_custom(6), None, "RTL is not simulated");
+}
+
+#[test]
+fn the_vehicle_status_streams_once_asked_for_with_the_battery_draining_in_flight() {
+    let mut sitl = Sitl::new(|_| ());
+    let status_ids = [1, 24, 147, 49, 242, 245];
+    let ids = |messages: &[MavMessage]| {
+        let mut ids: Vec<u32> = messages.iter().map(|m| m.message_id()).collect();
+        ids.sort();
+        ids.dedup();
+        ids
+    };
+    let quiet = sitl.fly(2.0);
+    assert!(
+        ids(&quiet).iter().all(|id| !status_ids.contains(id)),
+        "nothing before it is asked for"
+    );
+    for id in status_ids {
+        let interval = [id as f32, 500_000.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(
+            sitl.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, interval),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+    }
+    let first = sitl.fly(2.0);
+    for id in status_ids {
+        let n = first.iter().filter(|m| m.message_id() == id).count();
+        assert!((4..=5).contains(&n), "{n} of {id} in 2 s at 2 Hz");
+    }
+    let battery = |messages: &[MavMessage]| {
+        messages
+            .iter()
+            .rev()
+            .find_map(|m| match m {
+                MavMessage::SYS_STATUS(s) => Some((s.voltage_battery, s.current_battery)),
+                _ => None,
+            })
+            .unwrap()
+    };
+    let consumed = |messages: &[MavMessage]| {
+        messages
+            .iter()
+            .rev()
+            .find_map(|m| match m {
+                MavMessage::BATTERY_STATUS(b) => Some(b.current_consumed),
+                _ => None,
+            })
+            .unwrap()
+    };
+    // The scenario starts in the air: 18 A, 5 mAh a second.
+    let (volts_before, current) = battery(&first);
+    assert_eq!(current, 1800);
+    let later = sitl.fly(36.0);
+    let (volts_after, _) = battery(&later);
+    let drained = consumed(&later) - consumed(&first);
+    assert!((175..=185).contains(&drained), "{drained} mAh in 36 s");
+    assert!(
+        volts_after < volts_before,
+        "{volts_after} mV after {volts_before}"
+    );
+    let landed = later.iter().rev().find_map(|m| match m {
+        MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+        _ => None,
+    });
+    assert_eq!(
+        landed,
+        Some(mavlink::dialects::ardupilotmega::MavLandedState::MAV_LANDED_STATE_IN_AIR)
+    );
+    let home = later.iter().find_map(|m| match m {
+        MavMessage::HOME_POSITION(h) => Some(h),
+        _ => None,
+    });
+    let expected = sitl.scenario.autopilot.home;
+    let home = home.unwrap();
+    assert!((deg_from_deg_e7(home.latitude) - expected.latitude_deg).abs() < 1e-7);
 }

@@ -346,12 +346,15 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
             .unwrap();
         tracks.publish(now(), primary).unwrap();
         std::thread::sleep(Duration::from_millis(50));
-        let mut degraded = false;
+        let mut silent = false;
         while let Some(h) = heartbeats.try_recv().unwrap() {
-            degraded |=
-                h.header.source.as_str() == "autopilot" && h.state == ServiceState::Degraded;
+            silent |= h.header.source.as_str() == "autopilot"
+                && h.state == ServiceState::Degraded
+                && h.reason
+                    .as_str()
+                    .starts_with("no heartbeat from the autopilot for");
         }
-        degraded.then_some(())
+        silent.then_some(())
     });
     assert!(
         went_quiet.is_some(),
@@ -397,6 +400,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
         summary["gripper_attempts"], 2,
         "acknowledged on the retry, no more"
     );
+    assert_eq!(summary["time_answered"], true, "{summary}");
 }
 
 /// The link to the autopilot flaps: four connections of 0.8 s, each followed by 0.6 s with the
@@ -679,7 +683,7 @@ fn a_refused_a_silent_and_a_rejected_stream_each_degrade_the_bridge_with_their_r
     let degraded_because =
         |h: &Heartbeat, why: &str| h.state == ServiceState::Degraded && h.reason.as_str() == why;
 
-    let refused = "autopilot refused the GIMBAL_DEVICE_ATTITUDE_STATUS stream: MAV_RESULT_DENIED";
+    let refused = "autopilot refused the GIMBAL_DEVICE_ATTITUDE_STATUS stream: Denied";
     assert!(
         bridge_reason(&mut heartbeats, |h| degraded_because(h, refused)).is_some(),
         "no refusal seen"

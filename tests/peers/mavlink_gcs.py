@@ -110,8 +110,16 @@ link.write(b"\xfd\x09\x00\x00garbage that is not MAVLink\xfe\x05" * 20)
 check(link.wait_heartbeat(timeout=3) is not None, "still talking after garbage bytes")
 
 check(command(mav.MAV_CMD_DO_GRIPPER, 1, 0) == mav.MAV_RESULT_ACCEPTED, "gripper release accepted")
-text = link.recv_match(type="STATUSTEXT", blocking=True, timeout=3)
-check(text is not None and "released" in text.text, "STATUSTEXT says the load is released")
+# As ArduPilot's gripper: "Gripper load releasing" at the command, "Gripper load released"
+# once the servo has moved (AP_Gripper_Servo::release, update_gripper).
+texts = []
+deadline = time.time() + 3
+while time.time() < deadline and "Gripper load released" not in texts:
+    text = link.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+    if text is not None:
+        texts.append(text.text)
+check(texts[:1] == ["Gripper load releasing"], f"STATUSTEXT says the load is releasing: {texts}")
+check("Gripper load released" in texts, "then that it is released")
 check(command(mav.MAV_CMD_DO_GRIPPER, 1, 0) == mav.MAV_RESULT_DENIED, "a second release is denied")
 check(command(mav.MAV_CMD_DO_FENCE_ENABLE, 1) == mav.MAV_RESULT_UNSUPPORTED, "unknown commands unsupported")
 

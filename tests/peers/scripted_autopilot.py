@@ -6,7 +6,10 @@ the bridge sends back against the MAVLink definitions as pymavlink decodes them:
   - MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE taking primary control, acknowledged;
   - GIMBAL_MANAGER_SET_PITCHYAW with NaN angles and the commanded rates;
   - CAMERA_TRACKING_GEO_STATUS at the target's WGS84 position, computed here with pymap3d;
-  - MAV_CMD_DO_GRIPPER release: the first attempt is left unanswered, the retry acknowledged.
+  - MAV_CMD_DO_GRIPPER release: the first attempt is left unanswered, the retry acknowledged;
+  - TIMESYNC: the bridge's requests answered with this autopilot's time since boot in ns, and
+    this autopilot's own request answered by the bridge (GCS_MAVLINK::handle_timesync and
+    send_timesync in ArduPilot's GCS_Common.cpp do both).
 Garbage bytes go out between messages. Once everything was seen, the autopilot falls silent
 for 3 s (the bridge must notice) and exits. The last line printed is a JSON summary.
 
@@ -37,8 +40,10 @@ LAT, LON, ALT_MSL = 47.0, 8.0, 520.0
 GIMBAL_PITCH, GIMBAL_YAW = math.radians(-60.0), 0.2  # from the horizon; in the vehicle frame
 
 summary = {
-    "intervals": [], "rates": None, "geo": None, "gripper_attempts": 0, "gimbal_control": None
+    "intervals": [], "rates": None, "geo": None, "gripper_attempts": 0, "gimbal_control": None,
+    "time_requests": 0, "time_answered": False,
 }
+my_time_request = None
 start = time.time()
 
 
@@ -91,7 +96,12 @@ def expected_geo():
 
 def handle(m):
     kind = m.get_type()
-    if kind == "COMMAND_LONG":
+    if kind == "TIMESYNC" and m.tc1 == 0:
+        summary["time_requests"] += 1
+        link.mav.timesync_send(boot_ms() * 1_000_000, m.ts1)
+    elif kind == "TIMESYNC" and m.ts1 == my_time_request and m.tc1 > 0:
+        summary["time_answered"] = True
+    elif kind == "COMMAND_LONG":
         if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             summary["intervals"].append([int(m.param1), m.param2])
             link.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
@@ -127,6 +137,8 @@ def done():
         and summary["geo"] is not None
         and summary["gripper_attempts"] >= 2
         and summary["gimbal_control"] is not None
+        and summary["time_requests"] > 0
+        and summary["time_answered"]
     )
 
 
@@ -136,6 +148,9 @@ while not done() and time.time() < deadline:
     now = time.time()
     if now >= next_beat:
         heartbeat()
+        if not summary["time_answered"]:  # until the bridge is there to answer
+            my_time_request = boot_ms() * 1_000_000 + 1
+            link.mav.timesync_send(0, my_time_request)
         link.write(b"\xfd\x09garbage\x00\xff\xfe")  # noise the bridge must survive
         next_beat = now + 1.0
     if now >= next_state:

@@ -1,11 +1,12 @@
 //! The bridge's loop: autopilot state onto the bus, the pipeline's commands onto MAVLink.
 
+use std::collections::VecDeque;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
     CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
-    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message as _};
 use nalgebra::Vector3;
@@ -137,6 +138,8 @@ impl BridgeConfig {
             .map(|s| Flow::new(s.kind, s.rate_hz))
             .collect();
         to_companion.extend(ardupilot_own_flows(self.link.commands_hz));
+        // The answers to our TIMESYNC a second.
+        to_companion.push(Flow::new(MessageKind::of::<TIMESYNC_DATA>(), 1.0));
         let to_autopilot = vec![
             Flow::new(
                 MessageKind::of::<GIMBAL_MANAGER_SET_PITCHYAW_DATA>(),
@@ -151,6 +154,8 @@ impl BridgeConfig {
                 self.geo_status_rate_hz,
             ),
             Flow::new(MessageKind::of::<HEARTBEAT_DATA>(), 1.0),
+            // Our TIMESYNC a second, and answers to the autopilot's.
+            Flow::new(MessageKind::of::<TIMESYNC_DATA>(), 1.1),
             Flow::new(
                 MessageKind::of::<COMMAND_LONG_DATA>(),
                 self.link.commands_hz,
@@ -273,6 +278,8 @@ struct Bridge<'a> {
     payload: PayloadTracker,
     /// Command outcomes to publish.
     acks: Vec<CommandAck>,
+    /// Our last TIMESYNC requests' times, to know an answer for ours.
+    time_requests: VecDeque<u64>,
     last_heartbeat_ns: Option<u64>,
 }
 
@@ -515,6 +522,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         streams: StreamWatch::new(config.streams.streams(), WatchConfig::default()),
         payload: PayloadTracker::new(config.release),
         acks: Vec::new(),
+        time_requests: VecDeque::new(),
         last_heartbeat_ns: None,
     };
     let overrides = config.overrides();
@@ -606,6 +614,26 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                     tracing::info!(?severity, "autopilot: {text}");
                     bridge.payload.text(&text, arrival_ns);
                 }
+                Inbound::TimeRequest { ts1 } => {
+                    let now = node.now_ns() as i64;
+                    bridge.sender.send(&outbound::timesync(now, ts1, target));
+                }
+                Inbound::TimeAnswer {
+                    sent_ns,
+                    autopilot_ns,
+                } if bridge.time_requests.contains(&sent_ns) => {
+                    let before = receiver.time_source();
+                    match receiver.round_trip(sent_ns, autopilot_ns, arrival_ns) {
+                        Ok(()) if before != receiver.time_source() => tracing::info!(
+                            round_trip_ms = arrival_ns.saturating_sub(sent_ns) as f64 * 1e-6,
+                            "the autopilot answers TIMESYNC: its clock is mapped by round trips"
+                        ),
+                        Ok(()) => {}
+                        Err(e) => counters.reject(&e),
+                    }
+                }
+                // Another system's round trip (a GCS sharing the link).
+                Inbound::TimeAnswer { .. } => {}
                 Inbound::Rejected(e) => counters.reject(&e),
                 Inbound::Waiting | Inbound::Unused | Inbound::Foreign => {}
             }
@@ -666,6 +694,16 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         }
 
         if now >= next_heartbeat_ns {
+            if alive
+                && bridge
+                    .sender
+                    .send(&outbound::timesync(0, now as i64, target))
+            {
+                if bridge.time_requests.len() == 8 {
+                    bridge.time_requests.pop_front();
+                }
+                bridge.time_requests.push_back(now);
+            }
             bridge.sender.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,

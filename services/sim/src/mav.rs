@@ -16,7 +16,7 @@ use mavlink::dialects::ardupilotmega::{
     MavType, MavVtolState, PositionTargetTypemask, ATTITUDE_DATA, BATTERY_STATUS_DATA,
     COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
     GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -196,6 +196,15 @@ impl MavlinkFace {
                     vec![status(MavSeverity::MAV_SEVERITY_WARNING, "Unknown mode")]
                 }
             },
+            // ArduPilot answers a request with its time since boot in nanoseconds and the
+            // request's ts1 (`GCS_MAVLINK::handle_timesync`, `GCS_Common.cpp`).
+            MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                vec![Outgoing::now(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: (world.time_s() * 1e9) as i64,
+                    ts1: t.ts1,
+                    ..Default::default()
+                }))]
+            }
             MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) => {
                 self.point_gimbal(
                     [g.pitch, g.yaw, g.pitch_rate, g.yaw_rate].map(f64::from),

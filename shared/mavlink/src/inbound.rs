@@ -8,7 +8,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::MavHeader;
 use trackdrop_messages::{GimbalState, UavState};
 
-use crate::boot_clock::BootClock;
+use crate::boot_clock::{BootClock, RoundTripRefused, Source};
 use crate::gimbal::GimbalReader;
 use crate::profile::{Autopilot, Overrides, UnknownAutopilot};
 use crate::state::StateAssembler;
@@ -37,6 +37,17 @@ pub enum Inbound {
         severity: MavSeverity,
         text: String,
     },
+    /// The autopilot asks for our time (TIMESYNC with `tc1` 0): answer with `ts1` echoed.
+    TimeRequest {
+        ts1: i64,
+    },
+    /// The autopilot answered our TIMESYNC sent at `sent_ns` (its `ts1`), its clock reading
+    /// `autopilot_ns`; the bridge checks it was ours and hands it to
+    /// [`Receiver::round_trip`].
+    TimeAnswer {
+        sent_ns: u64,
+        autopilot_ns: u64,
+    },
     /// Bad values, counted as a rejected input.
     Rejected(Rejected),
     /// Good, but state needs another stream first (an attitude before any position).
@@ -60,8 +71,6 @@ pub struct Receiver {
     vehicle: VehicleReader,
 }
 
-/// How far back the least delayed message sets the boot clock's offset.
-const BOOT_WINDOW_NS: u64 = 10_000_000_000;
 /// How old a position may be when it is carried to an attitude.
 const MAX_POSITION_AGE_NS: u64 = 200_000_000;
 
@@ -72,11 +81,26 @@ impl Receiver {
             overrides,
             autopilot: overrides.autopilot,
             heard: false,
-            boot: BootClock::new(BOOT_WINDOW_NS),
+            boot: BootClock::default(),
             assembler: StateAssembler::new(MAX_POSITION_AGE_NS),
             gimbal: GimbalReader::default(),
             vehicle: VehicleReader::default(),
         }
+    }
+
+    /// A TIMESYNC round trip of ours: from now on it sets the boot clock's offset.
+    pub fn round_trip(
+        &mut self,
+        sent_ns: u64,
+        autopilot_ns: u64,
+        received_ns: u64,
+    ) -> Result<(), RoundTripRefused> {
+        self.boot.round_trip(sent_ns, autopilot_ns, received_ns)
+    }
+
+    /// How the boot clock's offset is learned now.
+    pub fn time_source(&self) -> Source {
+        self.boot.source()
     }
 
     /// The latest of what the autopilot said of the vehicle (battery, GNSS, landed, home).
@@ -162,6 +186,11 @@ impl Receiver {
             MavMessage::COMMAND_ACK(ack) => Inbound::Ack {
                 command: ack.command,
                 result: ack.result,
+            },
+            MavMessage::TIMESYNC(t) if t.tc1 == 0 => Inbound::TimeRequest { ts1: t.ts1 },
+            MavMessage::TIMESYNC(t) if t.tc1 > 0 && t.ts1 > 0 => Inbound::TimeAnswer {
+                sent_ns: t.ts1 as u64,
+                autopilot_ns: t.tc1 as u64,
             },
             MavMessage::STATUSTEXT(s) => Inbound::Text {
                 severity: s.severity,

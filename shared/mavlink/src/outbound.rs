@@ -4,6 +4,7 @@
 use mavlink::dialects::ardupilotmega::{
     CameraTrackingStatusFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, PositionTargetTypemask,
     CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    TIMESYNC_DATA,
 };
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -187,3 +188,15 @@ pub fn set_mode(custom_mode: u32) -> (MavCmd, [f32; 7]) {
 
 #[cfg(test)]
 mod tests;
+
+/// TIMESYNC: `tc1` 0 asks the autopilot for its time, our `now_ns` in `ts1` to come back;
+/// an answer to the autopilot's own request carries our time in `tc1` and its `ts1` echoed
+/// (`GCS_MAVLINK::handle_timesync` in `libraries/GCS_MAVLink/GCS_Common.cpp` reads both).
+pub fn timesync(tc1: i64, ts1: i64, target: Target) -> MavMessage {
+    MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1,
+        ts1,
+        target_system: target.system,
+        target_component: target.component,
+    })
+}

@@ -1,0 +1,483 @@
+"""A PX4 v1.15.4 multicopter made of pymavlink (PyPI), as the bridge meets it on PX4's MAVLink port.
+
+Each behaviour is read from PX4-Autopilot v1.15.4 (commit 99c40407ff); paths are in that tree.
+  - HEARTBEAT (mavlink/streams/HEARTBEAT.hpp): autopilot PX4, type quadrotor, custom_mode =
+    main << 16 | sub << 24 (commander/px4_custom_mode.h, union px4_custom_mode), base_mode =
+    CUSTOM_MODE_ENABLED, + SAFETY_ARMED, + flags from ModeUtil/control_mode.cpp; state UNINIT until
+    the estimator aligns, ACTIVE armed, CRITICAL in a failsafe.
+  - Commands: MavlinkReceiver::evaluate_target_ok wants target system 1 (not 0) and component 1
+    or 0, else FAILED; commands from 1/1 itself are dropped (handle_message_command_both).
+    Commander::handle_command answers UNSUPPORTED for what nobody handles.
+  - DO_SET_MODE (Commander::handle_command, UserModeIntention::change): any mode while disarmed;
+    armed, the mode must be able to run (HealthAndArmingChecks), else TEMPORARILY_REJECTED. Here:
+    no RC in SITL, so the stick modes (POSCTL, ALTCTL, ...) cannot run (checks/modeCheck.cpp), no
+    mission (AUTO.MISSION), and OFFBOARD needs the offboard signal (checks/offboardCheck.cpp: an
+    offboard_control_mode younger than COM_OF_LOSS_T = 1 s). PX4 needs a single recent setpoint;
+    this peer by default asks for a 1 s stream with gaps under 0.5 s, as PX4's docs do
+    (--offboard-warmup-s 0 plays the source's rule).
+  - SET_POSITION_TARGET_LOCAL_NED (MavlinkReceiver::handle_message_set_position_target_local_ned):
+    frames LOCAL_NED and BODY_NED (velocity turned by the vehicle's yaw; one velocity ignore bit
+    drops all three), others refused with a STATUSTEXT; each valid one refreshes the offboard
+    signal, and only moves the vehicle once in OFFBOARD. Velocity follows with a 0.5 s lag.
+  - Offboard loss (failsafe/failsafe.cpp checkModeFallback, COM_OBL_RC_ACT 0): about 1.1 s after the
+    last setpoint the vehicle falls back to POSCTL, STATUSTEXT "Failsafe activated\t" (CRITICAL,
+    framework.cpp FailsafeBase::notifyUser). The intention stays OFFBOARD: when setpoints resume,
+    PX4 goes back to OFFBOARD by itself (the fallback clears, ClearCondition::WhenConditionClears).
+  - Gimbal manager, MNT_MODE_IN 4 and MNT_MODE_OUT 0 (gimbal/input_mavlink.cpp InputMavlinkGimbalV2):
+    DO_GIMBAL_MANAGER_CONFIGURE is always ACCEPTED; param1/param2 0..255 name the primary sysid/compid,
+    -1 keeps, -3 releases; -2 means PX4 itself (MAV_SYS_ID/MAV_COMP_ID = 1/1), not the sender.
+    DO_GIMBAL_MANAGER_PITCHYAW from anyone but the primary is DENIED. GIMBAL_MANAGER_SET_ATTITUDE
+    (282) needs primary control too and is ignored silently otherwise. GIMBAL_MANAGER_SET_PITCHYAW
+    (287) has no receiver in v1.15.4. A NaN angle makes the whole quaternion NaN: no angle is set and
+    the rates integrate (gimbal/output.cpp OutputBase::_calculate_angle_output, in radians). v1.15.4
+    passes params 3/4 (deg/s per MAVLink) on unconverted, so it turns 57x too fast (fixed after 1.15,
+    commit c0c412570d); this peer converts, --unconverted-rates plays the bug. MNT_DO_STAB 0: the
+    angles are servo angles, yaw relative to the vehicle, whatever the YAW_LOCK flag says.
+  - GIMBAL_DEVICE_ATTITUDE_STATUS comes from PX4 itself (gimbal/output_rc.cpp
+    OutputRC::_stream_device_attitude_status): flags NEUTRAL|ROLL_LOCK|PITCH_LOCK|YAW_LOCK (30),
+    always, neither YAW_IN_*_FRAME flag, so the vehicle-relative yaw reads as earth frame by the
+    MAVLink rules; rates 0, delta_yaw 0, gimbal_device_id 0; GIMBAL_MANAGER_STATUS names device 1.
+    (With MNT_MODE_OUT 2 the gimbal device itself, compid 154 by default, sends it.)
+  - SET_MESSAGE_INTERVAL (MavlinkReceiver::set_message_interval): ACCEPTED for a stream PX4 has,
+    FAILED otherwise (HEARTBEAT included); -1 stops it, 0 restores the default. REQUEST_MESSAGE
+    (handle_request_message_command): ACCEPTED once sent, DENIED otherwise. Default rates are the
+    onboard mode's (mavlink_main.cpp configure_streams), except attitude and positions at 50 Hz.
+  - DO_GRIPPER (payload_deliverer.cpp handle_vehicle_command, PD_GRIPPER_EN 1): IN_PROGRESS (progress
+    255), then ACCEPTED after PD_GRIPPER_TO (--gripper-s); the same action again meanwhile is
+    TEMPORARILY_REJECTED, the other one CANCELs it; an action already done is ACCEPTED at once.
+  - Arming (Commander::arm/disarm): rejected before alignment; disarming in the air is rejected
+    unless forced (param2 21196).
+Home is PX4 SITL's (47.397742, 8.545594, 488 m); positions project with MapProjection::reproject.
+The vehicle starts armed in AUTO.LOITER at NED (0, 0, -30), yaw 0, once aligned (--align-s).
+It exits after --duration-s, or when its stdin, a pipe, closes; the last line is a JSON summary.
+
+usage: px4_autopilot.py PORT [--gripper-s 3.0] [--align-s 0] [--duration-s 40]
+                             [--offboard-warmup-s 1.0] [--unconverted-rates]
+"""
+
+import argparse
+import json
+import math
+import os
+import stat
+import sys
+import threading
+import time
+
+os.environ["MAVLINK20"] = "1"  # before the import, or the gimbal messages are missing
+from pymavlink import mavutil  # noqa: E402
+
+cli = argparse.ArgumentParser()
+cli.add_argument("port", type=int)
+cli.add_argument("--gripper-s", type=float, default=3.0)  # PD_GRIPPER_TO
+cli.add_argument("--align-s", type=float, default=0.0)
+cli.add_argument("--duration-s", type=float, default=40.0)
+cli.add_argument("--offboard-warmup-s", type=float, default=1.0)
+cli.add_argument("--unconverted-rates", action="store_true")
+args = cli.parse_args()
+
+mav = mavutil.mavlink
+link = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{args.port}", source_system=1, source_component=1)
+nan = float("nan")
+start = time.time()
+HOME = (47.397742, 8.545594, 488.0)
+OF_LOSS_T, FAILSAFE_AFTER, TAU = 1.0, 1.1, 0.5
+LOITER, POSCTL, OFFBOARD = (4, 3), (3, 0), (6, 0)
+STICK_MODES = {1, 2, 3, 5, 7}  # MANUAL ALTCTL POSCTL ACRO STABILIZED: need RC
+AUTO_SUBS = {2, 3, 5, 6}  # TAKEOFF LOITER RTL LAND (held here; 8+ other modes: rejected)
+GRIPPER_ACCEPTED_AT = None
+
+s = {  # the vehicle
+    "aligned": False, "armed": False, "intent": LOITER, "failsafe": False,
+    "pos": [0.0, 0.0, -30.0], "vel": [0.0, 0.0, 0.0], "acc": [0.0, 0.0, 0.0], "yaw": 0.0,
+    "yawspeed": 0.0, "hold": [0.0, 0.0, -30.0], "sp": None, "last_sp": None, "streak": None,
+    "gimbal": [0.0, 0.0], "gimbal_rates": [nan, nan], "primary": (0, 0),
+    "gripper": "grabbed", "gripper_job": None,  # job: [action, done_at, sysid, compid]
+}
+summary = {
+    "mode_requests": [], "offboard_requests": [], "offboard_s": 0.0, "failsafe": False,
+    "failsafe_at_s": None, "failsafe_recoveries": 0, "setpoints": 0, "setpoints_rejected": 0,
+    "setpoint_first_s": None, "setpoint_last_s": None, "setpoint_max_gap_s": 0.0,
+    "gimbal_configure": [], "gimbal_primary": [0, 0], "pitchyaw_accepted": 0, "pitchyaw_denied": 0,
+    "last_rates_dps": None, "last_pitchyaw_flags": None, "set_attitude_accepted": 0,
+    "set_attitude_ignored": 0, "ignored_287": 0, "gimbal_deg": None, "gripper_attempts": 0,
+    "gripper_results": [], "gripper_retry_in_progress": False, "intervals": [], "requested": [],
+    "arming": [], "unsupported": [], "failed_target": [], "final_mode": None, "final_ned": None,
+}
+# message id -> [interval s or None (stopped), default, needs the estimator]
+streams = {30: 0.02, 32: 0.02, 33: 0.02, 285: 1.0, 281: 2.0, 1: 0.2, 24: 0.2, 147: 2.0,
+           245: 0.2, 242: 2.0, 49: 1.0}
+streams = {i: [v, v, i in (30, 32, 33, 242, 49)] for i, v in streams.items()}
+due = {i: 0.0 for i in streams}
+
+
+def t_s():
+    return round(time.time() - start, 3)
+
+
+def num(x):
+    return None if x is None or not math.isfinite(x) else round(x, 3)
+
+
+def finite(*xs):
+    return all(math.isfinite(x) for x in xs)
+
+
+def wrap_pi(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def nav():
+    return POSCTL if s["failsafe"] else s["intent"]
+
+
+def quaternion(roll, pitch, yaw):  # matrix::Quatf(matrix::Eulerf), 3-2-1
+    cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
+def latlon():  # src/lib/geo/geo.cpp MapProjection::reproject, R = 6371000 m
+    lat0, lon0 = math.radians(HOME[0]), math.radians(HOME[1])
+    x, y = s["pos"][0] / 6371000.0, s["pos"][1] / 6371000.0
+    c = math.hypot(x, y)
+    if c == 0.0:
+        return HOME[0], HOME[1]
+    lat = math.asin(math.cos(c) * math.sin(lat0) + x * math.sin(c) * math.cos(lat0) / c)
+    lon = lon0 + math.atan2(y * math.sin(c), c * math.cos(lat0) * math.cos(c) - x * math.sin(lat0) * math.sin(c))
+    return math.degrees(lat), math.degrees(lon)
+
+
+def ack(m, result, progress=0, to=None):
+    sysid, compid = to or (m.get_srcSystem(), m.get_srcComponent())
+    link.mav.command_ack_send(m.command, result, progress, 0, sysid, compid)
+
+
+def statustext(text, severity=mav.MAV_SEVERITY_CRITICAL):
+    link.mav.statustext_send(severity, text.encode())
+
+
+def send(msg_id):
+    t = int((time.time() - start) * 1000)
+    n, e, d = s["pos"]
+    vn, ve, vd = s["vel"]
+    lat, lon = latlon()
+    if msg_id == 30:  # tilt from the commanded acceleration in the body frame
+        cy, sy = math.cos(s["yaw"]), math.sin(s["yaw"])
+        fwd, right = cy * s["acc"][0] + sy * s["acc"][1], -sy * s["acc"][0] + cy * s["acc"][1]
+        link.mav.attitude_send(t, math.atan2(right, 9.81), -math.atan2(fwd, 9.81), s["yaw"], 0, 0, s["yawspeed"])
+    elif msg_id == 32:
+        link.mav.local_position_ned_send(t, n, e, d, vn, ve, vd)
+    elif msg_id == 33:
+        hdg = int(math.degrees(s["yaw"]) * 100) % 36000
+        link.mav.global_position_int_send(t, int(lat * 1e7), int(lon * 1e7), int((HOME[2] - d) * 1000),
+                                          int(-d * 1000), int(vn * 100), int(ve * 100), int(vd * 100), hdg)
+    elif msg_id == 285:
+        q = quaternion(0.0, *s["gimbal"])
+        link.mav.gimbal_device_attitude_status_send(0, 0, t, 30, q, 0, 0, 0, 0, 0, 0, 0)
+    elif msg_id == 281:
+        link.mav.gimbal_manager_status_send(t, 30, 1, *s["primary"], 0, 0)
+    elif msg_id == 1:
+        sensors = 0x3FFF  # gyro, accel, mag, baro, GPS, ... present, enabled and healthy
+        link.mav.sys_status_send(sensors, sensors, sensors, 250, 16200, 900, 80, 0, 0, 0, 0, 0, 0)
+    elif msg_id == 24:
+        link.mav.gps_raw_int_send(t * 1000, 3, int(lat * 1e7), int(lon * 1e7), int((HOME[2] - d) * 1000),
+                                  70, 100, int(math.hypot(vn, ve) * 100), 0, 12)
+    elif msg_id == 147:
+        link.mav.battery_status_send(0, 0, 1, 32767, [16200] + [65535] * 9, 900, 300, -1, 80)
+    elif msg_id == 245:
+        link.mav.extended_sys_state_send(0, 2 if s["armed"] else 1)  # IN_AIR / ON_GROUND
+    elif msg_id == 242:
+        link.mav.home_position_send(int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000),
+                                    0, 0, 0, [1, 0, 0, 0], 0, 0, 0, t * 1000)
+    elif msg_id == 49:
+        link.mav.gps_global_origin_send(int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000), t * 1000)
+
+
+def heartbeat():
+    main, sub = nav()
+    base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if s["armed"]:
+        base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+    if main == 4:
+        base |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+    elif main in STICK_MODES:
+        base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    state = mav.MAV_STATE_UNINIT
+    if s["armed"]:
+        state = mav.MAV_STATE_CRITICAL if s["failsafe"] else mav.MAV_STATE_ACTIVE
+    link.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, main << 16 | sub << 24, state)
+
+
+def offboard_available(now):
+    gap = 0.5 if args.offboard_warmup_s > 0 else OF_LOSS_T
+    return (s["last_sp"] is not None and now - s["last_sp"] < gap
+            and now - s["streak"] >= args.offboard_warmup_s)
+
+
+def set_mode(m, now):
+    """Commander::handle_command VEHICLE_CMD_DO_SET_MODE, then UserModeIntention::change."""
+    base, main, sub = int(m.param1), int(m.param2), int(m.param3)
+    if not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        wanted = (4, 4) if base & mav.MAV_MODE_FLAG_AUTO_ENABLED else (
+            (1, 0) if base & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED else None)
+    elif main == 4:
+        wanted = (4, sub or 4)  # sub 0 is MISSION
+    else:
+        wanted = (main, 2 if (main, sub) == (3, 2) else 0) if 1 <= main <= 7 else None
+    if wanted is None:
+        result = mav.MAV_RESULT_ACCEPTED  # nothing asked, nothing changed
+    elif not s["armed"]:
+        result, s["intent"] = mav.MAV_RESULT_ACCEPTED, wanted  # always allowed while disarmed
+    else:
+        can_run = (wanted[0] == 4 and wanted[1] in AUTO_SUBS) or (wanted == OFFBOARD and offboard_available(now))
+        result = mav.MAV_RESULT_ACCEPTED if can_run else mav.MAV_RESULT_TEMPORARILY_REJECTED
+        if can_run:
+            s["intent"], s["failsafe"] = wanted, False
+    summary["mode_requests"].append([t_s(), main, sub, result])
+    if wanted == OFFBOARD:
+        summary["offboard_requests"].append([t_s(), result])
+    ack(m, result)
+
+
+def setpoint(m, now):
+    """MavlinkReceiver::handle_message_set_position_target_local_ned."""
+    if m.target_system not in (0, 1) or m.target_component not in (0, 1):
+        return
+    tm = m.type_mask
+    bit = lambda b: bool(tm & b)  # noqa: E731
+    if m.coordinate_frame == mav.MAV_FRAME_LOCAL_NED:
+        pos = [nan if bit(b) else v for b, v in ((1, m.x), (2, m.y), (4, m.z))]
+        vel = [nan if bit(b) else v for b, v in ((8, m.vx), (16, m.vy), (32, m.vz))]
+    elif m.coordinate_frame == mav.MAV_FRAME_BODY_NED:
+        pos, vel = [nan] * 3, [nan] * 3
+        if not bit(8 | 16 | 32):
+            c, sn = math.cos(s["yaw"]), math.sin(s["yaw"])
+            vel = [c * m.vx - sn * m.vy, sn * m.vx + c * m.vy, m.vz]
+    else:
+        summary["setpoints_rejected"] += 1
+        return statustext(f"SET_POSITION_TARGET_LOCAL_NED coordinate frame {m.coordinate_frame} unsupported\t")
+    has_acc = not bit(64 | 128 | 256) if m.coordinate_frame == mav.MAV_FRAME_BODY_NED else not all(
+        bit(b) for b in (64, 128, 256))
+    if has_acc and bit(512):
+        summary["setpoints_rejected"] += 1
+        return statustext("SET_POSITION_TARGET_LOCAL_NED force not supported\t")
+    if not (finite(*pos[:1]) or any(map(math.isfinite, pos + vel)) or has_acc):
+        summary["setpoints_rejected"] += 1
+        return statustext("SET_POSITION_TARGET_LOCAL_NED invalid\t")
+    if s["last_sp"] is not None:
+        gap = now - s["last_sp"]
+        summary["setpoint_max_gap_s"] = max(summary["setpoint_max_gap_s"], round(gap, 3))
+        if gap >= 0.5:
+            s["streak"] = now
+    else:
+        s["streak"] = now
+        summary["setpoint_first_s"] = t_s()
+    s["last_sp"] = now
+    summary["setpoints"] += 1
+    summary["setpoint_last_s"] = t_s()
+    if nav() == OFFBOARD:  # trajectory_setpoint is only published in OFFBOARD
+        yaw = nan if bit(1024) else m.yaw
+        s["sp"] = (pos, vel, yaw, nan if bit(2048) else m.yaw_rate)
+
+
+def gimbal_set(flags, pitch, yaw, pitch_rate, yaw_rate):
+    """InputMavlinkGimbalV2::_set_control_data_from_set_attitude, then OutputBase."""
+    if flags & 1:  # RETRACT: not implemented in ControlData
+        return
+    if flags & 2:  # NEUTRAL
+        s["gimbal"], s["gimbal_rates"] = [0.0, 0.0], [nan, nan]
+        return
+    if finite(pitch, yaw):  # the angles are written each cycle: the rates add nothing
+        s["gimbal"], s["gimbal_rates"] = [wrap_pi(pitch), wrap_pi(yaw)], [nan, nan]
+    else:
+        s["gimbal_rates"] = [pitch_rate, yaw_rate]
+
+
+def command(m, now):
+    cmd = m.command
+    if m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
+        return  # "ignoring CMD with same SYS/COMP"
+    if m.target_system != 1 or m.target_component not in (0, 1):
+        summary["failed_target"].append(cmd)
+        return ack(m, mav.MAV_RESULT_FAILED)
+    if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+        msg_id, interval = int(round(m.param1)), m.param2
+        ok = msg_id in streams
+        if ok:
+            entry = streams[msg_id]
+            entry[0] = None if interval < 0 else (entry[1] if interval == 0 else interval / 1e6)
+            due[msg_id] = now
+        summary["intervals"].append([msg_id, interval, mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED])
+        ack(m, mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED)
+    elif cmd == mav.MAV_CMD_REQUEST_MESSAGE:
+        msg_id = int(round(m.param1))
+        ok = msg_id in streams and (s["aligned"] or not streams[msg_id][2])
+        if ok:
+            send(msg_id)
+        summary["requested"].append([msg_id, ok])
+        ack(m, mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_DENIED)
+    elif cmd == mav.MAV_CMD_DO_SET_MODE:
+        set_mode(m, now)
+    elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+        action, forced = int(round(m.param1)), int(round(m.param2)) == 21196
+        result = mav.MAV_RESULT_ACCEPTED
+        if action == 1 and not s["aligned"]:
+            result = mav.MAV_RESULT_TEMPORARILY_REJECTED
+        elif action == 0 and s["armed"] and not forced:
+            result = mav.MAV_RESULT_TEMPORARILY_REJECTED
+            statustext("Disarming denied: not landed\t")
+        elif action == 0:
+            s["armed"] = False
+        summary["arming"].append([t_s(), action, result])
+        ack(m, result)
+    elif cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE:
+        summary["gimbal_configure"].append([m.param1, m.param2, m.param3, m.param4, m.param7])
+        new = []
+        for value, mine, current, sender in zip((m.param1, m.param2), (1, 1), s["primary"],
+                                                (m.get_srcSystem(), m.get_srcComponent())):
+            v = int(round(value))
+            new.append(v if 0 <= v <= 255 else mine if v == -2 else
+                       (0 if current == sender else current) if v == -3 else current)
+        s["primary"] = tuple(new)
+        summary["gimbal_primary"] = new
+        ack(m, mav.MAV_RESULT_ACCEPTED)
+    elif cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+        if (m.get_srcSystem(), m.get_srcComponent()) != s["primary"]:
+            summary["pitchyaw_denied"] += 1
+            return ack(m, mav.MAV_RESULT_DENIED)
+        scale = 1.0 if args.unconverted_rates else math.pi / 180
+        gimbal_set(int(m.param5), math.radians(m.param1), math.radians(m.param2),
+                   m.param3 * scale, m.param4 * scale)
+        summary["pitchyaw_accepted"] += 1
+        summary["last_rates_dps"] = [num(m.param3), num(m.param4)]
+        summary["last_pitchyaw_flags"] = int(m.param5)
+        ack(m, mav.MAV_RESULT_ACCEPTED)
+    elif cmd == mav.MAV_CMD_DO_GRIPPER:
+        gripper(m, now)
+    else:
+        summary["unsupported"].append(cmd)
+        ack(m, mav.MAV_RESULT_UNSUPPORTED)
+
+
+def gripper(m, now):
+    """PayloadDeliverer::handle_vehicle_command: GRIPPER_ACTION_RELEASE 0, GRAB 1."""
+    action, job, sender = int(round(m.param2)), s["gripper_job"], (m.get_srcSystem(), m.get_srcComponent())
+    summary["gripper_attempts"] += 1
+    if job is not None and action == job[0]:
+        summary["gripper_retry_in_progress"] = True
+        result = mav.MAV_RESULT_TEMPORARILY_REJECTED
+    else:
+        if job is not None:
+            ack(m, mav.MAV_RESULT_CANCELLED, to=job[2])
+            s["gripper_job"] = None
+        if s["gripper"] == ("released" if action == 0 else "grabbed"):
+            result = mav.MAV_RESULT_ACCEPTED
+        elif action not in (0, 1):
+            result = mav.MAV_RESULT_DENIED
+        else:
+            result = mav.MAV_RESULT_IN_PROGRESS
+            s["gripper_job"] = [action, now + args.gripper_s, sender]
+    summary["gripper_results"].append([t_s(), action, result])
+    ack(m, result, 255 if result == mav.MAV_RESULT_IN_PROGRESS else 0)
+
+
+def handle(m, now):
+    kind = m.get_type()
+    if kind == "COMMAND_LONG":
+        command(m, now)
+    elif kind == "COMMAND_INT":  # x, y are degE7 into param5/6, z is param7
+        m.param5, m.param6, m.param7 = m.x / 1e7, m.y / 1e7, m.z
+        command(m, now)
+    elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+        setpoint(m, now)
+    elif kind == "GIMBAL_MANAGER_SET_ATTITUDE":  # handle_message_gimbal_manager_set_attitude
+        if (m.get_srcSystem(), m.get_srcComponent()) != s["primary"]:
+            summary["set_attitude_ignored"] += 1
+            return
+        w, x, y, z = m.q
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))) if finite(*m.q) else nan
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) if finite(*m.q) else nan
+        gimbal_set(m.flags, pitch, yaw, m.angular_velocity_y, m.angular_velocity_z)
+        summary["set_attitude_accepted"] += 1
+    elif kind == "GIMBAL_MANAGER_SET_PITCHYAW":
+        summary["ignored_287"] += 1  # no receiver in v1.15.4: silently dropped
+
+
+def step(now, dt):
+    """The vehicle, the failsafe, the gimbal and the gripper move on by dt."""
+    if not s["aligned"]:
+        if now - start < args.align_s:
+            return
+        s["aligned"], s["armed"], s["intent"] = True, True, LOITER  # took off into AUTO.LOITER
+    before = nav()
+    if s["intent"] == OFFBOARD and s["armed"]:
+        silent = now - s["last_sp"] if s["last_sp"] is not None else math.inf
+        if not s["failsafe"] and silent > FAILSAFE_AFTER:
+            s["failsafe"] = summary["failsafe"] = True
+            summary["failsafe_at_s"] = summary["failsafe_at_s"] or t_s()
+            statustext("Failsafe activated\t")
+        elif s["failsafe"] and silent < OF_LOSS_T:  # the fallback clears: back to OFFBOARD
+            s["failsafe"] = False
+            summary["failsafe_recoveries"] += 1
+    if nav() != before:
+        s["hold"], s["sp"] = list(s["pos"]), None
+    target, yawspeed = [(s["hold"][i] - s["pos"][i]) for i in range(3)], 0.0
+    if nav() == OFFBOARD:
+        summary["offboard_s"] += dt
+        if s["sp"] is not None:
+            pos, vel, yaw, yaw_rate = s["sp"]
+            target = [(vel[i] if math.isfinite(vel[i]) else 0.0)
+                      + ((pos[i] - s["pos"][i]) if math.isfinite(pos[i]) else 0.0) for i in range(3)]
+            if math.isfinite(yaw):
+                yawspeed = max(-0.8, min(0.8, 2.8 * wrap_pi(yaw - s["yaw"])))  # MC_YAW_P, 45 deg/s
+            elif math.isfinite(yaw_rate):
+                yawspeed = yaw_rate
+    horizontal = math.hypot(target[0], target[1])
+    if horizontal > 12.0:  # MPC_XY_VEL_MAX
+        target[:2] = [v * 12.0 / horizontal for v in target[:2]]
+    target[2] = max(-3.0, min(1.5, target[2]))  # MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN
+    s["acc"] = [(target[i] - s["vel"][i]) / TAU for i in range(3)]
+    for i in range(3):
+        s["vel"][i] += s["acc"][i] * dt
+        s["pos"][i] += s["vel"][i] * dt
+    s["yawspeed"] = yawspeed
+    s["yaw"] = wrap_pi(s["yaw"] + yawspeed * dt)
+    for i in range(2):
+        if math.isfinite(s["gimbal_rates"][i]):
+            s["gimbal"][i] = wrap_pi(s["gimbal"][i] + s["gimbal_rates"][i] * dt)
+    job = s["gripper_job"]
+    if job is not None and now >= job[1]:  # Gripper::update: timed out, so done
+        s["gripper"] = "released" if job[0] == 0 else "grabbed"
+        s["gripper_job"] = None
+        link.mav.command_ack_send(mav.MAV_CMD_DO_GRIPPER, mav.MAV_RESULT_ACCEPTED, 0, 0, *job[2])
+        summary["gripper_results"].append([t_s(), job[0], mav.MAV_RESULT_ACCEPTED])
+
+
+stdin_closed = threading.Event()
+if stat.S_ISFIFO(os.fstat(0).st_mode) or stat.S_ISSOCK(os.fstat(0).st_mode):
+    threading.Thread(target=lambda: (sys.stdin.read(), stdin_closed.set()), daemon=True).start()
+
+next_beat, last = 0.0, time.time()
+while time.time() - start < args.duration_s and not stdin_closed.is_set():
+    now = time.time()
+    step(now, now - last)
+    last = now
+    if now >= next_beat:
+        heartbeat()
+        next_beat = now + 1.0
+    for msg_id, (interval, _, needs_estimator) in streams.items():
+        if interval is not None and now >= due[msg_id] and (s["aligned"] or not needs_estimator):
+            send(msg_id)
+            due[msg_id] = max(due[msg_id] + interval, now - interval)
+    m = link.recv_match(blocking=True, timeout=0.005)
+    while m is not None:
+        handle(m, time.time())
+        m = link.recv_match(blocking=False)
+
+summary["gimbal_deg"] = [round(math.degrees(a), 2) for a in s["gimbal"]]
+summary["final_mode"] = list(nav())
+summary["final_ned"] = [round(v, 2) for v in s["pos"]]
+summary["offboard_s"] = round(summary["offboard_s"], 2)
+print(json.dumps(summary), flush=True)

@@ -84,12 +84,12 @@ HOME = (47.397742, 8.545594, 488.0)
 OF_LOSS_T, FAILSAFE_AFTER, TAU = 1.0, 1.1, 0.5
 LOITER, POSCTL, OFFBOARD = (4, 3), (3, 0), (6, 0)
 STICK_MODES = {1, 2, 3, 5, 7}  # MANUAL ALTCTL POSCTL ACRO STABILIZED: need RC
-AUTO_SUBS = {2, 3, 5, 6}  # TAKEOFF LOITER RTL LAND (held here; 8+ other modes: rejected)
-GRIPPER_ACCEPTED_AT = None
+AUTO_SUBS = {2, 3, 5, 6}  # TAKEOFF LOITER RTL LAND can run (all held here)
+KNOWN_AUTO_SUBS = AUTO_SUBS | {4, 8, 9} | set(range(11, 19))  # + MISSION FOLLOW PRECLAND EXT1-8
 
 s = {  # the vehicle
     "aligned": False, "armed": False, "intent": LOITER, "failsafe": False,
-    "pos": [0.0, 0.0, -30.0], "vel": [0.0, 0.0, 0.0], "acc": [0.0, 0.0, 0.0], "yaw": 0.0,
+    "nav": LOITER, "pos": [0.0, 0.0, -30.0], "vel": [0.0, 0.0, 0.0], "acc": [0.0, 0.0, 0.0], "yaw": 0.0,
     "yawspeed": 0.0, "hold": [0.0, 0.0, -30.0], "sp": None, "last_sp": None, "streak": None,
     "gimbal": [0.0, 0.0], "gimbal_rates": [nan, nan], "primary": (0, 0),
     "gripper": "grabbed", "gripper_job": None,  # job: [action, done_at, sysid, compid]
@@ -106,7 +106,7 @@ summary = {
 }
 # message id -> [interval s or None (stopped), default, needs the estimator]
 streams = {30: 0.02, 32: 0.02, 33: 0.02, 285: 1.0, 281: 2.0, 1: 0.2, 24: 0.2, 147: 2.0,
-           245: 0.2, 242: 2.0, 49: 1.0}
+           245: 0.2, 242: 2.0, 49: 1.0, 148: None}  # 148 AUTOPILOT_VERSION: on request
 streams = {i: [v, v, i in (30, 32, 33, 242, 49)] for i, v in streams.items()}
 due = {i: 0.0 for i in streams}
 
@@ -193,6 +193,8 @@ def send(msg_id):
                                     0, 0, 0, [1, 0, 0, 0], 0, 0, 0, t * 1000)
     elif msg_id == 49:
         link.mav.gps_global_origin_send(int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000), t * 1000)
+    elif msg_id == 148:  # v1.15.4 official: 0x010F04FF; MAVLink 2, COMMAND_INT, offboard setpoints
+        link.mav.autopilot_version_send(0xE4EF, 0x010F04FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)
 
 
 def heartbeat():
@@ -204,7 +206,7 @@ def heartbeat():
         base |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
     elif main in STICK_MODES:
         base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-    state = mav.MAV_STATE_UNINIT
+    state = mav.MAV_STATE_STANDBY if s["aligned"] else mav.MAV_STATE_UNINIT
     if s["armed"]:
         state = mav.MAV_STATE_CRITICAL if s["failsafe"] else mav.MAV_STATE_ACTIVE
     link.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, main << 16 | sub << 24, state)
@@ -219,15 +221,20 @@ def offboard_available(now):
 def set_mode(m, now):
     """Commander::handle_command VEHICLE_CMD_DO_SET_MODE, then UserModeIntention::change."""
     base, main, sub = int(m.param1), int(m.param2), int(m.param3)
-    if not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+    if not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:  # the base mode flags alone
+        manual = (3, 0) if base & mav.MAV_MODE_FLAG_GUIDED_ENABLED else (
+            (7, 0) if base & mav.MAV_MODE_FLAG_STABILIZE_ENABLED else (1, 0))
         wanted = (4, 4) if base & mav.MAV_MODE_FLAG_AUTO_ENABLED else (
-            (1, 0) if base & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED else None)
+            manual if base & mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED else None)
     elif main == 4:
         wanted = (4, sub or 4)  # sub 0 is MISSION
     else:
         wanted = (main, 2 if (main, sub) == (3, 2) else 0) if 1 <= main <= 7 else None
     if wanted is None:
         result = mav.MAV_RESULT_ACCEPTED  # nothing asked, nothing changed
+    elif wanted[0] == 4 and wanted[1] not in KNOWN_AUTO_SUBS:
+        result = mav.MAV_RESULT_TEMPORARILY_REJECTED
+        statustext("Unsupported auto mode\t")
     elif not s["armed"]:
         result, s["intent"] = mav.MAV_RESULT_ACCEPTED, wanted  # always allowed while disarmed
     else:
@@ -245,8 +252,9 @@ def setpoint(m, now):
     """MavlinkReceiver::handle_message_set_position_target_local_ned."""
     if m.target_system not in (0, 1) or m.target_component not in (0, 1):
         return
-    tm = m.type_mask
-    bit = lambda b: bool(tm & b)  # noqa: E731
+    def bit(b):
+        return bool(m.type_mask & b)
+
     if m.coordinate_frame == mav.MAV_FRAME_LOCAL_NED:
         pos = [nan if bit(b) else v for b, v in ((1, m.x), (2, m.y), (4, m.z))]
         vel = [nan if bit(b) else v for b, v in ((8, m.vx), (16, m.vy), (32, m.vz))]
@@ -263,7 +271,7 @@ def setpoint(m, now):
     if has_acc and bit(512):
         summary["setpoints_rejected"] += 1
         return statustext("SET_POSITION_TARGET_LOCAL_NED force not supported\t")
-    if not (finite(*pos[:1]) or any(map(math.isfinite, pos + vel)) or has_acc):
+    if not (any(map(math.isfinite, pos + vel)) or has_acc):
         summary["setpoints_rejected"] += 1
         return statustext("SET_POSITION_TARGET_LOCAL_NED invalid\t")
     if s["last_sp"] is not None:
@@ -309,7 +317,7 @@ def command(m, now):
             entry = streams[msg_id]
             entry[0] = None if interval < 0 else (entry[1] if interval == 0 else interval / 1e6)
             due[msg_id] = now
-        summary["intervals"].append([msg_id, interval, mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED])
+        summary["intervals"].append([msg_id, num(interval), mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED])
         ack(m, mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED)
     elif cmd == mav.MAV_CMD_REQUEST_MESSAGE:
         msg_id = int(round(m.param1))
@@ -322,18 +330,20 @@ def command(m, now):
         set_mode(m, now)
     elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
         action, forced = int(round(m.param1)), int(round(m.param2)) == 21196
+        if action not in (0, 1):
+            return statustext(f"Unsupported ARM_DISARM param: {m.param1:.3f}\t")  # and no answer
         result = mav.MAV_RESULT_ACCEPTED
         if action == 1 and not s["aligned"]:
             result = mav.MAV_RESULT_TEMPORARILY_REJECTED
         elif action == 0 and s["armed"] and not forced:
             result = mav.MAV_RESULT_TEMPORARILY_REJECTED
             statustext("Disarming denied: not landed\t")
-        elif action == 0:
-            s["armed"] = False
+        else:
+            s["armed"] = action == 1
         summary["arming"].append([t_s(), action, result])
         ack(m, result)
     elif cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE:
-        summary["gimbal_configure"].append([m.param1, m.param2, m.param3, m.param4, m.param7])
+        summary["gimbal_configure"].append([num(p) for p in (m.param1, m.param2, m.param3, m.param4, m.param7)])
         new = []
         for value, mine, current, sender in zip((m.param1, m.param2), (1, 1), s["primary"],
                                                 (m.get_srcSystem(), m.get_srcComponent())):
@@ -379,6 +389,7 @@ def gripper(m, now):
         else:
             result = mav.MAV_RESULT_IN_PROGRESS
             s["gripper_job"] = [action, now + args.gripper_s, sender]
+            s["gripper"] = "moving"
     summary["gripper_results"].append([t_s(), action, result])
     ack(m, result, 255 if result == mav.MAV_RESULT_IN_PROGRESS else 0)
 
@@ -407,11 +418,22 @@ def handle(m, now):
 
 def step(now, dt):
     """The vehicle, the failsafe, the gimbal and the gripper move on by dt."""
-    if not s["aligned"]:
-        if now - start < args.align_s:
-            return
+    if not s["aligned"] and now - start >= args.align_s:
         s["aligned"], s["armed"], s["intent"] = True, True, LOITER  # took off into AUTO.LOITER
-    before = nav()
+    if s["aligned"]:
+        fly(now, dt)
+    for i in range(2):
+        if math.isfinite(s["gimbal_rates"][i]):
+            s["gimbal"][i] = wrap_pi(s["gimbal"][i] + s["gimbal_rates"][i] * dt)
+    job = s["gripper_job"]
+    if job is not None and now >= job[1]:  # Gripper::update: timed out, so done
+        s["gripper"] = "released" if job[0] == 0 else "grabbed"
+        s["gripper_job"] = None
+        link.mav.command_ack_send(mav.MAV_CMD_DO_GRIPPER, mav.MAV_RESULT_ACCEPTED, 0, 0, *job[2])
+        summary["gripper_results"].append([t_s(), job[0], mav.MAV_RESULT_ACCEPTED])
+
+
+def fly(now, dt):
     if s["intent"] == OFFBOARD and s["armed"]:
         silent = now - s["last_sp"] if s["last_sp"] is not None else math.inf
         if not s["failsafe"] and silent > FAILSAFE_AFTER:
@@ -421,12 +443,14 @@ def step(now, dt):
         elif s["failsafe"] and silent < OF_LOSS_T:  # the fallback clears: back to OFFBOARD
             s["failsafe"] = False
             summary["failsafe_recoveries"] += 1
-    if nav() != before:
-        s["hold"], s["sp"] = list(s["pos"]), None
-    target, yawspeed = [(s["hold"][i] - s["pos"][i]) for i in range(3)], 0.0
+    if nav() != s["nav"]:  # a new mode holds where it starts
+        s["nav"], s["hold"] = nav(), list(s["pos"])
+        if nav() != OFFBOARD:
+            s["sp"] = None
+    target, yawspeed = [(s["hold"][i] - s["pos"][i]) for i in range(3)], 0.0  # MPC_XY_P ~ 1
     if nav() == OFFBOARD:
         summary["offboard_s"] += dt
-        if s["sp"] is not None:
+        if s["sp"] is not None:  # PositionControl: velocity + P * position error
             pos, vel, yaw, yaw_rate = s["sp"]
             target = [(vel[i] if math.isfinite(vel[i]) else 0.0)
                       + ((pos[i] - s["pos"][i]) if math.isfinite(pos[i]) else 0.0) for i in range(3)]
@@ -444,15 +468,6 @@ def step(now, dt):
         s["pos"][i] += s["vel"][i] * dt
     s["yawspeed"] = yawspeed
     s["yaw"] = wrap_pi(s["yaw"] + yawspeed * dt)
-    for i in range(2):
-        if math.isfinite(s["gimbal_rates"][i]):
-            s["gimbal"][i] = wrap_pi(s["gimbal"][i] + s["gimbal_rates"][i] * dt)
-    job = s["gripper_job"]
-    if job is not None and now >= job[1]:  # Gripper::update: timed out, so done
-        s["gripper"] = "released" if job[0] == 0 else "grabbed"
-        s["gripper_job"] = None
-        link.mav.command_ack_send(mav.MAV_CMD_DO_GRIPPER, mav.MAV_RESULT_ACCEPTED, 0, 0, *job[2])
-        summary["gripper_results"].append([t_s(), job[0], mav.MAV_RESULT_ACCEPTED])
 
 
 stdin_closed = threading.Event()
@@ -470,7 +485,7 @@ while time.time() - start < args.duration_s and not stdin_closed.is_set():
     for msg_id, (interval, _, needs_estimator) in streams.items():
         if interval is not None and now >= due[msg_id] and (s["aligned"] or not needs_estimator):
             send(msg_id)
-            due[msg_id] = max(due[msg_id] + interval, now - interval)
+            due[msg_id] = max(due[msg_id] + interval, now)
     m = link.recv_match(blocking=True, timeout=0.005)
     while m is not None:
         handle(m, time.time())

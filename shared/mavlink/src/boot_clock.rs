@@ -111,7 +111,7 @@ impl BootClock {
     fn offset_at(&self, boot_ns: i64) -> Option<f64> {
         let completed = self.samples.len().saturating_sub(1).max(1);
         let samples = || self.samples.iter().take(completed);
-        let last = samples().last()?;
+        let last = self.samples.get(completed - 1)?;
         let n = completed as f64;
         // Centred on the newest sample, so that f64 keeps nanoseconds.
         let points = samples().map(|s| ((s.boot_ns - last.boot_ns) as f64, s.offset_ns as f64));
@@ -238,8 +238,8 @@ mod tests {
             let stamp = clock.stamp(boot_ms, arrival);
             if timesync && k % 50 == 25 {
                 let sent = taken;
-                let there = sent + 1 * MS + jitter(k + 1, 3 * MS);
-                let back = there + 1 * MS + jitter(k + 2, 3 * MS);
+                let there = sent + MS + jitter(k + 1, 3 * MS);
+                let back = there + MS + jitter(k + 2, 3 * MS);
                 clock
                     .round_trip(sent, boot_at(there, start, ppm), back)
                     .unwrap();

@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod actuate;
 mod authorize;
 mod bench;
 mod certs;
@@ -90,6 +91,9 @@ enum Command {
     Authorize(authorize::AuthorizeArgs),
     /// Ground station: withdraw every authorization on the vehicle now.
     Abort(authorize::AbortArgs),
+    /// On the vehicle: move the gimbal, fly a setpoint or fire the gripper by hand (bench
+    /// tests), over the local bus only.
+    Actuate(actuate::ActuateArgs),
     /// Print a topic the vehicle routes to the ground, as JSON lines.
     Tail(tail::TailArgs),
     /// Summarise a recorded flight (MCAP): timeline, miss, latency, drops, rates, counters.
@@ -175,6 +179,10 @@ fn main() -> ExitCode {
             report(authorize::run(&args))
         }
         Command::Abort(args) => report(authorize::abort(&args)),
+        Command::Actuate(args) => {
+            trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
+            report(actuate::run(&args))
+        }
         Command::Tail(args) => report(tail::run(&args)),
         Command::Keygen { out } => report(authorize::keygen(&out)),
         Command::Certs { certs } => report(certs::run(&certs)),

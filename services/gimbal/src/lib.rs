@@ -59,6 +59,8 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
     let mut uav_in = node.subscriber(topics::UAV_STATE)?;
     let mut gimbal_in = node.subscriber(topics::GIMBAL_STATE)?;
     let mut commands = node.outbox(topics::GIMBAL_RATE_COMMAND)?;
+    let mut takeovers = node.subscriber(topics::BENCH_TAKEOVER)?;
+    let mut bench_until_ns = 0;
     let (mut tracks, mut uav, mut gimbal) = (None, None, None);
     let period_ns = (1e9 / config.rate_hz) as u64;
     let mut next_ns = node.now_ns();
@@ -68,9 +70,22 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
         node.drain(&mut tracks_in, |t| tracks = Some(t))?;
         node.drain(&mut uav_in, |u| uav = Some(u))?;
         node.drain(&mut gimbal_in, |g| gimbal = Some(g))?;
+        node.drain(&mut takeovers, |t| {
+            if t.what.as_str() == BENCH_GIMBAL {
+                bench_until_ns = t.until_ns;
+            }
+        })?;
         let update_ns = tracks.as_ref().map_or(0, primary_update_ns);
         let now = node.now_ns();
-        if now >= next_ns || update_ns > followed_update_ns {
+        // `trackdrop actuate gimbal` drives it: two commanders would fight over the mount.
+        let yielded = now < bench_until_ns;
+        if yielded {
+            node.degrade(&"yielding the gimbal to trackdrop actuate")?;
+            next_ns = now + period_ns;
+        } else {
+            node.set_state(ServiceState::Running)?;
+        }
+        if !yielded && (now >= next_ns || update_ns > followed_update_ns) {
             let (mode, rates) =
                 pointing.command(now, tracks.as_ref(), uav.as_ref(), gimbal.as_ref());
             let track_update_ns = if mode == GimbalMode::Track {
@@ -94,10 +109,13 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
         node.keep_alive()?;
         let until = Duration::from_nanos(next_ns.saturating_sub(node.now_ns()));
         // Wake for the tick; inputs are drained then (the latest of each is what counts).
-        node.wait(&[tracks_in.waker()], until)?;
+        node.wait(&[tracks_in.waker(), takeovers.waker()], until)?;
     }
     Ok(())
 }
+
+/// What `trackdrop actuate` calls the gimbal in its takeover.
+pub const BENCH_GIMBAL: &str = "gimbal";
 
 fn primary_update_ns(tracks: &Tracks) -> u64 {
     tracks.primary().map_or(0, |t| t.last_update_ns)

@@ -3,6 +3,7 @@
 //! the plan with the reason for any refusal on `planner/release_plan`, the approach on
 //! `planner/guidance`, and, once, `planner/release_command`.
 
+pub mod bench;
 pub mod decision;
 pub mod target_fit;
 
@@ -45,6 +46,9 @@ impl ServiceConfig for PlannerServiceConfig {
     }
 }
 
+/// The vehicle's status comes once a second: older than this, the bridge or the link is down.
+const BENCH_STATUS_MAX_AGE_NS: u64 = 3_000_000_000;
+
 pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &PlannerServiceConfig,
@@ -64,6 +68,7 @@ pub fn run<T: Transport>(
     let mut health_in = node.subscriber(topics::HEALTH)?;
     let mut vehicle_in = node.subscriber(topics::VEHICLE_STATUS)?;
     let mut operator_in = node.subscriber(topics::OPERATOR_COMMAND)?;
+    let mut bench_in = node.subscriber(topics::BENCH_RELEASE)?;
     let mut plans = node.outbox(topics::RELEASE_PLAN)?;
     let mut guidance = node.outbox(topics::GUIDANCE_SETPOINT)?;
     let mut releases = node.outbox(topics::RELEASE_COMMAND)?;
@@ -86,6 +91,27 @@ pub fn run<T: Transport>(
         node.drain(&mut health_in, |h| health = Some(h))?;
         node.drain(&mut vehicle_in, |v| vehicle = Some(v))?;
         let now = node.now_ns();
+        let mut bench = None;
+        node.drain(&mut bench_in, |command| bench = Some(command))?;
+        if let Some(command) = bench {
+            let checked = authorizer
+                .bench_release(&command, unix_ms())
+                .map_err(|e| e.to_string())
+                .and_then(|()| {
+                    bench::bench_release(vehicle.as_ref(), now, BENCH_STATUS_MAX_AGE_NS)
+                        .map_err(|e| e.to_string())
+                });
+            match checked {
+                Ok(release) => {
+                    tracing::warn!("bench release: signed, and the vehicle is disarmed");
+                    releases.publish(now, release)?;
+                }
+                Err(why) => {
+                    tracing::warn!("bench release refused: {why}");
+                    counters.count_rejection(&format!("bench release refused: {why}"));
+                }
+            }
+        }
         if now >= next_ns {
             let track = tracks
                 .as_ref()
@@ -121,7 +147,7 @@ pub fn run<T: Transport>(
         }
         node.keep_alive()?;
         let until = Duration::from_nanos(next_ns.saturating_sub(node.now_ns()));
-        node.wait(&[operator_in.waker()], until)?;
+        node.wait(&[operator_in.waker(), bench_in.waker()], until)?;
     }
     Ok(())
 }

@@ -47,6 +47,10 @@ pub enum AuthError {
     Replay { nonce: u64, last: u64 },
     #[error("already expired")]
     Expired,
+    /// A bench release where an authorization belongs, or the other way round: a signature
+    /// for one is never taken for the other.
+    #[error("the wrong kind of command for this topic")]
+    WrongAction,
 }
 
 /// The bytes an operator signs.
@@ -57,6 +61,7 @@ pub fn signed_bytes(vehicle: &str, command: &OperatorCommand) -> Vec<u8> {
     bytes.push(match command.action {
         OperatorAction::Authorize => 1,
         OperatorAction::Abort => 2,
+        OperatorAction::BenchRelease => 3,
     });
     bytes.extend_from_slice(&command.target_track_id.to_le_bytes());
     bytes.extend_from_slice(&command.nonce.to_le_bytes());
@@ -147,10 +152,14 @@ impl Authorizer {
 
     /// Takes a command from the ground; says why it is refused if it is.
     pub fn apply(&mut self, command: &OperatorCommand, now_unix_ms: u64) -> Result<(), AuthError> {
-        if command.action == OperatorAction::Abort {
-            self.current = None;
-            self.aborted = true;
-            return Ok(());
+        match command.action {
+            OperatorAction::Abort => {
+                self.current = None;
+                self.aborted = true;
+                return Ok(());
+            }
+            OperatorAction::BenchRelease => return Err(AuthError::WrongAction),
+            OperatorAction::Authorize => {}
         }
         self.verify(command)?;
         if command.expires_unix_ms <= now_unix_ms {
@@ -164,6 +173,24 @@ impl Authorizer {
         // A fresh, signed authorization after an abort is the operator deciding again.
         self.aborted = false;
         self.accepted += 1;
+        Ok(())
+    }
+
+    /// A signed bench release (`trackdrop actuate release`), checked as an authorization is:
+    /// a configured key's signature for this vehicle, a fresh nonce, not expired. Whether the
+    /// vehicle may release now is the caller's to judge.
+    pub fn bench_release(
+        &mut self,
+        command: &OperatorCommand,
+        now_unix_ms: u64,
+    ) -> Result<(), AuthError> {
+        if command.action != OperatorAction::BenchRelease {
+            return Err(AuthError::WrongAction);
+        }
+        self.verify(command)?;
+        if command.expires_unix_ms <= now_unix_ms {
+            return Err(AuthError::Expired);
+        }
         Ok(())
     }
 
@@ -363,5 +390,48 @@ mod tests {
             Authorizer::new("uav1", &[bad]),
             Err(AuthError::BadKey(2))
         ));
+    }
+
+    #[test]
+    fn a_bench_release_is_signed_like_an_authorization_and_never_taken_for_one() {
+        let (signing, key) = operator();
+        let mut authorizer = Authorizer::new("uav1", &[key]).unwrap();
+        let bench = sign(
+            &signing,
+            1,
+            "uav1",
+            OperatorCommand {
+                action: OperatorAction::BenchRelease,
+                nonce: 5,
+                expires_unix_ms: 2_000,
+                ..Default::default()
+            },
+        );
+        assert_eq!(authorizer.apply(&bench, 1_000), Err(AuthError::WrongAction));
+        assert_eq!(authorizer.bench_release(&bench, 1_000), Ok(()));
+        assert!(matches!(
+            authorizer.bench_release(&bench, 1_000),
+            Err(AuthError::Replay { .. })
+        ));
+        let for_another = sign(&signing, 1, "uav2", OperatorCommand { nonce: 6, ..bench });
+        assert_eq!(
+            authorizer.bench_release(&for_another, 1_000),
+            Err(AuthError::BadSignature)
+        );
+        let authorization = sign_authorization(&signing, 1, "uav1", 3, 7, 2_000);
+        assert_eq!(
+            authorizer.bench_release(&authorization, 1_000),
+            Err(AuthError::WrongAction)
+        );
+        // An authorization signed, then relabelled a bench release, fails its signature.
+        let relabelled = OperatorCommand {
+            action: OperatorAction::BenchRelease,
+            nonce: 8,
+            ..sign_authorization(&signing, 1, "uav1", 0, 8, 2_000)
+        };
+        assert_eq!(
+            authorizer.bench_release(&relabelled, 1_000),
+            Err(AuthError::BadSignature)
+        );
     }
 }

@@ -37,7 +37,7 @@ pub use health::{
     Counters, EventKind, Health, Heartbeat, Reason, RejectionCount, ServiceEvent, ServiceHealth,
     ServiceState, SupervisedState, MAX_REJECTION_REASONS, MAX_SUPERVISED_SERVICES,
 };
-pub use operator::{CredentialScheme, Credentials, OperatorAction, OperatorCommand};
+pub use operator::{BenchTakeover, CredentialScheme, Credentials, OperatorAction, OperatorCommand};
 pub use payload::{CommandAck, CommandOutcome, PayloadState, PayloadStatus, ReleaseEvidence};
 pub use perception::{Detection, Detections, Observation, PlatformFeatures, MAX_DETECTIONS};
 pub use state::{

@@ -14,6 +14,20 @@ pub enum OperatorAction {
     Authorize,
     /// Withdraw every authorization now. Abort always wins.
     Abort,
+    /// Release the payload now, on the ground, to bench-test the gripper (`trackdrop
+    /// actuate release`): on the vehicle's own bus only, never from the ground station, and
+    /// refused while the vehicle is armed.
+    BenchRelease,
+}
+
+/// `trackdrop actuate` drives `what` ("gimbal" or "guidance") until `until_ns` (the stack's
+/// clock): the service that normally does yields until then and says so.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct BenchTakeover {
+    pub header: Header,
+    pub what: crate::Name,
+    pub until_ns: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
@@ -48,4 +62,4 @@ pub struct OperatorCommand {
     pub credentials: Credentials,
 }
 
-impl_message!(OperatorCommand);
+impl_message!(OperatorCommand, BenchTakeover);

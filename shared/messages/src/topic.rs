@@ -73,6 +73,10 @@ pub mod topics {
     pub const RELEASE_PLAN: Topic<ReleasePlan> = Topic::new("planner/release_plan");
     pub const RELEASE_COMMAND: Topic<ReleaseCommand> = Topic::new("planner/release_command");
     pub const OPERATOR_COMMAND: Topic<OperatorCommand> = Topic::new("ground/operator_command");
+    /// `trackdrop actuate` on the vehicle: a signed bench release, and which service it has
+    /// taken over. The gateway never takes these from the ground.
+    pub const BENCH_RELEASE: Topic<OperatorCommand> = Topic::new("bench/release");
+    pub const BENCH_TAKEOVER: Topic<BenchTakeover> = Topic::new("bench/takeover");
     pub const HEARTBEAT: Topic<Heartbeat> = Topic::new("system/heartbeat");
     pub const HEALTH: Topic<Health> = Topic::new("system/health");
     pub const SERVICE_EVENT: Topic<ServiceEvent> = Topic::new("system/service_event");
@@ -127,6 +131,8 @@ message_topics!(
     RELEASE_PLAN,
     RELEASE_COMMAND,
     OPERATOR_COMMAND,
+    BENCH_RELEASE,
+    BENCH_TAKEOVER,
     HEARTBEAT,
     HEALTH,
     SERVICE_EVENT,

@@ -719,3 +719,152 @@ fn a_refused_a_silent_and_a_rejected_stream_each_degrade_the_bridge_with_their_r
     let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
     assert_eq!(summary["asked_again"], true, "{summary}");
 }
+
+/// A pymavlink PX4 v1.15.4 (tests/peers/px4_autopilot.py, written from PX4's sources) meets
+/// the bridge with nothing configured: the bridge knows it from its heartbeat, takes the
+/// gimbal manager with its own ids and turns the gimbal by GIMBAL_MANAGER_SET_ATTITUDE (PX4
+/// has no receiver for SET_PITCHYAW), streams setpoints for a second before it asks for
+/// OFFBOARD and holds it, and follows the gripper's IN_PROGRESS to its final ACCEPTED
+/// without sending it again.
+#[test]
+fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_followed() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("px4");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let mut peer = Running {
+        child: Command::new(python())
+            .arg(peer_script("px4_autopilot.py"))
+            .args([
+                &port.to_string(),
+                "--gripper-s",
+                "1.0",
+                "--duration-s",
+                "60",
+            ])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
+    let bridge_config = write(
+        dir.path(),
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{port}\"\nreconnect_s = 0.2\n"),
+    );
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();
+    let mut statuses = bus.subscriber(topics::VEHICLE_STATUS).unwrap();
+    let mut payloads = bus.subscriber(topics::PAYLOAD).unwrap();
+    let name = Name::new("test").unwrap();
+    let mut rates = Outbox::new(
+        bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
+        name,
+        SharedCounters::default(),
+    );
+    let mut guidance = Outbox::new(
+        bus.publisher(topics::GUIDANCE_SETPOINT).unwrap(),
+        name,
+        SharedCounters::default(),
+    );
+    let mut release = Outbox::new(
+        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
+        name,
+        SharedCounters::default(),
+    );
+    let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
+    assert!(bridge_state(&mut heartbeats, ServiceState::Running));
+    let status = latest(&mut statuses, Duration::from_secs(5), |_| true).expect("status");
+    assert_eq!(status.autopilot, AutopilotKind::Px4);
+    assert_eq!(status.mode.as_str(), "AUTO.LOITER");
+    let now = || MonotonicClock.now_ns();
+
+    // The gimbal: 0.2 rad/s of yaw for 2 s. PX4 reports zero rates, so the bridge's come
+    // from successive angles.
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(2) {
+        let command = GimbalRateCommand {
+            mode: GimbalMode::Track,
+            yaw_rate_rad_s: 0.2,
+            ..Default::default()
+        };
+        rates.publish(now(), command).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let turning = latest(&mut gimbal, Duration::from_secs(1), |_| true).expect("gimbal state");
+    assert!((turning.yaw_rate_rad_s - 0.2).abs() < 0.05, "{turning:?}");
+    let hold = GimbalRateCommand {
+        mode: GimbalMode::Hold,
+        ..Default::default()
+    };
+    rates.publish(now(), hold).unwrap();
+
+    // Guidance: 2 m/s north at 10 Hz for 4 s. OFFBOARD is asked for after a second of it,
+    // accepted at the first request, and held while the setpoints flow.
+    let start = Instant::now();
+    let mut offboard_seen = None;
+    while start.elapsed() < Duration::from_secs(4) {
+        let setpoint = GuidanceSetpoint {
+            velocity_ned_m_s: [2.0, 0.0, 0.0],
+            yaw_rad: f64::NAN,
+            ..Default::default()
+        };
+        guidance.publish(now(), setpoint).unwrap();
+        while let Some(v) = statuses.try_recv().unwrap() {
+            if v.guided && offboard_seen.is_none() {
+                offboard_seen = Some(start.elapsed());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let entered = offboard_seen.expect("never in OFFBOARD");
+    assert!(
+        entered >= Duration::from_secs(1),
+        "asked before the setpoints streamed: {entered:?}"
+    );
+    let held = latest(&mut statuses, Duration::from_secs(2), |_| true).unwrap();
+    assert_eq!(held.mode.as_str(), "OFFBOARD", "{held:?}");
+
+    // The gripper: IN_PROGRESS, then ACCEPTED a second later (--gripper-s 1).
+    release
+        .publish(
+            now(),
+            ReleaseCommand {
+                track_id: 3,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    let released = latest(&mut payloads, Duration::from_secs(4), |p| {
+        p.state == PayloadState::Released
+    })
+    .expect("the gripper's final answer");
+    assert_eq!(released.evidence, ReleaseEvidence::FinalAck, "{released:?}");
+    let took_ms = released.released_ns.saturating_sub(released.sent_ns) as f64 * 1e-6;
+    assert!((900.0..2_000.0).contains(&took_ms), "{took_ms} ms");
+
+    drop(peer.child.stdin.take());
+    let exit = peer.wait_exit(Duration::from_secs(10));
+    assert!(exit.is_some_and(|s| s.success()), "peer: {exit:?}");
+    let mut out = String::new();
+    std::io::Read::read_to_string(peer.child.stdout.as_mut().unwrap(), &mut out).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    // What PX4 saw: control taken with our ids, rates by SET_ATTITUDE (none by the message it
+    // ignores), OFFBOARD at the first request, one gripper command.
+    assert_eq!(summary["gimbal_configure"][0][0], 1.0, "{summary}");
+    assert_eq!(summary["gimbal_configure"][0][1], 191.0, "{summary}");
+    assert!(
+        summary["set_attitude_accepted"].as_u64().unwrap() > 20,
+        "{summary}"
+    );
+    assert_eq!(summary["ignored_287"], 0, "{summary}");
+    let yaw_deg = summary["gimbal_deg"][1].as_f64().unwrap();
+    assert!((yaw_deg - 0.4f64.to_degrees()).abs() < 5.0, "{summary}");
+    let offboard = summary["offboard_requests"].as_array().unwrap();
+    assert_eq!(
+        offboard[0][1], 0,
+        "ACCEPTED at the first request: {summary}"
+    );
+    assert_eq!(summary["gripper_attempts"], 1, "{summary}");
+}

@@ -530,6 +530,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         EngagementConfig {
             guided_on_guidance: config.guided_on_guidance,
             guidance_gap_ns: (config.guidance_gap_s * 1e9) as u64,
+            own_ids: (config.system_id, config.component_id),
             ..EngagementConfig::default()
         },
         target,

@@ -26,9 +26,9 @@ use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use trackdrop_messages::{GimbalMode, GimbalRateCommand, GuidanceSetpoint};
 
 use crate::commands::CommandRequest;
-use crate::gimbal::{mount_rates, pitchyaw_rates, MountPose};
-use crate::outbound::{guidance, set_mode};
-use crate::profile::{Autopilot, MountConventions};
+use crate::gimbal::{mount_rates, rates_message, MountPose};
+use crate::outbound::guidance;
+use crate::profile::{Autopilot, MountConventions, PrimaryControl, RateMessage};
 use crate::Target;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,6 +39,9 @@ pub struct EngagementConfig {
     pub guidance_gap_ns: u64,
     /// Between two requests for the guided mode.
     pub mode_request_interval_ns: u64,
+    /// The bridge's own system and component ids, for an autopilot that wants them named as
+    /// the gimbal's primary controller.
+    pub own_ids: (u8, u8),
 }
 
 impl Default for EngagementConfig {
@@ -48,6 +51,7 @@ impl Default for EngagementConfig {
             // Five planner periods at its slowest rate.
             guidance_gap_ns: 1_000_000_000,
             mode_request_interval_ns: 1_000_000_000,
+            own_ids: (1, 191),
         }
     }
 }
@@ -94,6 +98,8 @@ pub struct Engagement {
     /// The mode in the latest heartbeat.
     mode: Option<u32>,
     last_guidance_ns: Option<u64>,
+    /// When the current flow of guidance began.
+    flow_started_ns: u64,
     guiding: Option<Guiding>,
     /// Set by a pilot's override, until the guidance pauses.
     overridden: bool,
@@ -109,6 +115,7 @@ impl Engagement {
             target,
             mode: None,
             last_guidance_ns: None,
+            flow_started_ns: 0,
             guiding: None,
             overridden: false,
             last_override: None,
@@ -204,6 +211,7 @@ impl Engagement {
         };
         if !flowing {
             self.guiding = None;
+            self.flow_started_ns = now_ns;
         }
         let guiding = match (self.guiding, heading_rad.filter(|h| h.is_finite())) {
             (Some(g), _) => g,
@@ -214,18 +222,18 @@ impl Engagement {
         let asked_lately = self
             .last_mode_request_ns
             .is_some_and(|t| now_ns.saturating_sub(t) < self.config.mode_request_interval_ns);
-        let mode_request = (self.config.guided_on_guidance
-            && self.mode != Some(guided)
-            && !asked_lately)
-            .then(|| {
-                self.last_mode_request_ns = Some(now_ns);
-                let (command, params) = set_mode(guided);
-                CommandRequest {
-                    command,
-                    params,
-                    what: "set GUIDED",
-                }
-            });
+        // PX4 takes OFFBOARD only once setpoints are streaming.
+        let warm = now_ns.saturating_sub(self.flow_started_ns) >= autopilot.guided_warmup_ns();
+        let mode_request =
+            (self.config.guided_on_guidance && self.mode != Some(guided) && warm && !asked_lately)
+                .then(|| {
+                    self.last_mode_request_ns = Some(now_ns);
+                    CommandRequest {
+                        command: MavCmd::MAV_CMD_DO_SET_MODE,
+                        params: autopilot.set_mode_params(guided),
+                        what: autopilot.guided_request(),
+                    }
+                });
         Ok(Steering {
             mode_request,
             setpoint: GuidanceSetpoint {
@@ -252,10 +260,11 @@ impl Engagement {
                 return Vec::new();
             }
             self.holds_gimbal = false;
+            let kind = mount.map_or(RateMessage::PitchYaw, |m| m.rate_message);
             return vec![
                 // Zero rates in the mount's own frames: it holds where it is.
-                Action::Send(pitchyaw_rates(0.0, 0.0, self.target)),
-                Action::Command(self.configure_gimbal(-3.0, "give the gimbal back")),
+                Action::Send(rates_message(kind, 0.0, 0.0, self.target)),
+                Action::Command(self.configure_gimbal(None, "give the gimbal back")),
             ];
         }
         let Some(mount) = mount else {
@@ -272,21 +281,29 @@ impl Engagement {
         if !self.holds_gimbal {
             self.holds_gimbal = true;
             actions.push(Action::Command(
-                self.configure_gimbal(-2.0, "take the gimbal"),
+                self.configure_gimbal(Some(mount.primary), "take the gimbal"),
             ));
         }
         actions.push(Action::Send(rates));
         actions
     }
 
-    /// MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE with `primary` as param1 (-2: the sender takes
-    /// control, -3: the sender gives it back); secondary control left as it is (-1).
-    fn configure_gimbal(&self, primary: f32, what: &'static str) -> CommandRequest {
+    /// MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: `Some` takes primary control (-2, the sender, or
+    /// our own ids), `None` gives it back (-3); secondary control left as it is (-1).
+    fn configure_gimbal(&self, take: Option<PrimaryControl>, what: &'static str) -> CommandRequest {
+        let (system, component) = match take {
+            Some(PrimaryControl::Sender) => (-2.0, -2.0),
+            Some(PrimaryControl::OwnIds) => {
+                let (system, component) = self.config.own_ids;
+                (f32::from(system), f32::from(component))
+            }
+            None => (-3.0, -3.0),
+        };
         CommandRequest {
             command: MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
             params: [
-                primary,
-                primary,
+                system,
+                component,
                 -1.0,
                 -1.0,
                 0.0,

@@ -15,13 +15,13 @@
 
 use mavlink::dialects::ardupilotmega::{
     GimbalDeviceFlags, GimbalManagerFlags, MavMessage, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
-    GIMBAL_MANAGER_SET_PITCHYAW_DATA,
+    GIMBAL_MANAGER_SET_ATTITUDE_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_messages::{GimbalRateCommand, GimbalState};
 
-use crate::profile::{GimbalAttitude, MountConventions, PitchRateFrame};
+use crate::profile::{GimbalAttitude, MountConventions, PitchRateFrame, RateMessage};
 use crate::units::tilt_from_pitch;
 use crate::{Rejected, Target};
 
@@ -75,7 +75,7 @@ impl GimbalReader {
         &mut self,
         stamp_ns: u64,
         status: &GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
-        attitude: GimbalAttitude,
+        mount: MountConventions,
         ned_from_body: Option<UnitQuaternion<f64>>,
     ) -> Result<GimbalState, Rejected> {
         let q = rotation(status.q)?;
@@ -83,7 +83,12 @@ impl GimbalReader {
             reported(status.delta_yaw_velocity)?.or(reported(status.angular_velocity_z)?),
             reported(status.angular_velocity_y)?,
         );
-        let base_from_mount = match attitude {
+        // A mount that sends zeros for rates it does not know: derive them, as for NaN.
+        let (yaw_rate, tilt_rate) = match mount.reports_rates {
+            true => (yaw_rate, tilt_rate),
+            false => (None, None),
+        };
+        let base_from_mount = match mount.attitude {
             GimbalAttitude::Joints => q,
             GimbalAttitude::Earth => {
                 let body = ned_from_body.ok_or(Rejected::NoAttitude)?;
@@ -218,12 +223,39 @@ pub fn mount_rates(
     };
     pitch_rate
         .is_finite()
-        .then(|| pitchyaw_rates(pitch_rate, yaw_rate, target))
+        .then(|| rates_message(conventions.rate_message, pitch_rate, yaw_rate, target))
+}
+
+/// Rates only, in the message the mount's manager takes: `pitch_rate_rad_s` in the mount's
+/// pitch-rate frame, `yaw_rate_rad_s` about the vehicle's z-axis.
+pub fn rates_message(
+    kind: RateMessage,
+    pitch_rate_rad_s: f64,
+    yaw_rate_rad_s: f64,
+    target: Target,
+) -> MavMessage {
+    match kind {
+        RateMessage::PitchYaw => pitchyaw_rates(pitch_rate_rad_s, yaw_rate_rad_s, target),
+        // A NaN quaternion and roll rate: rates only, yaw in the vehicle frame
+        // (`InputMavlinkGimbalV2::_process_set_attitude`, PX4 v1.15).
+        RateMessage::SetAttitude => {
+            MavMessage::GIMBAL_MANAGER_SET_ATTITUDE(GIMBAL_MANAGER_SET_ATTITUDE_DATA {
+                flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+                q: [f32::NAN; 4],
+                angular_velocity_x: f32::NAN,
+                angular_velocity_y: pitch_rate_rad_s as f32,
+                angular_velocity_z: yaw_rate_rad_s as f32,
+                target_system: target.system,
+                target_component: target.component,
+                gimbal_device_id: target.gimbal_device_id,
+            })
+        }
+    }
 }
 
 /// GIMBAL_MANAGER_SET_PITCHYAW with rates only: angles NaN, yaw in the vehicle frame (no
 /// YAW_LOCK, the only flag ArduPilot reads: `AP_Mount::handle_gimbal_manager_set_pitchyaw`).
-pub fn pitchyaw_rates(pitch_rate_rad_s: f64, yaw_rate_rad_s: f64, target: Target) -> MavMessage {
+fn pitchyaw_rates(pitch_rate_rad_s: f64, yaw_rate_rad_s: f64, target: Target) -> MavMessage {
     MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(GIMBAL_MANAGER_SET_PITCHYAW_DATA {
         flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
         pitch: f32::NAN,

@@ -179,7 +179,7 @@ impl Receiver {
                 let attitude = self.assembler.ned_from_body();
                 state(
                     self.gimbal
-                        .read(stamp, g, mount.attitude, attitude)
+                        .read(stamp, g, mount, attitude)
                         .map(Inbound::Gimbal),
                 )
             }
@@ -316,12 +316,13 @@ mod tests {
             },
         );
         assert_eq!(receiver.receive(&from(1, 1), &status, 1), Inbound::Waiting);
-        let px4 = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        let paparazzi = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PPZ,
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             ..Default::default()
         });
-        let Inbound::Heartbeat { autopilot, .. } = receiver.receive(&from(1, 1), &px4, 2) else {
+        let Inbound::Heartbeat { autopilot, .. } = receiver.receive(&from(1, 1), &paparazzi, 2)
+        else {
             panic!("no heartbeat")
         };
         assert!(autopilot.is_err());

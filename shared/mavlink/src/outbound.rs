@@ -2,7 +2,7 @@
 //! manager's control) and the primary track for the GCS, as the autopilot expects them.
 
 use mavlink::dialects::ardupilotmega::{
-    CameraTrackingStatusFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, PositionTargetTypemask,
+    CameraTrackingStatusFlags, MavCmd, MavFrame, MavMessage, PositionTargetTypemask,
     CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
     TIMESYNC_DATA,
 };
@@ -174,16 +174,6 @@ pub fn release(method: ReleaseMethod) -> (MavCmd, [f32; 7]) {
             ],
         ),
     }
-}
-
-/// MAV_CMD_DO_SET_MODE to `custom_mode` (param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 the
-/// number), as `GCS_MAVLINK::handle_command_do_set_mode` in `GCS_Common.cpp` reads it.
-pub fn set_mode(custom_mode: u32) -> (MavCmd, [f32; 7]) {
-    let custom = f32::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits());
-    (
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [custom, custom_mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-    )
 }
 
 #[cfg(test)]

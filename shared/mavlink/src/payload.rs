@@ -66,10 +66,18 @@ impl PayloadTracker {
         }
     }
 
-    /// The release command's end (or IN_PROGRESS on the way).
+    /// The release command's end (or IN_PROGRESS on the way). ACCEPTED after IN_PROGRESS is
+    /// PX4's gripper saying it is done (`payload_deliverer.cpp`, `handle_vehicle_command`,
+    /// and `gripper.cpp`, `Gripper::update`: ACCEPTED once `PD_GRIPPER_TO` has passed).
     pub fn answered(&mut self, outcome: CommandOutcome, now_ns: u64) {
         if self.status.state == PayloadState::Released {
             return;
+        }
+        let in_progress = self.status.outcome == CommandOutcome::InProgress
+            && self.status.state == PayloadState::ReleaseSent;
+        if in_progress && outcome == CommandOutcome::Accepted {
+            self.status.outcome = outcome;
+            return self.released(ReleaseEvidence::FinalAck, now_ns);
         }
         self.status.outcome = outcome;
         self.status.answered_ns = now_ns;
@@ -188,6 +196,22 @@ mod tests {
         assert_eq!(p.status().outcome, CommandOutcome::TooLate);
         p.answered(CommandOutcome::InProgress, 300);
         assert_eq!(p.status().state, PayloadState::ReleaseSent);
+    }
+
+    #[test]
+    fn px4s_gripper_is_done_at_its_final_accepted() {
+        let mut p = PayloadTracker::new(ReleaseMethod::Gripper { instance: 1 });
+        p.requested(&command(100), Some(100));
+        p.answered(CommandOutcome::InProgress, 120);
+        assert_eq!(p.status().state, PayloadState::ReleaseSent);
+        assert_eq!(p.status().answered_ns, 120, "the first answer's time stays");
+        p.answered(CommandOutcome::Accepted, 3_120);
+        let s = p.status();
+        assert_eq!(
+            (s.state, s.evidence),
+            (PayloadState::Released, ReleaseEvidence::FinalAck)
+        );
+        assert_eq!((s.answered_ns, s.released_ns), (120, 3_120));
     }
 
     #[test]

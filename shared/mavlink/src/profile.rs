@@ -3,7 +3,7 @@
 //! its angles and takes rates. Everything here is read from the autopilot's own source, cited
 //! per item; nothing is taken from our simulator.
 
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavType};
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavModeFlag, MavType};
 use serde::{Deserialize, Serialize};
 use trackdrop_messages::AutopilotKind;
 
@@ -14,6 +14,7 @@ pub enum Autopilot {
     ArduCopter,
     ArduPlane,
     ArduRover,
+    Px4,
 }
 
 /// A HEARTBEAT from an autopilot whose conventions are not implemented.
@@ -50,11 +51,38 @@ pub enum PitchRateFrame {
     Earth,
 }
 
+/// How the gimbal manager takes rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RateMessage {
+    /// GIMBAL_MANAGER_SET_PITCHYAW (ArduPilot's `AP_Mount::handle_gimbal_manager_set_pitchyaw`).
+    PitchYaw,
+    /// GIMBAL_MANAGER_SET_ATTITUDE with a NaN quaternion and the rates in rad/s: PX4 v1.15
+    /// has no receiver for SET_PITCHYAW, and its MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW takes the
+    /// deg/s rates as rad/s (`src/modules/gimbal/input_mavlink.cpp`,
+    /// `InputMavlinkGimbalV2::_process_set_attitude` and `_process_command`).
+    SetAttitude,
+}
+
+/// Who takes the gimbal manager's primary control in MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PrimaryControl {
+    /// -2, "the sender" (ArduPilot, `AP_Mount_Backend::handle_command_do_gimbal_manager_configure`).
+    Sender,
+    /// The companion's own system and component ids: PX4 reads -2 as itself
+    /// (`InputMavlinkGimbalV2::_process_command`).
+    OwnIds,
+}
+
 /// A mount's conventions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MountConventions {
     pub attitude: GimbalAttitude,
     pub pitch_rate: PitchRateFrame,
+    /// The status's angular velocities are measured rates (or NaN for unknown); false: they
+    /// are always 0 and the rates come from successive angles.
+    pub reports_rates: bool,
+    pub rate_message: RateMessage,
+    pub primary: PrimaryControl,
 }
 
 /// ArduPilot's mount library is shared by every vehicle.
@@ -69,7 +97,49 @@ pub struct MountConventions {
 const ARDUPILOT_MOUNT: MountConventions = MountConventions {
     attitude: GimbalAttitude::Joints,
     pitch_rate: PitchRateFrame::Earth,
+    reports_rates: true,
+    rate_message: RateMessage::PitchYaw,
+    primary: PrimaryControl::Sender,
 };
+
+/// PX4 v1.15.4's gimbal (`MNT_MODE_IN 4`, gimbal protocol v2, output to its own servos):
+/// - `src/modules/gimbal/output_rc.cpp`, `OutputRC::_stream_device_attitude_status`: the
+///   quaternion is the servo angles (yaw relative to the vehicle), flags 30 whatever the
+///   frame, and the angular velocities 0.
+/// - Without `MNT_DO_STAB` the output follows the integrated rate targets as they are
+///   (`output.cpp`, `OutputBase::_calculate_angle_output`): a pitch rate is the joint's.
+const PX4_MOUNT: MountConventions = MountConventions {
+    attitude: GimbalAttitude::Joints,
+    pitch_rate: PitchRateFrame::Joint,
+    reports_rates: false,
+    rate_message: RateMessage::SetAttitude,
+    primary: PrimaryControl::OwnIds,
+};
+
+/// PX4's custom mode: the main mode in the third byte, the sub mode in the fourth
+/// (`src/modules/commander/px4_custom_mode.h`, `union px4_custom_mode`).
+pub const fn px4_mode(main: u32, sub: u32) -> u32 {
+    (main << 16) | (sub << 24)
+}
+
+/// PX4_CUSTOM_MAIN_MODE_* and PX4_CUSTOM_SUB_MODE_AUTO_* (`px4_custom_mode.h`).
+const PX4_MODES: [(u32, &str); 15] = [
+    (px4_mode(1, 0), "MANUAL"),
+    (px4_mode(2, 0), "ALTCTL"),
+    (px4_mode(3, 0), "POSCTL"),
+    (px4_mode(4, 1), "AUTO.READY"),
+    (px4_mode(4, 2), "AUTO.TAKEOFF"),
+    (px4_mode(4, 3), "AUTO.LOITER"),
+    (px4_mode(4, 4), "AUTO.MISSION"),
+    (px4_mode(4, 5), "AUTO.RTL"),
+    (px4_mode(4, 6), "AUTO.LAND"),
+    (px4_mode(4, 8), "AUTO.FOLLOW_TARGET"),
+    (px4_mode(4, 9), "AUTO.PRECLAND"),
+    (px4_mode(5, 0), "ACRO"),
+    (px4_mode(6, 0), "OFFBOARD"),
+    (px4_mode(7, 0), "STABILIZED"),
+    (px4_mode(3, 1), "POSCTL.ORBIT"),
+];
 
 /// What the bridge's config may say instead of what the HEARTBEAT and the autopilot's
 /// conventions would: each `None` is the detected autopilot's.
@@ -89,6 +159,7 @@ impl Overrides {
         Some(MountConventions {
             attitude: self.gimbal_attitude.or(known.map(|m| m.attitude))?,
             pitch_rate: self.gimbal_pitch_rate.or(known.map(|m| m.pitch_rate))?,
+            ..known.unwrap_or(ARDUPILOT_MOUNT)
         })
     }
 }
@@ -101,6 +172,10 @@ impl Autopilot {
     pub fn detect(autopilot: MavAutopilot, mavtype: MavType) -> Result<Self, UnknownAutopilot> {
         use MavType as T;
         let unknown = UnknownAutopilot { autopilot, mavtype };
+        // PX4's conventions are the same on every airframe (`HEARTBEAT.hpp`, MAV_AUTOPILOT_PX4).
+        if autopilot == MavAutopilot::MAV_AUTOPILOT_PX4 && mavtype != T::MAV_TYPE_GCS {
+            return Ok(Autopilot::Px4);
+        }
         if autopilot != MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA {
             return Err(unknown);
         }
@@ -200,6 +275,7 @@ impl Autopilot {
                 (15, "GUIDED"),
                 (16, "INITIALISING"),
             ],
+            Autopilot::Px4 => &PX4_MODES,
         }
     }
 
@@ -208,6 +284,45 @@ impl Autopilot {
         match self {
             Autopilot::ArduCopter => 4,
             Autopilot::ArduPlane | Autopilot::ArduRover => 15,
+            Autopilot::Px4 => px4_mode(6, 0),
+        }
+    }
+
+    /// What asking for the guided mode is called in the log and the acknowledgements.
+    pub fn guided_request(self) -> &'static str {
+        match self {
+            Autopilot::Px4 => "set OFFBOARD",
+            _ => "set GUIDED",
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MODE's parameters for `custom_mode`: ArduPilot takes the number in
+    /// param2 (`GCS_MAVLINK::handle_command_do_set_mode`, `GCS_Common.cpp`), PX4 the main mode
+    /// in param2 and the sub mode in param3 (`Commander::handle_command`, DO_SET_MODE).
+    pub fn set_mode_params(self, custom_mode: u32) -> [f32; 7] {
+        let custom = f32::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits());
+        match self {
+            Autopilot::Px4 => [
+                custom,
+                ((custom_mode >> 16) & 0xFF) as f32,
+                (custom_mode >> 24) as f32,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ],
+            _ => [custom, custom_mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+        }
+    }
+
+    /// How long setpoints must have streamed before the guided mode is asked for: PX4 refuses
+    /// OFFBOARD without a recent setpoint (`offboardCheck.cpp`,
+    /// `OffboardChecks::checkAndReport`, COM_OF_LOSS_T, 1 s) and was measured to take it after
+    /// 1 s of them at 10 Hz; ArduPilot needs none.
+    pub fn guided_warmup_ns(self) -> u64 {
+        match self {
+            Autopilot::Px4 => 1_000_000_000,
+            _ => 0,
         }
     }
 
@@ -228,7 +343,10 @@ impl Autopilot {
     }
 
     pub fn mount(self) -> MountConventions {
-        ARDUPILOT_MOUNT
+        match self {
+            Autopilot::Px4 => PX4_MOUNT,
+            _ => ARDUPILOT_MOUNT,
+        }
     }
 
     /// As the bus names it.
@@ -237,6 +355,7 @@ impl Autopilot {
             Autopilot::ArduCopter => AutopilotKind::ArduCopter,
             Autopilot::ArduPlane => AutopilotKind::ArduPlane,
             Autopilot::ArduRover => AutopilotKind::ArduRover,
+            Autopilot::Px4 => AutopilotKind::Px4,
         }
     }
 }
@@ -313,12 +432,35 @@ mod tests {
 
     #[test]
     fn another_autopilot_is_not_taken_for_ardupilot() {
-        let px4 = Autopilot::detect(MavAutopilot::MAV_AUTOPILOT_PX4, MavType::MAV_TYPE_QUADROTOR);
-        assert!(px4.is_err());
+        let paparazzi =
+            Autopilot::detect(MavAutopilot::MAV_AUTOPILOT_PPZ, MavType::MAV_TYPE_QUADROTOR);
+        assert!(paparazzi.is_err());
         let gimbal = Autopilot::detect(
             MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
             MavType::MAV_TYPE_GIMBAL,
         );
         assert!(gimbal.is_err());
+    }
+
+    #[test]
+    fn a_px4_heartbeat_is_px4_whose_offboard_is_main_6_and_whose_modes_pack_main_and_sub() {
+        let px4 = Autopilot::detect(MavAutopilot::MAV_AUTOPILOT_PX4, MavType::MAV_TYPE_QUADROTOR)
+            .unwrap();
+        assert_eq!(px4, Autopilot::Px4);
+        // As PX4 v1.15.4 SITL was measured to report them.
+        assert_eq!(px4.mode_name(4 << 16 | 3 << 24), Some("AUTO.LOITER"));
+        assert_eq!(px4.mode_name(4 << 16 | 2 << 24), Some("AUTO.TAKEOFF"));
+        assert_eq!(px4.mode_name(4 << 16 | 6 << 24), Some("AUTO.LAND"));
+        assert_eq!(px4.mode_name(3 << 16), Some("POSCTL"));
+        assert_eq!(px4.guided_mode(), 6 << 16);
+        assert_eq!(px4.mode_name(px4.guided_mode()), Some("OFFBOARD"));
+        assert_eq!(px4.set_mode_params(px4.guided_mode())[..3], [1.0, 6.0, 0.0]);
+        assert_eq!(
+            px4.set_mode_params(px4.mode_number("AUTO.LOITER").unwrap())[..3],
+            [1.0, 4.0, 3.0]
+        );
+        assert_eq!(Autopilot::ArduCopter.set_mode_params(4)[..2], [1.0, 4.0]);
+        assert_eq!(px4.guided_request(), "set OFFBOARD");
+        assert!(!px4.mount().reports_rates);
     }
 }

@@ -65,6 +65,9 @@ pub enum ReleaseEvidence {
     StatusText,
     /// The release servo's output reached the release pulse width (SERVO_OUTPUT_RAW).
     ServoOutput,
+    /// The final ACCEPTED after IN_PROGRESS: PX4's gripper is done once its `PD_GRIPPER_TO`
+    /// has passed (it does not sense the load; the servo moved at the command).
+    FinalAck,
 }
 
 /// The payload's state with the times (companion clock, 0: not yet) of each step of its release.

@@ -63,6 +63,7 @@ pub enum AutopilotKind {
     ArduCopter,
     ArduPlane,
     ArduRover,
+    Px4,
 }
 
 /// On the ground or in the air, as the autopilot judges it (EXTENDED_SYS_STATE).

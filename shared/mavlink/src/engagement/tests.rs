@@ -3,7 +3,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use trackdrop_messages::SetpointKind;
 
 use super::*;
-use crate::profile::{GimbalAttitude, PitchRateFrame};
+use crate::profile::{GimbalAttitude, PitchRateFrame, PrimaryControl, RateMessage};
 
 const TARGET: Target = Target {
     system: 1,
@@ -21,6 +21,7 @@ fn engagement() -> Engagement {
             guided_on_guidance: true,
             guidance_gap_ns: 1_000 * MS,
             mode_request_interval_ns: 1_000 * MS,
+            own_ids: (1, 191),
         },
         TARGET,
     )
@@ -172,6 +173,9 @@ fn rates(mode: GimbalMode) -> GimbalRateCommand {
 const JOINT_MOUNT: MountConventions = MountConventions {
     attitude: GimbalAttitude::Joints,
     pitch_rate: PitchRateFrame::Joint,
+    reports_rates: true,
+    rate_message: RateMessage::PitchYaw,
+    primary: PrimaryControl::Sender,
 };
 
 #[test]
@@ -212,8 +216,8 @@ fn holding_sends_nothing_and_the_gimbal_is_taken_and_given_back_around_tracking(
 fn an_earth_frame_mount_is_not_commanded_without_the_attitude() {
     let mut e = engagement();
     let earth = MountConventions {
-        attitude: GimbalAttitude::Joints,
         pitch_rate: PitchRateFrame::Earth,
+        ..JOINT_MOUNT
     };
     let [Action::Refused(_)] = e.gimbal(&rates(GimbalMode::Track), Some(earth), None)[..] else {
         panic!()

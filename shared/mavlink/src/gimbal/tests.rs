@@ -3,6 +3,15 @@ use trackdrop_geometry::frames::{base_from_cam, base_from_cam_rolled};
 use trackdrop_geometry::GimbalJoints;
 
 use super::*;
+use crate::profile::Autopilot;
+
+/// ArduPilot's mount, its quaternion read as `attitude` says.
+fn mount(attitude: GimbalAttitude) -> MountConventions {
+    MountConventions {
+        attitude,
+        ..Autopilot::ArduCopter.mount()
+    }
+}
 
 const TARGET: Target = Target {
     system: 1,
@@ -43,7 +52,7 @@ fn a_status_with_unknown_rates_gets_rates_from_successive_angles() {
     let first = reader.read(
         1,
         &ardupilot_status(1_000, euler(0.0, -30.0, 10.0)),
-        GimbalAttitude::Joints,
+        mount(GimbalAttitude::Joints),
         None,
     );
     assert_eq!(first, Err(Rejected::NoRateYet));
@@ -52,7 +61,7 @@ fn a_status_with_unknown_rates_gets_rates_from_successive_angles() {
         .read(
             2,
             &ardupilot_status(1_020, euler(0.0, -29.6, 10.6)),
-            GimbalAttitude::Joints,
+            mount(GimbalAttitude::Joints),
             None,
         )
         .unwrap();
@@ -65,7 +74,7 @@ fn a_status_with_unknown_rates_gets_rates_from_successive_angles() {
         .read(
             3,
             &ardupilot_status(1_020, euler(0.0, -29.6, 10.6)),
-            GimbalAttitude::Joints,
+            mount(GimbalAttitude::Joints),
             None,
         )
         .unwrap();
@@ -74,14 +83,14 @@ fn a_status_with_unknown_rates_gets_rates_from_successive_angles() {
     let _ = wrapping.read(
         0,
         &ardupilot_status(0, euler(0.0, -30.0, 179.9)),
-        GimbalAttitude::Joints,
+        mount(GimbalAttitude::Joints),
         None,
     );
     let across = wrapping
         .read(
             0,
             &ardupilot_status(20, euler(0.0, -30.0, -179.9)),
-            GimbalAttitude::Joints,
+            mount(GimbalAttitude::Joints),
             None,
         )
         .unwrap();
@@ -95,16 +104,36 @@ fn a_status_with_unknown_rates_gets_rates_from_successive_angles() {
 fn a_gap_or_a_reboot_starts_the_rates_again() {
     let mut reader = GimbalReader::default();
     let q = euler(0.0, -30.0, 0.0);
-    let _ = reader.read(0, &ardupilot_status(1_000, q), GimbalAttitude::Joints, None);
+    let _ = reader.read(
+        0,
+        &ardupilot_status(1_000, q),
+        mount(GimbalAttitude::Joints),
+        None,
+    );
     assert!(reader
-        .read(0, &ardupilot_status(1_020, q), GimbalAttitude::Joints, None)
+        .read(
+            0,
+            &ardupilot_status(1_020, q),
+            mount(GimbalAttitude::Joints),
+            None
+        )
         .is_ok());
     assert_eq!(
-        reader.read(0, &ardupilot_status(5_000, q), GimbalAttitude::Joints, None),
+        reader.read(
+            0,
+            &ardupilot_status(5_000, q),
+            mount(GimbalAttitude::Joints),
+            None
+        ),
         Err(Rejected::NoRateYet)
     );
     assert_eq!(
-        reader.read(0, &ardupilot_status(10, q), GimbalAttitude::Joints, None),
+        reader.read(
+            0,
+            &ardupilot_status(10, q),
+            mount(GimbalAttitude::Joints),
+            None
+        ),
         Err(Rejected::NoRateYet)
     );
 }
@@ -115,18 +144,18 @@ fn infinite_rates_and_quaternions_that_are_no_rotation_are_broken() {
     let mut status = ardupilot_status(0, euler(0.0, -30.0, 0.0));
     status.angular_velocity_y = f32::INFINITY;
     assert!(matches!(
-        reader.read(0, &status, GimbalAttitude::Joints, None),
+        reader.read(0, &status, mount(GimbalAttitude::Joints), None),
         Err(Rejected::NotFinite(_))
     ));
     let mut status = ardupilot_status(0, euler(0.0, -30.0, 0.0));
     status.q = [0.0, 0.0, 0.0, 0.0];
     assert!(matches!(
-        reader.read(0, &status, GimbalAttitude::Joints, None),
+        reader.read(0, &status, mount(GimbalAttitude::Joints), None),
         Err(Rejected::NotARotation(_))
     ));
     status.q = [f32::NAN, 0.0, 0.0, 0.0];
     assert!(matches!(
-        reader.read(0, &status, GimbalAttitude::Joints, None),
+        reader.read(0, &status, mount(GimbalAttitude::Joints), None),
         Err(Rejected::NotFinite(_))
     ));
 }
@@ -149,7 +178,7 @@ fn body_frame_joints_with_roll_give_back_the_mounts_quaternion() {
     status.angular_velocity_y = 0.0;
     status.angular_velocity_z = 0.0;
     let g = reader
-        .read(0, &status, GimbalAttitude::Joints, None)
+        .read(0, &status, mount(GimbalAttitude::Joints), None)
         .unwrap();
     assert!((g.roll_rad - (-6f64).to_radians()).abs() < 1e-6);
     assert!((g.tilt_rad - 38f64.to_radians()).abs() < 1e-6);
@@ -178,11 +207,11 @@ fn an_earth_frame_gimbal_is_turned_into_joints_through_the_attitude() {
     status.delta_yaw_velocity = 0.0;
     let mut reader = GimbalReader::default();
     assert_eq!(
-        reader.read(0, &status, GimbalAttitude::Earth, None),
+        reader.read(0, &status, mount(GimbalAttitude::Earth), None),
         Err(Rejected::NoAttitude)
     );
     let g = reader
-        .read(0, &status, GimbalAttitude::Earth, Some(body))
+        .read(0, &status, mount(GimbalAttitude::Earth), Some(body))
         .unwrap();
     // Independent check: the joints, through the body's attitude, give back that axis.
     let joints = GimbalJoints {
@@ -216,10 +245,7 @@ fn an_earth_frame_mount_turns_its_joint_at_the_wanted_rate_while_the_vehicle_mov
         tilt_rate_rad_s: -0.2,
         ..Default::default()
     };
-    let earth = MountConventions {
-        attitude: GimbalAttitude::Joints,
-        pitch_rate: PitchRateFrame::Earth,
-    };
+    let earth = mount(GimbalAttitude::Joints);
     // The vehicle pitches and rolls at once, the camera looking right and ahead.
     let body_rates = Vector3::new(0.4, -0.5, 0.2);
     let body = euler(8.0, -12.0, 30.0);

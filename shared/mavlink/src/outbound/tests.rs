@@ -111,10 +111,3 @@ fn the_primary_track_reaches_the_gcs_as_a_geo_status_at_its_wgs84_position() {
     );
     assert!(idle.alt.is_nan());
 }
-
-#[test]
-fn the_mode_is_set_with_the_custom_mode_flag_and_its_number() {
-    let (command, params) = set_mode(15);
-    assert_eq!(command, MavCmd::MAV_CMD_DO_SET_MODE);
-    assert_eq!(params[..2], [1.0, 15.0]);
-}

@@ -5,15 +5,21 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkReader};
 use trackdrop_geometry::frames::base_from_cam_rolled;
 use trackdrop_geometry::GimbalJoints;
+use trackdrop_mavlink::commands::outcome_of;
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
+use trackdrop_mavlink::outbound::ReleaseMethod;
+use trackdrop_mavlink::payload::PayloadTracker;
 use trackdrop_mavlink::profile::{Autopilot, Overrides};
 use trackdrop_mavlink::state::ned_from_body;
 use trackdrop_mavlink::Target;
-use trackdrop_messages::{GimbalState, GpsFix, UavState, VehicleStatus};
+use trackdrop_messages::{
+    CommandOutcome, GimbalState, GpsFix, PayloadState, ReleaseCommand, ReleaseEvidence, UavState,
+    VehicleStatus,
+};
 
 const TLOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -322,5 +328,64 @@ fn the_recorded_vehicle_status_has_its_home_origin_fix_and_battery() {
     assert!(
         (0.0..=100.0).contains(&battery.remaining_pct) && battery.consumed_mah >= 0.0,
         "{battery:?}"
+    );
+}
+
+/// When the recording sent DO_GRIPPER release (param2 0), Unix ns, from the log of what was
+/// sent beside the tlog.
+fn release_sent_unix_ns() -> u64 {
+    let sent = std::fs::read_to_string(TLOG.replace(".tlog", "-sent.jsonl")).unwrap();
+    let line = sent
+        .lines()
+        .find(|l| l.contains("\"command\": 211") && l.contains("\"params\": [1, 0,"))
+        .expect("the release in the sent log");
+    let seconds: f64 = line
+        .split("\"t_unix_s\": ")
+        .nth(1)
+        .and_then(|t| t.trim_end_matches('}').trim().parse().ok())
+        .unwrap();
+    (seconds * 1e9) as u64
+}
+
+/// The real gripper's answers, through the bridge's receive step and the payload tracker:
+/// ACCEPTED at once, "Gripper load releasing", then "Gripper load released" once the servo
+/// has moved (ArduPilot's `AP_Gripper_Servo`: half a second of travel).
+#[test]
+fn the_recorded_gripper_is_accepted_then_says_the_load_is_off_half_a_second_later() {
+    let sent_ns = release_sent_unix_ns();
+    let mut payload = PayloadTracker::new(ReleaseMethod::Gripper { instance: 1 });
+    let command = ReleaseCommand {
+        header: trackdrop_messages::Header {
+            stamp_ns: sent_ns,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    payload.requested(&command, Some(sent_ns));
+    let replay = replay();
+    for (i, inbound) in &replay.inbound {
+        let at = replay.records[*i].arrival_ns;
+        if at < sent_ns {
+            continue;
+        }
+        match inbound {
+            Inbound::Ack {
+                command: MavCmd::MAV_CMD_DO_GRIPPER,
+                result,
+            } => payload.answered(outcome_of(*result), at),
+            Inbound::Text { text, .. } => payload.text(text, at),
+            _ => {}
+        }
+    }
+    let status = payload.status();
+    assert_eq!(status.state, PayloadState::Released, "{status:?}");
+    assert_eq!(status.outcome, CommandOutcome::Accepted);
+    assert_eq!(status.evidence, ReleaseEvidence::StatusText);
+    let answered_ms = (status.answered_ns - sent_ns) as f64 * 1e-6;
+    let released_ms = (status.released_ns - sent_ns) as f64 * 1e-6;
+    assert!(answered_ms < 100.0, "ACK after {answered_ms} ms");
+    assert!(
+        (400.0..800.0).contains(&released_ms),
+        "released {released_ms} ms after the command"
     );
 }

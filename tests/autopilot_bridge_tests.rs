@@ -68,17 +68,8 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     let mut payloads = bus.subscriber(topics::PAYLOAD).unwrap();
     let mut acks = bus.subscriber(topics::COMMAND_ACK).unwrap();
     let mut statuses = bus.subscriber(topics::VEHICLE_STATUS).unwrap();
-    let name = Name::new("test").unwrap();
-    let mut rates = Outbox::new(
-        bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
-        name,
-        SharedCounters::default(),
-    );
-    let mut release = Outbox::new(
-        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
-        name,
-        SharedCounters::default(),
-    );
+    let mut rates = test_outbox(&bus, topics::GIMBAL_RATE_COMMAND);
+    let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
 
     // The bridge first, with nobody to talk to: it waits, degraded, and connects later.
     let _bridge = Running::spawn(
@@ -272,19 +263,9 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
     let mut uav = bus.subscriber(topics::UAV_STATE).unwrap();
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();
     let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
-    let name = Name::new("test").unwrap();
-    let counters = SharedCounters::default;
-    let mut rates = Outbox::new(
-        bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
-        name,
-        counters(),
-    );
-    let mut tracks = Outbox::new(bus.publisher(topics::TRACKS).unwrap(), name, counters());
-    let mut release = Outbox::new(
-        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
-        name,
-        counters(),
-    );
+    let mut rates = test_outbox(&bus, topics::GIMBAL_RATE_COMMAND);
+    let mut tracks = test_outbox(&bus, topics::TRACKS);
+    let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
     let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
     assert!(bridge_state(&mut heartbeats, ServiceState::Running));
 
@@ -459,11 +440,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
     let bus = IpcBus::open(&vehicle, "test").unwrap();
     let mut uav = bus.subscriber(topics::UAV_STATE).unwrap();
     let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
-    let mut release = Outbox::new(
-        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
-        Name::new("test").unwrap(),
-        SharedCounters::default(),
-    );
+    let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
     let bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
     // The connections whose state reached the bus, and the bridge's states.
     let mut norths = std::collections::BTreeSet::new();
@@ -757,22 +734,9 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE).unwrap();
     let mut statuses = bus.subscriber(topics::VEHICLE_STATUS).unwrap();
     let mut payloads = bus.subscriber(topics::PAYLOAD).unwrap();
-    let name = Name::new("test").unwrap();
-    let mut rates = Outbox::new(
-        bus.publisher(topics::GIMBAL_RATE_COMMAND).unwrap(),
-        name,
-        SharedCounters::default(),
-    );
-    let mut guidance = Outbox::new(
-        bus.publisher(topics::GUIDANCE_SETPOINT).unwrap(),
-        name,
-        SharedCounters::default(),
-    );
-    let mut release = Outbox::new(
-        bus.publisher(topics::RELEASE_COMMAND).unwrap(),
-        name,
-        SharedCounters::default(),
-    );
+    let mut rates = test_outbox(&bus, topics::GIMBAL_RATE_COMMAND);
+    let mut guidance = test_outbox(&bus, topics::GUIDANCE_SETPOINT);
+    let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
     let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
     assert!(bridge_state(&mut heartbeats, ServiceState::Running));
     let status = latest(&mut statuses, Duration::from_secs(5), |_| true).expect("status");
@@ -800,7 +764,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
     };
     rates.publish(now(), hold).unwrap();
 
-    // Guidance: 2 m/s north at 10 Hz for 4 s. OFFBOARD is asked for after a second of it,
+    // Guidance: 2 m/s north at 10 Hz for 4 s. OFFBOARD is asked for after 1.5 s of it,
     // accepted at the first request, and held while the setpoints flow.
     let start = Instant::now();
     let mut offboard_seen = None;
@@ -820,7 +784,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
     }
     let entered = offboard_seen.expect("never in OFFBOARD");
     assert!(
-        entered >= Duration::from_secs(1),
+        entered >= Duration::from_millis(1_500),
         "asked before the setpoints streamed: {entered:?}"
     );
     let held = latest(&mut statuses, Duration::from_secs(2), |_| true).unwrap();

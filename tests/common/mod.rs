@@ -344,3 +344,19 @@ pub fn make_certs(dir: &Path, issued: &[(&str, &str, &[&str])]) {
         assert!(out.status.success(), "{args:?}: {out:?}");
     }
 }
+
+/// A publisher on `bus` as a service's would be, its messages from "test".
+pub fn test_outbox<M: trackdrop_messages::Message>(
+    bus: &trackdrop_bus::ipc::IpcBus,
+    topic: trackdrop_messages::Topic<M>,
+) -> trackdrop_runtime::Outbox<
+    <trackdrop_bus::ipc::IpcBus as trackdrop_bus::Transport>::Publisher<M>,
+    M,
+> {
+    use trackdrop_bus::Transport;
+    trackdrop_runtime::Outbox::new(
+        bus.publisher(topic).unwrap(),
+        trackdrop_messages::Name::new("test").unwrap(),
+        trackdrop_runtime::SharedCounters::default(),
+    )
+}

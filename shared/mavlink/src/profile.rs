@@ -318,10 +318,11 @@ impl Autopilot {
     /// How long setpoints must have streamed before the guided mode is asked for: PX4 refuses
     /// OFFBOARD without a recent setpoint (`offboardCheck.cpp`,
     /// `OffboardChecks::checkAndReport`, COM_OF_LOSS_T, 1 s) and was measured to take it after
-    /// 1 s of them at 10 Hz; ArduPilot needs none.
+    /// 1 s of them at 10 Hz; half a second more covers the link's jitter (the request may
+    /// overtake the first setpoints on the way). ArduPilot needs none.
     pub fn guided_warmup_ns(self) -> u64 {
         match self {
-            Autopilot::Px4 => 1_000_000_000,
+            Autopilot::Px4 => 1_500_000_000,
             _ => 0,
         }
     }

@@ -12,9 +12,9 @@ use opencv::prelude::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_messages::{
-    topics, CommandAck, CommandOutcome, Detections, FrameHeader, GimbalMode, GimbalRateCommand,
-    Header, Name, PayloadPhase, PayloadState, PayloadStatus, PixelEncoding, PlannerState,
-    ReleaseCommand, ReleaseEvidence, ReleasePlan, SimTruth, UavState,
+    topics, CommandAck, CommandOutcome, Detections, FixedStr, FrameHeader, GimbalMode,
+    GimbalRateCommand, Header, Name, PayloadPhase, PayloadState, PayloadStatus, PixelEncoding,
+    PlannerState, ReleaseCommand, ReleaseEvidence, ReleasePlan, SimTruth, UavState,
 };
 use trackdrop_record::{LogReader, LogWriter, FRAME_TOPIC, IMAGE_TOPIC};
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
@@ -230,7 +230,7 @@ fn the_report_reads_the_timeline_the_miss_and_the_latency_from_a_log() {
     // 5.05 s, 550 ms after the command.
     let accepted = CommandAck {
         header: header(4_550 * ms),
-        what: Name::new("release").unwrap(),
+        what: FixedStr::new("release").unwrap(),
         outcome: CommandOutcome::Accepted,
         attempts: 2,
     };

@@ -24,8 +24,8 @@ use trackdrop_mavlink::state::{heading_rad, ned_from_body};
 use trackdrop_mavlink::streams::{MessageKind, Stream, StreamRates, StreamWatch, WatchConfig};
 use trackdrop_mavlink::Target;
 use trackdrop_messages::{
-    topics, CommandAck, CommandOutcome, GimbalState, Name, ReleaseCommand, ServiceState, Tracks,
-    UavState, VehicleStatus,
+    topics, CommandAck, CommandOutcome, FixedStr, GimbalState, Name, ReleaseCommand, ServiceState,
+    Tracks, UavState, VehicleStatus,
 };
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode, SharedCounters};
 
@@ -348,7 +348,7 @@ impl Bridge<'_> {
             self.payload.answered(outcome, now_ns);
         }
         let mut ack = CommandAck {
-            what: Name::truncated(what),
+            what: FixedStr::truncated(what),
             outcome,
             attempts,
             ..Default::default()

@@ -4,7 +4,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-use crate::{impl_message, Header, Name};
+use crate::{impl_message, FixedStr, Header};
 
 /// A command's end: the autopilot's COMMAND_ACK result, or why none came.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
@@ -32,8 +32,9 @@ pub enum CommandOutcome {
 #[repr(C)]
 pub struct CommandAck {
     pub header: Header,
-    /// What the bridge calls it ("release", "set GUIDED", "ATTITUDE" for a stream).
-    pub what: Name,
+    /// What the bridge calls it ("release", "set GUIDED", a stream's message name: the longest,
+    /// GIMBAL_DEVICE_ATTITUDE_STATUS, is 29 bytes).
+    pub what: FixedStr<32>,
     pub outcome: CommandOutcome,
     /// Times it was sent.
     pub attempts: u32,

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use trackdrop_bus::ipc::IpcBus;
-use trackdrop_bus::{Subscriber, Transport};
+use trackdrop_bus::{recv_timeout, Subscriber, Transport};
 use trackdrop_gimbal::BENCH_GIMBAL;
 use trackdrop_messages::{
     topics, BenchTakeover, CommandAck, GimbalMode, GimbalRateCommand, GimbalState,
@@ -180,15 +180,19 @@ impl Bench {
 
     /// The vehicle's status, once the bridge has published one (it does once a second).
     fn status(&mut self) -> anyhow::Result<VehicleStatus> {
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(3) {
+        self.poll();
+        if self.vehicle.last.is_none() {
+            let first = recv_timeout(
+                &self.bus,
+                &mut self.vehicle.subscriber,
+                Duration::from_secs(3),
+            )?;
+            self.vehicle.last = first;
             self.poll();
-            if let Some(v) = self.vehicle.last {
-                return Ok(v);
-            }
-            std::thread::sleep(Duration::from_millis(20));
         }
-        bail!("no vehicle status on the bus in 3 s: is the stack (`trackdrop run`) up, with the autopilot bridge talking to the autopilot?")
+        self.vehicle.last.context(
+            "no vehicle status on the bus in 3 s: is the stack (`trackdrop run`) up, with the autopilot bridge talking to the autopilot?",
+        )
     }
 
     fn refuse_if_engaged(&mut self) -> anyhow::Result<()> {
@@ -212,6 +216,24 @@ impl Bench {
             ..Default::default()
         };
         self.takeovers.publish(now_ns(), takeover)?;
+        Ok(())
+    }
+
+    /// Waits (at most `timeout`) for an answer to `what` after the first `seen` answers: one
+    /// that comes only after the bench command ends would be missed.
+    fn await_ack(&mut self, seen: usize, what: &str, timeout: Duration) -> anyhow::Result<()> {
+        let deadline = Instant::now() + timeout;
+        self.poll();
+        while !self.seen_acks[seen.min(self.seen_acks.len())..]
+            .iter()
+            .any(|a| a.what.as_str() == what)
+        {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match recv_timeout(&self.bus, &mut self.acks.subscriber, left)? {
+                Some(ack) => self.seen_acks.push(ack),
+                None => break,
+            }
+        }
         Ok(())
     }
 
@@ -257,6 +279,14 @@ fn gimbal(
     bench.refuse_if_engaged()?;
     let mut states = Latest::<GimbalState>::new(&bench.bus, topics::GIMBAL_STATE)?;
     let mut commands = outbox(&bench.bus, topics::GIMBAL_RATE_COMMAND)?;
+    let hold = GimbalRateCommand {
+        mode: GimbalMode::Hold,
+        ..Default::default()
+    };
+    // Released first, so that the bench's own rates take the gimbal manager's control afresh
+    // and the autopilot's answer to that is the bench's to print.
+    bench.hold(BENCH_GIMBAL)?;
+    commands.publish(now_ns(), hold)?;
     let half = Instant::now() + duration / 2;
     let mut measured = Vec::new();
     every(Duration::from_millis(50), duration, || {
@@ -277,16 +307,10 @@ fn gimbal(
         }
         Ok(())
     })?;
-    commands.publish(
-        now_ns(),
-        GimbalRateCommand {
-            mode: GimbalMode::Hold,
-            ..Default::default()
-        },
-    )?;
+    let before_end = bench.seen_acks.len();
+    commands.publish(now_ns(), hold)?;
     bench.take_over(BENCH_GIMBAL, now_ns())?;
-    std::thread::sleep(Duration::from_millis(200));
-    bench.poll();
+    bench.await_ack(before_end, "give the gimbal back", Duration::from_secs(1))?;
     bench.print_acks(&["take the gimbal", "give the gimbal"]);
     if measured.is_empty() {
         bail!("no gimbal state from the bridge while the gimbal was driven");
@@ -324,7 +348,6 @@ fn guidance(bench: &mut Bench, velocity: [f64; 3], duration: Duration) -> anyhow
     })?;
     // Stop where it is rather than coast on the last setpoint.
     setpoints.publish(now_ns(), setpoint([0.0; 3]))?;
-    std::thread::sleep(Duration::from_millis(200));
     bench.poll();
     uav.poll();
     bench.print_acks(&["set "]);

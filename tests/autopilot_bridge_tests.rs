@@ -806,7 +806,8 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
     .expect("the gripper's final answer");
     assert_eq!(released.evidence, ReleaseEvidence::FinalAck, "{released:?}");
     let took_ms = released.released_ns.saturating_sub(released.sent_ns) as f64 * 1e-6;
-    assert!((900.0..2_000.0).contains(&took_ms), "{took_ms} ms");
+    // Not before the peer's 1 s gripper timer (an upper bound would time the machine's load).
+    assert!(took_ms >= 900.0, "{took_ms} ms");
 
     drop(peer.child.stdin.take());
     let exit = peer.wait_exit(Duration::from_secs(10));

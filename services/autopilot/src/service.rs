@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
-    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message as _};
 use nalgebra::Vector3;
@@ -128,9 +128,10 @@ impl Default for BridgeConfig {
 }
 
 impl BridgeConfig {
-    /// What this config makes the link carry each way (ArduPilot's own traffic where the
-    /// autopilot is not configured: the bridge cannot know before its heartbeat).
+    /// What this config makes the link carry each way: ArduCopter's conventions and own
+    /// traffic unless `autopilot` says otherwise (the bridge cannot know before its heartbeat).
     pub fn link_budget(&self) -> LinkBudget {
+        let mount = self.autopilot.unwrap_or(Autopilot::ArduCopter).mount();
         let mut to_companion: Vec<Flow> = self
             .streams
             .streams()
@@ -141,10 +142,7 @@ impl BridgeConfig {
         // The answers to our TIMESYNC a second.
         to_companion.push(Flow::new(MessageKind::of::<TIMESYNC_DATA>(), 1.0));
         let to_autopilot = vec![
-            Flow::new(
-                MessageKind::of::<GIMBAL_MANAGER_SET_PITCHYAW_DATA>(),
-                self.link.gimbal_command_hz,
-            ),
+            Flow::new(mount.rate_message.kind(), self.link.gimbal_command_hz),
             Flow::new(
                 MessageKind::of::<SET_POSITION_TARGET_LOCAL_NED_DATA>(),
                 self.link.guidance_hz,
@@ -282,6 +280,9 @@ struct Bridge<'a> {
     time_requests: VecDeque<u64>,
     last_heartbeat_ns: Option<u64>,
 }
+
+/// How often the link's and the streams' health is judged.
+const HEALTH_PERIOD_NS: u64 = 50_000_000;
 
 /// What the release command is called in the log, the queue and the acknowledgements.
 const RELEASE: &str = "release";
@@ -551,6 +552,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
     let mut receiver = Receiver::new(target, overrides);
     let mut unknown_logged = false;
     let mut next_heartbeat_ns = 0;
+    let mut next_health_ns = 0;
     node.degrade(&"no heartbeat from the autopilot yet")?;
 
     while !node.should_stop() {
@@ -653,9 +655,14 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
         } else {
             bridge.streams.reset();
         }
-        match bridge.degraded_because(now) {
-            Some(why) => node.degrade(&why)?,
-            None => node.set_state(ServiceState::Running)?,
+        // The loop wakes for every message: judging the streams (and formatting a reason) a
+        // few times a heartbeat period is enough.
+        if now >= next_health_ns {
+            match bridge.degraded_because(now) {
+                Some(why) => node.degrade(&why)?,
+                None => node.set_state(ServiceState::Running)?,
+            }
+            next_health_ns = now + HEALTH_PERIOD_NS;
         }
 
         let mount = overrides.mount(receiver.autopilot());

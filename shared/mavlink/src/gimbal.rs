@@ -22,6 +22,7 @@ use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_messages::{GimbalRateCommand, GimbalState};
 
 use crate::profile::{GimbalAttitude, MountConventions, PitchRateFrame, RateMessage};
+use crate::streams::MessageKind;
 use crate::units::tilt_from_pitch;
 use crate::{Rejected, Target};
 
@@ -224,6 +225,16 @@ pub fn mount_rates(
     pitch_rate
         .is_finite()
         .then(|| rates_message(conventions.rate_message, pitch_rate, yaw_rate, target))
+}
+
+impl RateMessage {
+    /// The message, for the link budget.
+    pub fn kind(self) -> MessageKind {
+        match self {
+            RateMessage::PitchYaw => MessageKind::of::<GIMBAL_MANAGER_SET_PITCHYAW_DATA>(),
+            RateMessage::SetAttitude => MessageKind::of::<GIMBAL_MANAGER_SET_ATTITUDE_DATA>(),
+        }
+    }
 }
 
 /// Rates only, in the message the mount's manager takes: `pitch_rate_rad_s` in the mount's

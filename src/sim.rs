@@ -95,7 +95,7 @@ fn fast(args: &SimArgs) -> anyhow::Result<()> {
         let Some(index) = camera.exposure_due(world.time_s()) else {
             return;
         };
-        match camera.render(world, index) {
+        match camera.render(world.scene(), &world.true_pose(), index) {
             Ok(image) => {
                 frames += 1;
                 if let Some(dir) = &args.frames {

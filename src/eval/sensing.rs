@@ -109,7 +109,9 @@ impl Sensing {
         }
         let exposed = self.camera.exposure_due(t);
         if let Some(index) = exposed {
-            let image = self.camera.render(world, index)?;
+            let image = self
+                .camera
+                .render(world.scene(), &world.true_pose(), index)?;
             let mut found = Detections {
                 frame_seq: index,
                 ..Default::default()

@@ -29,7 +29,7 @@ use trackdrop_messages::{
 };
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode, SharedCounters};
 
-use crate::link::{Incoming, Link};
+use trackdrop_mavlink_link::{Incoming, Link};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

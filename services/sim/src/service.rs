@@ -178,7 +178,7 @@ pub fn run<T: Transport>(
                 let drop = frame_rng.gen_bool(scenario.camera.drop_probability);
                 if !drop {
                     let image = camera
-                        .render(&world, exposure)
+                        .render(world.scene(), &world.true_pose(), exposure)
                         .map_err(|e| RunError::Failed(format!("rendering failed: {e}")))?;
                     let publish_at = t
                         + scenario.camera.latency_s

@@ -1,11 +1,11 @@
 //! The simulator's camera as a whole: a [`Renderer`] set up from a scenario's camera spec (an
-//! ideal pinhole or a calibration file), the exposure schedule, and the scene taken from the
-//! world at each exposure: the target's footprint at its heading and the distractors.
+//! ideal pinhole or a calibration file), the exposure schedule, and the scene at each
+//! exposure: the target's footprint at its heading and the distractors.
 
 use opencv::core::Mat;
-use trackdrop_geometry::{calibration, CameraModel};
+use trackdrop_geometry::{calibration, CameraModel, Pose};
 use trackdrop_sim::scenario::Scenario;
-use trackdrop_sim::world::World;
+use trackdrop_sim::scene::Scene;
 
 use crate::{Patch, RenderError, RenderSettings, Renderer};
 
@@ -71,11 +71,16 @@ impl SimCamera {
         Some(self.frame_index - 1)
     }
 
-    /// The world as the camera sees it now.
-    pub fn render(&mut self, world: &World, frame_index: u64) -> Result<Mat, RenderError> {
-        let t = world.time_s();
-        let config = world.config();
-        let target = &config.target;
+    /// The scene as the camera sees it now from the platform at `pose` (the simulator's own
+    /// vehicle, or an external autopilot's).
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        pose: &Pose,
+        frame_index: u64,
+    ) -> Result<Mat, RenderError> {
+        let t = scene.time_s();
+        let target = scene.target();
         let (centre, _) = target.motion.at(t);
         let mut patches = vec![Patch {
             corners_ned_m: target
@@ -83,15 +88,12 @@ impl SimCamera {
                 .corners_ned_m(&centre, target.motion.heading_at(t)),
             colour_bgr: target.appearance.colour_bgr,
         }];
-        patches.extend(config.distractors.iter().map(|d| Patch {
+        patches.extend(scene.distractors().iter().map(|d| Patch {
             corners_ned_m: d.appearance.corners_ned_m(&d.at_ned_m, d.heading_rad),
             colour_bgr: d.appearance.colour_bgr,
         }));
         // Distractors first, so the target is drawn over one it crosses.
         patches.rotate_left(1);
-        Ok(self
-            .renderer
-            .render(&world.true_pose(), &patches, frame_index)?
-            .clone())
+        Ok(self.renderer.render(pose, &patches, frame_index)?.clone())
     }
 }

@@ -11,6 +11,7 @@ pub mod mount;
 pub mod observations;
 pub mod payload;
 pub mod scenario;
+pub mod scene;
 pub mod script;
 pub mod sensors;
 pub mod target;

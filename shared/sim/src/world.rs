@@ -1,5 +1,6 @@
-//! The simulated world: the vehicle, its gimbal, the target and distractors, the wind and the
-//! payload, advanced in fixed steps; and the sensors that report on it.
+//! The simulated world: the vehicle and its gimbal over the [`Scene`] (the target and
+//! distractors, the wind and the payload), advanced in fixed steps; and the sensors that report
+//! on it.
 //!
 //! Two random streams per seed: one drives the world (vibration, gusts, bias drift), the other
 //! the measurements, so that the truth of a run does not depend on how often anyone reads a
@@ -14,6 +15,7 @@ use trackdrop_control::{Rates, ServoModel, ServoState};
 use trackdrop_geometry::{GimbalJoints, Mount, Pose};
 
 use crate::payload::Payload;
+use crate::scene::Scene;
 use crate::sensors::{SensorBiases, SensorModel, StateReading};
 use crate::target::{Distractor, Target};
 use crate::vehicle::{Setpoint, VehicleModel, VehicleState};
@@ -93,9 +95,8 @@ pub struct World {
     vehicle: VehicleState,
     gimbal: ServoState,
     gimbal_roll_rad: f64,
-    gust_ned_m_s: Vector3<f64>,
+    scene: Scene,
     biases: SensorBiases,
-    payload: Payload,
     world_rng: ChaCha8Rng,
     sensor_rng: ChaCha8Rng,
 }
@@ -115,9 +116,8 @@ impl World {
                 rates: Rates::default(),
             },
             gimbal_roll_rad: 0.0,
-            gust_ned_m_s: Vector3::zeros(),
+            scene: Scene::new(&config),
             biases,
-            payload: Payload::Carried,
             world_rng,
             sensor_rng,
             config,
@@ -152,26 +152,16 @@ impl World {
         // The roll servo follows its demand with the other servos' lag.
         let blend = 1.0 - (-dt_s / cfg.gimbal.time_constant_s).exp();
         self.gimbal_roll_rad += (commands.gimbal_roll_rad - self.gimbal_roll_rad) * blend;
-        self.gust_ned_m_s = cfg
-            .wind
-            .step_gust(&self.gust_ned_m_s, dt_s, &mut self.world_rng);
+        // The gust, then the biases: the world stream's order since the first scenario.
+        self.scene.step(dt_s, &mut self.world_rng);
         cfg.sensors
             .step_biases(&mut self.biases, dt_s, &mut self.world_rng);
-        let target = cfg.target.motion;
-        self.payload.step(
-            cfg.payload_drag,
-            cfg.wind.at(&self.gust_ned_m_s),
-            cfg.ground_down_m,
-            t,
-            dt_s,
-            |t| target.at(t).0,
-        );
         self.t_s = t;
     }
 
     /// Opens the gripper now.
     pub fn release(&mut self) {
-        self.payload.release(
+        self.scene.release(
             self.t_s,
             self.vehicle.position_ned_m,
             self.vehicle.velocity_ned_m_s,
@@ -179,7 +169,11 @@ impl World {
     }
 
     pub fn payload(&self) -> &Payload {
-        &self.payload
+        self.scene.payload()
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
     }
 
     pub fn vehicle(&self) -> &VehicleState {
@@ -195,8 +189,8 @@ impl World {
             gimbal_roll_rad: self.gimbal_roll_rad,
             target_ned_m: target,
             target_velocity_ned_m_s: target_velocity,
-            wind_ned_m_s: self.config.wind.at(&self.gust_ned_m_s),
-            payload: self.payload,
+            wind_ned_m_s: self.scene.wind_ned_m_s(),
+            payload: *self.scene.payload(),
         }
     }
 

@@ -1,7 +1,9 @@
-//! The connection to the autopilot, by a connection string as MAVLink tools take them
+//! A connection to an autopilot, by a connection string as MAVLink tools take them
 //! (`tcpout:127.0.0.1:5760`, `udpin:0.0.0.0:14550`, `serial:/dev/ttyACM0:921600`). A reader
 //! thread stamps every message on arrival and hands it over; when the connection fails it
-//! reconnects until the service stops, so a missing autopilot is a wait, not a crash.
+//! reconnects until the service stops, so a missing autopilot is a wait, not a crash. The
+//! bridge holds one to its autopilot; the simulated world holds one to the external autopilot
+//! whose vehicle it follows.
 
 use std::io::ErrorKind;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

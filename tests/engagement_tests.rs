@@ -21,7 +21,7 @@ use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
 #[test]
 fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre() {
-    engage(SimMount::RateServo);
+    engage(Layout::Whole(SimMount::RateServo));
 }
 
 /// The same engagement with the simulator's gimbal behaving as ArduPilot's servo mount (flags
@@ -29,15 +29,44 @@ fn refused_without_authorization_then_authorized_the_drop_lands_within_a_metre()
 /// bridge told nothing of it, as with a real ArduCopter.
 #[test]
 fn on_an_ardupilot_servo_mount_the_drop_lands_within_a_metre_too() {
-    engage(SimMount::ArdupilotServo);
+    engage(Layout::Whole(SimMount::ArdupilotServo));
 }
 
-fn engage(mount: SimMount) {
+/// The path of an engagement beside ArduPilot SITL, with the simulator's vehicle half standing
+/// in for SITL: the world follows the vehicle's SIM_STATE, its mount's status and its
+/// gripper's servo output over a second serial port, renders from that and drops the payload
+/// at the servo's instant.
+#[test]
+fn with_the_world_following_an_external_autopilot_the_drop_lands_within_a_metre() {
+    engage(Layout::Split);
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Layout {
+    /// One simulator process: vehicle, autopilot, world and camera.
+    Whole(SimMount),
+    /// The vehicle and autopilot in one, the world and camera in another.
+    Split,
+}
+
+fn engage(layout: Layout) {
     let _serial = serial();
     let vehicle = unique_vehicle("engage");
     let dir = tempfile::tempdir().unwrap();
     let key = SigningKey::from_bytes(&[42u8; 32]);
-    let (sim, bridge) = sim_and_bridge_with(dir.path(), mount, "");
+    let (sims, bridge) = match layout {
+        Layout::Whole(mount) => {
+            let (sim, bridge) = sim_and_bridge_with(dir.path(), mount, "");
+            (vec![("sim", sim)], bridge)
+        }
+        Layout::Split => {
+            let (vehicle_half, world_half, bridge) = split_sims_and_bridge(dir.path());
+            (
+                vec![("vehicle-sim", vehicle_half), ("world", world_half)],
+                bridge,
+            )
+        }
+    };
     let write = |name: &str, text: String| {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
@@ -62,15 +91,18 @@ fn engage(mount: SimMount) {
         Name::new("ground").unwrap(),
         SharedCounters::default(),
     );
-    let _services = [
+    let mut _services = vec![
         service("trackdrop-fusion", &vehicle, None),
         service("trackdrop-geolocator", &vehicle, None),
         service("trackdrop-detector", &vehicle, None),
         service("trackdrop-gimbal", &vehicle, None),
         service("trackdrop-planner", &vehicle, Some(&planner)),
         service("trackdrop-autopilot", &vehicle, Some(&bridge)),
-        service("trackdrop-sim", &vehicle, Some(&sim)),
     ];
+    _services.extend(
+        sims.iter()
+            .map(|(name, sim)| named_service("trackdrop-sim", &vehicle, Some(name), Some(sim))),
+    );
 
     let start = Instant::now();
     let mut refused_unauthorized = false;
@@ -131,7 +163,7 @@ fn engage(mount: SimMount) {
     let landed = landed.expect("the payload landed within 60 s");
     assert_eq!(released.len(), 1, "one release command: {released:?}");
     println!(
-        "{mount:?}: released after {:?}, landed {:.2} m from the target",
+        "{layout:?}: released after {:?}, landed {:.2} m from the target",
         released[0].0, landed.miss_m
     );
     assert!(landed.miss_m < 1.0, "missed by {} m", landed.miss_m);

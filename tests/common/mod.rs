@@ -173,8 +173,21 @@ pub fn deploy_file(dir: &Path, vehicle: &str, supervisor: &str, services: &str) 
 
 /// A workspace service binary on `vehicle`'s bus, with an optional config file.
 pub fn service(binary: &str, vehicle: &str, config: Option<&Path>) -> Running {
+    named_service(binary, vehicle, None, config)
+}
+
+/// [`service`] under an instance name of its own (two of one kind on a bus).
+pub fn named_service(
+    binary: &str,
+    vehicle: &str,
+    name: Option<&str>,
+    config: Option<&Path>,
+) -> Running {
     let mut command = Command::new(bin(binary));
     command.args(["--vehicle", vehicle]);
+    if let Some(name) = name {
+        command.args(["--name", name]);
+    }
     if let Some(config) = config {
         command.arg("--config").arg(config);
     }
@@ -231,6 +244,47 @@ pub fn sim_and_bridge_with(dir: &Path, mount: SimMount, bridge_extra: &str) -> (
     )
     .unwrap();
     (sim, bridge)
+}
+
+/// The simulator in two processes, as beside ArduPilot SITL: the vehicle and its autopilot
+/// (ArduPilot's servo mount, SITL-like serial ports: the bridge on the first, the world on the
+/// second) and the world and camera following it. Returns the vehicle's, the world's and the
+/// bridge's configs, written into `dir`.
+pub fn split_sims_and_bridge(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let (serial0, serial1) = (free_port(), free_port());
+    let text = std::fs::read_to_string(format!("{root}/deploy/scenarios/drop-20m.toml")).unwrap();
+    let scenario = dir.join("drop-20m-ardupilot-mount.toml");
+    std::fs::write(
+        &scenario,
+        format!("{text}\n[autopilot]\nmount = \"ardupilot_servo\"\n"),
+    )
+    .unwrap();
+    let write = |name: &str, text: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let vehicle = write(
+        "vehicle-sim.toml",
+        format!(
+            "scenario = \"{}\"\nrole = \"vehicle\"\nudp_send = \"\"\n\
+             serial_ports = [\"127.0.0.1:{serial0}\", \"127.0.0.1:{serial1}\"]\n",
+            scenario.display()
+        ),
+    );
+    let world = write(
+        "world-sim.toml",
+        format!(
+            "scenario = \"{}\"\nrole = \"world\"\n[external]\nconnection = \"tcpout:127.0.0.1:{serial1}\"\n",
+            scenario.display()
+        ),
+    );
+    let bridge = write(
+        "autopilot.toml",
+        format!("connection = \"tcpout:127.0.0.1:{serial0}\"\nreconnect_s = 0.2\n"),
+    );
+    (vehicle, world, bridge)
 }
 
 /// The first file to appear in `dir` (a service's log, say), waited for.

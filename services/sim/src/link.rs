@@ -1,7 +1,9 @@
 //! The simulator's MAVLink endpoints, where ArduPilot SITL has them: a TCP server (any number
-//! of clients, each read on its own thread) and a UDP client that sends to a GCS port and takes
-//! commands from whoever answers there. Garbage on the wire is skipped and counted; a client
-//! that goes away is dropped without disturbing the others.
+//! of clients, each read on its own thread), or TCP serial ports as SITL's (each serves one
+//! client at a time; a second waits unanswered until the first leaves,
+//! `AP_HAL_SITL/UARTDriver.cpp`), and a UDP client that sends to a GCS port and takes commands
+//! from whoever answers there. Garbage on the wire is skipped and counted; a client that goes
+//! away is dropped without disturbing the others.
 
 use std::io::{ErrorKind, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
@@ -33,9 +35,15 @@ pub struct Incoming {
     pub message: MavMessage,
 }
 
-pub struct Links {
+struct Port {
     listener: TcpListener,
     clients: Vec<TcpStream>,
+    /// SITL's serial port: one client at a time.
+    one_client: bool,
+}
+
+pub struct Links {
+    ports: Vec<Port>,
     udp: Option<(UdpSocket, SocketAddr)>,
     inbox: Receiver<Incoming>,
     inbox_sender: Sender<Incoming>,
@@ -44,14 +52,32 @@ pub struct Links {
 }
 
 impl Links {
-    /// `udp_send` empty: no UDP output.
+    /// One TCP server for any number of clients; `udp_send` empty: no UDP output.
     pub fn open(tcp_listen: &str, udp_send: &str) -> Result<Self, LinkError> {
-        let listen_error = |source| LinkError::Listen {
-            address: tcp_listen.into(),
-            source,
-        };
-        let listener = TcpListener::bind(tcp_listen).map_err(listen_error)?;
-        listener.set_nonblocking(true).map_err(listen_error)?;
+        Self::with_ports(&[tcp_listen], false, udp_send)
+    }
+
+    /// TCP ports as SITL's serial ports, one client each.
+    pub fn open_serial(ports: &[String], udp_send: &str) -> Result<Self, LinkError> {
+        let ports: Vec<&str> = ports.iter().map(String::as_str).collect();
+        Self::with_ports(&ports, true, udp_send)
+    }
+
+    fn with_ports(addresses: &[&str], one_client: bool, udp_send: &str) -> Result<Self, LinkError> {
+        let mut ports = Vec::new();
+        for address in addresses {
+            let listen_error = |source| LinkError::Listen {
+                address: address.to_string(),
+                source,
+            };
+            let listener = TcpListener::bind(address).map_err(listen_error)?;
+            listener.set_nonblocking(true).map_err(listen_error)?;
+            ports.push(Port {
+                listener,
+                clients: Vec::new(),
+                one_client,
+            });
+        }
         let udp = if udp_send.is_empty() {
             None
         } else {
@@ -75,8 +101,7 @@ impl Links {
         };
         let (inbox_sender, inbox) = channel();
         Ok(Self {
-            listener,
-            clients: Vec::new(),
+            ports,
             udp,
             inbox,
             inbox_sender,
@@ -84,23 +109,30 @@ impl Links {
         })
     }
 
+    /// The first port's address.
     pub fn tcp_address(&self) -> std::io::Result<SocketAddr> {
-        self.listener.local_addr()
+        self.ports[0].listener.local_addr()
     }
 
     pub fn clients(&self) -> usize {
-        self.clients.len()
+        self.ports.iter().map(|p| p.clients.len()).sum()
     }
 
     /// Accepts new TCP clients and gathers everything received since the last call.
     pub fn receive(&mut self) -> Vec<Incoming> {
-        while let Ok((stream, peer)) = self.listener.accept() {
-            match self.spawn_reader(&stream) {
-                Ok(()) => {
-                    tracing::info!(%peer, "MAVLink client connected");
-                    self.clients.push(stream);
+        for i in 0..self.ports.len() {
+            // A serial port with its client leaves the next one waiting, as SITL does.
+            while !self.ports[i].one_client || self.ports[i].clients.is_empty() {
+                let Ok((stream, peer)) = self.ports[i].listener.accept() else {
+                    break;
+                };
+                match self.spawn_reader(&stream) {
+                    Ok(()) => {
+                        tracing::info!(%peer, "MAVLink client connected");
+                        self.ports[i].clients.push(stream);
+                    }
+                    Err(e) => tracing::warn!(%peer, error = %e, "cannot serve MAVLink client"),
                 }
-                Err(e) => tracing::warn!(%peer, error = %e, "cannot serve MAVLink client"),
             }
         }
         if let Some((socket, _)) = &self.udp {
@@ -128,16 +160,18 @@ impl Links {
 
     /// Sends one serialized message to every client and to the UDP output.
     pub fn send(&mut self, bytes: &[u8]) {
-        self.clients
-            .retain_mut(|client| match client.write_all(bytes) {
-                Ok(()) => true,
-                Err(e) => {
-                    tracing::info!(error = %e, "MAVLink client gone");
-                    // Unblocks its reader thread too.
-                    let _ = client.shutdown(std::net::Shutdown::Both);
-                    false
-                }
-            });
+        for port in &mut self.ports {
+            port.clients
+                .retain_mut(|client| match client.write_all(bytes) {
+                    Ok(()) => true,
+                    Err(e) => {
+                        tracing::info!(error = %e, "MAVLink client gone");
+                        // Unblocks its reader thread too.
+                        let _ = client.shutdown(std::net::Shutdown::Both);
+                        false
+                    }
+                });
+        }
         if let Some((socket, target)) = &self.udp {
             // Nobody listening on the GCS port is normal (ECONNREFUSED comes back on loopback).
             let _ = socket.send_to(bytes, target);
@@ -147,7 +181,7 @@ impl Links {
 
 impl Drop for Links {
     fn drop(&mut self) {
-        for client in &self.clients {
+        for client in self.ports.iter().flat_map(|p| &p.clients) {
             let _ = client.shutdown(std::net::Shutdown::Both);
         }
     }

@@ -24,7 +24,7 @@ use trackdrop_control::Rates;
 use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::GimbalJoints;
-use trackdrop_mavlink::payload::GRIPPER_RELEASED_TEXT;
+use trackdrop_mavlink::payload::{GRIPPER_RELEASED_TEXT, GRIPPER_RELEASING_TEXT};
 use trackdrop_mavlink::profile::Autopilot as Profile;
 use trackdrop_mavlink::units::{
     cm_s_from_m_s, deg_e7_from_deg, deg_from_deg_e7, mm_from_m, pitch_from_tilt, tilt_from_pitch,
@@ -41,18 +41,16 @@ use trackdrop_sim::world::{GimbalReading, World};
 pub const AUTOPILOT_COMPONENT: u8 = 1;
 /// The mount instance ArduPilot names in GIMBAL_DEVICE_ATTITUDE_STATUS.
 pub const GIMBAL_DEVICE_ID: u8 = 1;
-/// SERVOn_FUNCTION = gripper on this output, and ArduPilot's GRIP_RELEASE pulse width.
-const GRIPPER_SERVO: u32 = 9;
-const GRIPPER_RELEASE_PWM: f32 = 1100.0;
 
 const HEARTBEAT_ID: u32 = 0;
 /// What can be streamed: the state messages a GCS and the bridge ask for, at the default rate
 /// until asked otherwise.
 const STREAMED: [u32; 4] = [30, 32, 33, 285];
 /// The vehicle's status (SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS, GPS_GLOBAL_ORIGIN,
-/// HOME_POSITION, EXTENDED_SYS_STATE): sent only once asked for, as ArduCopter, whose stream
-/// groups all default to 0 Hz on a companion's port.
-const STATUS: [u32; 6] = [1, 24, 147, 49, 242, 245];
+/// HOME_POSITION, EXTENDED_SYS_STATE), the physics' truth (SIM_STATE) and the servo outputs
+/// (SERVO_OUTPUT_RAW): sent only once asked for, as ArduCopter, whose stream groups all
+/// default to 0 Hz on a companion's port and which streams SIM_STATE in none.
+const ON_REQUEST: [u32; 8] = [1, 24, 147, 49, 242, 245, 108, 36];
 
 /// A message to send, from the autopilot component, `delay_s` from now (sensor latency).
 #[derive(Debug, Clone, PartialEq)]
@@ -145,7 +143,7 @@ impl MavlinkFace {
         if id == HEARTBEAT_ID {
             return Some(1.0);
         }
-        if STATUS.contains(&id) {
+        if ON_REQUEST.contains(&id) {
             return self.intervals.get(&id).copied().flatten();
         }
         self.intervals
@@ -205,6 +203,10 @@ impl MavlinkFace {
                     ..Default::default()
                 }))]
             }
+            MavMessage::PARAM_REQUEST_READ(r) => sitl::param_value(r, world)
+                .map(Outgoing::now)
+                .into_iter()
+                .collect(),
             MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) => {
                 self.point_gimbal(
                     [g.pitch, g.yaw, g.pitch_rate, g.yaw_rate].map(f64::from),
@@ -329,7 +331,7 @@ impl MavlinkFace {
         let result = match command {
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 let id = p[0] as u32;
-                if STREAMED.contains(&id) || STATUS.contains(&id) {
+                if STREAMED.contains(&id) || ON_REQUEST.contains(&id) {
                     let period = match p[1] {
                         i if i < 0.0 => None,
                         0.0 => Some(self.default_period_s),
@@ -385,7 +387,8 @@ impl MavlinkFace {
             // Grabbing again in flight does not bring the payload back.
             MavCmd::MAV_CMD_DO_GRIPPER => MavResult::MAV_RESULT_ACCEPTED,
             MavCmd::MAV_CMD_DO_SET_SERVO
-                if p[0] as u32 == GRIPPER_SERVO && (p[1] - GRIPPER_RELEASE_PWM).abs() < 100.0 =>
+                if p[0] as u8 == sitl::GRIPPER_SERVO
+                    && (p[1] - f32::from(sitl::GRIPPER_RELEASE_PWM)).abs() < 100.0 =>
             {
                 self.release(autopilot, world, &mut extra)
             }
@@ -422,7 +425,7 @@ impl MavlinkFace {
             Ok(()) => {
                 extra.push(status(
                     MavSeverity::MAV_SEVERITY_INFO,
-                    "Gripper load releasing",
+                    GRIPPER_RELEASING_TEXT,
                 ));
                 MavResult::MAV_RESULT_ACCEPTED
             }
@@ -448,7 +451,10 @@ impl MavlinkFace {
                 GRIPPER_RELEASED_TEXT,
             ));
         }
-        for id in std::iter::once(HEARTBEAT_ID).chain(STREAMED).chain(STATUS) {
+        for id in std::iter::once(HEARTBEAT_ID)
+            .chain(STREAMED)
+            .chain(ON_REQUEST)
+        {
             let Some(period) = self.period_s(id) else {
                 continue;
             };
@@ -468,6 +474,12 @@ impl MavlinkFace {
             1 | 24 | 147 | 49 | 242 | 245 => {
                 Some(Outgoing::now(self.vehicle_status(id, autopilot, world)))
             }
+            108 => Some(Outgoing::now(sitl::sim_state(world, &self.home))),
+            36 => Some(Outgoing::now(sitl::servo_output(
+                world,
+                autopilot.armed(),
+                autopilot.gripper_open(world),
+            ))),
             HEARTBEAT_ID => Some(Outgoing::now(heartbeat(autopilot))),
             30 | 32 | 33 => {
                 let (reading, delay_s) = world.read_state();
@@ -743,5 +755,6 @@ fn local_setpoint(
     }
 }
 
+mod sitl;
 #[cfg(test)]
 mod tests;

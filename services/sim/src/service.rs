@@ -6,21 +6,33 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use mavlink::MavHeader;
-use opencv::prelude::*;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use trackdrop_bus::{FramePublisher, Transport};
-use trackdrop_messages::{topics, FrameHeader, Header, PixelEncoding, ServiceState};
+use trackdrop_bus::Transport;
+use trackdrop_messages::{topics, ServiceState};
 use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
 use trackdrop_sim::autopilot::Autopilot;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::world::World;
 
+use crate::camera_out::CameraOut;
+use crate::follow::ExternalConfig;
 use crate::link::Links;
 use crate::mav::{MavlinkFace, Outgoing, AUTOPILOT_COMPONENT};
 use crate::truth::truth_message;
-use trackdrop_render::SimCamera;
+
+/// What one simulator process plays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// The vehicle, its autopilot, the world and the camera, in one.
+    #[default]
+    Whole,
+    /// The vehicle and its autopilot only, on SITL-like serial ports: the half that an
+    /// ArduPilot SITL replaces. No camera and no truth on the bus.
+    Vehicle,
+    /// The world and the camera over an external autopilot's vehicle (`[external]`).
+    World,
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -32,8 +44,14 @@ pub struct SimConfig {
     pub tcp_listen: Option<String>,
     pub udp_send: Option<String>,
     /// Stops the service (exit 0) when the scenario's time is up; otherwise it holds the last
-    /// state until stopped.
+    /// state until stopped. The `world` role ignores it: an external autopilot's flight takes
+    /// as long as it takes.
     pub stop_at_end: bool,
+    pub role: Role,
+    /// For the `vehicle` role: TCP ports as ArduPilot SITL's serial ports have them, each
+    /// serving one client at a time (SERIAL0 5760 for the bridge, SERIAL1 5762 for the world).
+    pub serial_ports: Vec<String>,
+    pub external: ExternalConfig,
 }
 
 impl Default for SimConfig {
@@ -44,6 +62,9 @@ impl Default for SimConfig {
             tcp_listen: None,
             udp_send: None,
             stop_at_end: true,
+            role: Role::default(),
+            serial_ports: Vec::new(),
+            external: ExternalConfig::default(),
         }
     }
 }
@@ -55,6 +76,9 @@ impl ServiceConfig for SimConfig {
                 "truth_rate_hz = {} is outside (0, 1000]",
                 self.truth_rate_hz
             ));
+        }
+        if self.role == Role::World {
+            self.external.validate()?;
         }
         Ok(())
     }
@@ -113,12 +137,20 @@ pub fn run<T: Transport>(
             message: e.to_string(),
         })
     })?;
+    if config.role == Role::World {
+        return crate::external::run(node, config, &scenario);
+    }
     let spec = &scenario.autopilot;
-    let links = Links::open(
-        config.tcp_listen.as_deref().unwrap_or(&spec.tcp_listen),
-        config.udp_send.as_deref().unwrap_or(&spec.udp_send),
-    )
+    let udp_send = config.udp_send.as_deref().unwrap_or(&spec.udp_send);
+    let links = match config.serial_ports.as_slice() {
+        [] => Links::open(
+            config.tcp_listen.as_deref().unwrap_or(&spec.tcp_listen),
+            udp_send,
+        ),
+        ports => Links::open_serial(ports, udp_send),
+    }
     .map_err(|e| RunError::Unavailable(e.to_string()))?;
+    let world_on_bus = config.role == Role::Whole;
     let mut sender = Sender {
         face: MavlinkFace::new(spec),
         links,
@@ -126,27 +158,23 @@ pub fn run<T: Transport>(
         sequence: 0,
         delayed: VecDeque::new(),
     };
-    let mut camera = SimCamera::new(&scenario).map_err(|e| RunError::Failed(e.to_string()))?;
-    let (width, height) = camera.size();
-    let mut frames = node.bus().frame_publisher(
-        topics::CAMERA_FRAME,
-        (width * height * PixelEncoding::Bgr8.bytes_per_pixel()) as usize,
-    )?;
-    let mut truth = node.outbox(topics::SIM_TRUTH)?;
+    let mut camera = match world_on_bus {
+        true => Some(CameraOut::new(node, &scenario)?),
+        false => None,
+    };
+    let mut truth = match world_on_bus {
+        true => Some(node.outbox(topics::SIM_TRUTH)?),
+        false => None,
+    };
 
     let mut world = World::new(scenario.world.clone(), scenario.seed);
     let mut autopilot = Autopilot::new(scenario.airborne_at_start())
         .with_gripper_delay(scenario.autopilot.gripper_delay_s)
         .with_mount(scenario.autopilot.mount);
-    let mut frame_rng = ChaCha8Rng::seed_from_u64(scenario.seed);
-    frame_rng.set_stream(3);
     let start_ns = node.now_ns();
     let stamp = |t_s: f64| start_ns + (t_s * 1e9) as u64;
     let truth_period = 1.0 / config.truth_rate_hz;
     let mut next_truth_s = 0.0;
-    let mut frames_sent = 0u64;
-    let mut pending_frames: VecDeque<(f64, f64, Mat)> = VecDeque::new();
-    let name = node.name();
     node.set_state(ServiceState::Running)?;
     tracing::info!(
         scenario = %scenario.name,
@@ -174,47 +202,20 @@ pub fn run<T: Transport>(
             let t = world.time_s();
             let due = sender.face.due(&autopilot, &mut world);
             sender.queue(t, due);
-            if let Some(exposure) = camera.exposure_due(t) {
-                let drop = frame_rng.gen_bool(scenario.camera.drop_probability);
-                if !drop {
-                    let image = camera
-                        .render(world.scene(), &world.true_pose(), exposure)
-                        .map_err(|e| RunError::Failed(format!("rendering failed: {e}")))?;
-                    let publish_at = t
-                        + scenario.camera.latency_s
-                        + scenario.camera.jitter_s * frame_rng.gen_range(0.0..=1.0);
-                    pending_frames.push_back((publish_at, t, image));
+            if let Some(camera) = camera.as_mut() {
+                if let Some(exposure) = camera.exposure_due(t) {
+                    camera.take(exposure, world.scene(), &world.true_pose())?;
                 }
             }
-            if t + 1e-9 >= next_truth_s {
+            if let Some(truth) = truth.as_mut().filter(|_| t + 1e-9 >= next_truth_s) {
                 truth.publish(stamp(t), truth_message(&world.truth(), &stamp))?;
                 next_truth_s += truth_period;
             }
         }
         let t = world.time_s();
         sender.flush(t);
-        while pending_frames.front().is_some_and(|(at, _, _)| *at <= t) {
-            let (_, exposure_s, image) = pending_frames.pop_front().expect("checked above");
-            let header = FrameHeader::packed(
-                Header {
-                    stamp_ns: stamp(exposure_s),
-                    seq: frames_sent,
-                    source: name,
-                },
-                width,
-                height,
-                PixelEncoding::Bgr8,
-            );
-            let bytes = image
-                .data_bytes()
-                .map_err(|e| RunError::Failed(e.to_string()))?;
-            let header = FrameHeader {
-                published_ns: node.now_ns(),
-                ..header
-            };
-            frames.publish_with(header, |_, buffer| buffer.copy_from_slice(bytes))?;
-            frames_sent += 1;
-            node.counters().published();
+        if let Some(camera) = camera.as_mut() {
+            camera.publish_due(t, node, stamp)?;
         }
         node.keep_alive()?;
         if t + scenario.step_s > end {
@@ -232,7 +233,7 @@ pub fn run<T: Transport>(
     }
     let summary = SimSummary {
         sim_time_s: world.time_s(),
-        frames: frames_sent,
+        frames: camera.as_ref().map_or(0, CameraOut::sent),
         miss_m: world.payload().impact().map(|i| i.miss_m),
     };
     tracing::info!(

@@ -17,6 +17,7 @@ pub mod payload;
 pub mod profile;
 pub mod state;
 pub mod streams;
+pub mod tlog;
 pub mod units;
 pub mod vehicle;
 

@@ -12,6 +12,8 @@ use crate::outbound::ReleaseMethod;
 
 /// What ArduPilot's gripper says once the load is off (`AP_Gripper_Servo.cpp`).
 pub const GRIPPER_RELEASED_TEXT: &str = "Gripper load released";
+/// What it says at the release command, as its servo starts to move.
+pub const GRIPPER_RELEASING_TEXT: &str = "Gripper load releasing";
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PayloadTracker {

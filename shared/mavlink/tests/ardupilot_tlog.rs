@@ -6,7 +6,6 @@
 use std::f64::consts::FRAC_PI_2;
 
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
-use mavlink::{MavHeader, MavlinkReader};
 use trackdrop_geometry::frames::base_from_cam_rolled;
 use trackdrop_geometry::GimbalJoints;
 use trackdrop_mavlink::commands::outcome_of;
@@ -15,6 +14,7 @@ use trackdrop_mavlink::outbound::ReleaseMethod;
 use trackdrop_mavlink::payload::PayloadTracker;
 use trackdrop_mavlink::profile::{Autopilot, Overrides};
 use trackdrop_mavlink::state::ned_from_body;
+use trackdrop_mavlink::tlog::{self, TlogRecord};
 use trackdrop_mavlink::Target;
 use trackdrop_messages::{
     CommandOutcome, GimbalState, GpsFix, PayloadState, ReleaseCommand, ReleaseEvidence, UavState,
@@ -26,43 +26,12 @@ const TLOG: &str = concat!(
     "/../../tests/fixtures/ardupilot/arducopter-4.7-servo-gimbal-gripper.tlog"
 );
 
-/// A message of the recording: arrival (Unix ns, as pymavlink stamped it), header, message.
-struct Record {
-    arrival_ns: u64,
-    header: MavHeader,
-    message: MavMessage,
-}
-
-/// pymavlink's tlog: each frame behind an 8-byte big-endian Unix time in microseconds.
-fn records() -> Vec<Record> {
-    let bytes = std::fs::read(TLOG).expect("the recorded tlog");
-    let mut out = Vec::new();
-    let mut at = 0;
-    while at + 8 < bytes.len() {
-        let arrival_us = u64::from_be_bytes(bytes[at..at + 8].try_into().unwrap());
-        let frame = &bytes[at + 8..];
-        let length = match frame[0] {
-            // MAVLink 2: 10 header bytes, the payload, the CRC, a signature if flagged.
-            0xFD => 12 + usize::from(frame[1]) + if frame[2] & 1 != 0 { 13 } else { 0 },
-            0xFE => 8 + usize::from(frame[1]),
-            other => panic!("no frame at byte {at}: {other:#x}"),
-        };
-        let mut reader = MavlinkReader::new(&frame[..length]);
-        let (header, message) = reader
-            .read_any_message::<MavMessage>()
-            .unwrap_or_else(|e| panic!("frame at byte {at}: {e:?}"));
-        out.push(Record {
-            arrival_ns: arrival_us * 1_000,
-            header,
-            message,
-        });
-        at += 8 + length;
-    }
-    out
+fn records() -> Vec<TlogRecord> {
+    tlog::read(&std::fs::read(TLOG).expect("the recorded tlog")).expect("a readable tlog")
 }
 
 struct Replay {
-    records: Vec<Record>,
+    records: Vec<TlogRecord>,
     inbound: Vec<(usize, Inbound)>,
 }
 

@@ -186,6 +186,12 @@ impl Autopilot {
         Ok(())
     }
 
+    /// The gripper's servo is at its release position: from the command on, as ArduPilot's
+    /// (`AP_Gripper_Servo::release`), while the jaw takes its delay to let go.
+    pub fn gripper_open(&self, world: &World) -> bool {
+        self.release_at_s.is_some() || !matches!(world.payload(), crate::payload::Payload::Carried)
+    }
+
     /// Lets the payload go once the gripper has opened; call it after every step.
     pub fn actuate(&mut self, world: &mut World) {
         if self

@@ -15,6 +15,7 @@ pub mod scene;
 pub mod script;
 pub mod sensors;
 pub mod target;
+pub mod track;
 pub mod vehicle;
 pub mod wind;
 pub mod world;

@@ -7,10 +7,13 @@ use nalgebra::Vector3;
 use rand::Rng;
 use trackdrop_ballistics::Drag;
 
+use trackdrop_control::ServoState;
+
 use crate::payload::Payload;
 use crate::target::{Distractor, Target};
+use crate::vehicle::VehicleState;
 use crate::wind::WindModel;
-use crate::world::WorldConfig;
+use crate::world::{Truth, WorldConfig};
 
 /// The payload's integration step when it catches up with a release in the past.
 const CATCH_UP_STEP_S: f64 = 0.005;
@@ -59,6 +62,27 @@ impl Scene {
 
     pub fn wind(&self) -> &WindModel {
         &self.wind
+    }
+
+    /// The mean wind from now on: an external autopilot's own, so that the payload falls
+    /// through the air its vehicle flies in.
+    pub fn set_mean_wind(&mut self, mean_ned_m_s: Vector3<f64>) {
+        self.wind.mean_ned_m_s = mean_ned_m_s;
+    }
+
+    /// Everything true now, with the vehicle and gimbal that fly over the scene.
+    pub fn truth(&self, vehicle: VehicleState, gimbal: ServoState, gimbal_roll_rad: f64) -> Truth {
+        let (target, target_velocity) = self.target_at(self.t_s);
+        Truth {
+            t_s: self.t_s,
+            vehicle,
+            gimbal,
+            gimbal_roll_rad,
+            target_ned_m: target,
+            target_velocity_ned_m_s: target_velocity,
+            wind_ned_m_s: self.wind_ned_m_s(),
+            payload: self.payload,
+        }
     }
 
     /// The air the payload falls through now: the mean wind and the gust.

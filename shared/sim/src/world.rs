@@ -181,17 +181,8 @@ impl World {
     }
 
     pub fn truth(&self) -> Truth {
-        let (target, target_velocity) = self.config.target.motion.at(self.t_s);
-        Truth {
-            t_s: self.t_s,
-            vehicle: self.vehicle,
-            gimbal: self.gimbal,
-            gimbal_roll_rad: self.gimbal_roll_rad,
-            target_ned_m: target,
-            target_velocity_ned_m_s: target_velocity,
-            wind_ned_m_s: self.scene.wind_ned_m_s(),
-            payload: *self.scene.payload(),
-        }
+        self.scene
+            .truth(self.vehicle, self.gimbal, self.gimbal_roll_rad)
     }
 
     /// The true pose of the camera platform, as the geolocator would want to know it.

@@ -11,12 +11,14 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use trackdrop_bus::{Publisher, Transport};
+use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_mavlink_link::Link;
 use trackdrop_messages::{topics, ServiceState, SimTruth};
 use trackdrop_runtime::{Outbox, RunError, ServiceNode};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::scene::Scene;
 use trackdrop_sim::track::{TrueState, MAX_EXTRAPOLATION_NS};
+use trackdrop_sim::wind::WindModel;
 
 use crate::camera_out::{CameraOut, Exposure};
 use crate::follow::params::Verdict;
@@ -41,13 +43,16 @@ pub fn run<T: Transport>(
     .map_err(|e| RunError::Unavailable(format!("{}: {e}", external.connection)))?;
     let start_ns = node.now_ns();
     let mut follower = Follower::new(external.clone(), start_ns);
+    // Companion time of the scene's zero.
+    let mut zero_ns = external
+        .scene_starts_at_height_m
+        .is_none()
+        .then_some(start_ns);
     let mut camera = CameraOut::new(node, scenario)?;
     let mut truth = node.outbox(topics::SIM_TRUTH)?;
     let mut scene = Scene::new(&scenario.world);
     let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
     rng.set_stream(1);
-    let t_of = |ns: u64| ns.saturating_sub(start_ns) as f64 * 1e-9;
-    let stamp = |t_s: f64| start_ns + (t_s * 1e9) as u64;
     let mut header = MavHeader {
         system_id: 1,
         component_id: WORLD_COMPONENT,
@@ -76,12 +81,15 @@ pub fn run<T: Transport>(
         }));
         for event in events {
             match event {
-                Event::Origin(origin) => tracing::info!(
-                    latitude_deg = origin.latitude_deg,
-                    longitude_deg = origin.longitude_deg,
-                    altitude_m = origin.altitude_m,
-                    "the scene is placed at the autopilot's EKF origin"
-                ),
+                Event::Origin(origin) => {
+                    tracing::info!(
+                        latitude_deg = origin.latitude_deg,
+                        longitude_deg = origin.longitude_deg,
+                        altitude_m = origin.altitude_m,
+                        "the scene is placed at the autopilot's EKF origin"
+                    );
+                    check_home(&scenario.autopilot.home, &origin);
+                }
                 Event::Air(verdict) => adopt_air(verdict, external.wind, &mut scene)?,
                 Event::Released(state) => {
                     tracing::info!(
@@ -95,6 +103,23 @@ pub fn run<T: Transport>(
             }
         }
 
+        if zero_ns.is_none() {
+            zero_ns = scene_start(&follower, external.scene_starts_at_height_m);
+        }
+        let Some(zero) = zero_ns else {
+            let why = follower.waiting_for(now).unwrap_or_else(|| {
+                format!(
+                    "the scene starts when the vehicle climbs above {} m",
+                    external.scene_starts_at_height_m.unwrap_or_default()
+                )
+            });
+            node.degrade(&why)?;
+            node.keep_alive()?;
+            std::thread::sleep(node.until_next_beat().min(Duration::from_millis(5)));
+            continue;
+        };
+        let t_of = |ns: u64| ns.saturating_sub(zero) as f64 * 1e-9;
+        let stamp = |t_s: f64| zero + (t_s * 1e9) as u64;
         let t_now = t_of(now);
         if exposure.is_none() {
             exposure = camera.exposure_due(t_now);
@@ -164,6 +189,33 @@ pub fn run<T: Transport>(
     Ok(summary)
 }
 
+/// The scenario's home against where the autopilot put its origin: the scene goes to the
+/// origin either way (the bridge's local frame is there), but a scenario written for another
+/// place says so.
+fn check_home(home: &Wgs84, origin: &Wgs84) {
+    let off = Home(*origin).to_ned(home);
+    if off.xy().norm() > 1.0 || off.z.abs() > 2.0 {
+        tracing::warn!(
+            "the scenario's home ({:.6}, {:.6}, {:.1} m) is {:.0} m from the autopilot's EKF \
+             origin ({:.6}, {:.6}, {:.1} m); the scene is placed at the origin (start SITL with \
+             --home at the scenario's)",
+            home.latitude_deg,
+            home.longitude_deg,
+            home.altitude_m,
+            off.norm(),
+            origin.latitude_deg,
+            origin.longitude_deg,
+            origin.altitude_m
+        );
+    }
+}
+
+/// The scene's zero: the first state above `height_m`, once the vehicle has climbed there.
+fn scene_start(follower: &Follower, height_m: Option<f64>) -> Option<u64> {
+    let state = follower.track().latest_state()?;
+    (-state.position_ned_m.z >= height_m?).then_some(state.t_ns)
+}
+
 /// The scene's air from the autopilot's parameters, or a refusal that says what differs.
 fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<(), RunError> {
     let scenario = scene.wind().mean_ned_m_s;
@@ -183,7 +235,7 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
                 tracing::warn!(
                     turbulence = air.turbulence,
                     "the autopilot's wind is turbulent (SIM_WIND_TURB); the payload falls \
-                     through its mean only"
+                     through its mean and the scenario's gusts, not the autopilot's"
                 );
             }
             tracing::info!(
@@ -191,7 +243,16 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
                 show(air.mean_ned_m_s),
                 show(scenario)
             );
-            scene.set_mean_wind(air.mean_ned_m_s);
+            // A steady autopilot wind has no gusts; a turbulent one keeps the scenario's.
+            let gust_sigma_m_s = match air.turbulence > 0.0 {
+                true => scene.wind().gust_sigma_m_s,
+                false => 0.0,
+            };
+            scene.set_wind(WindModel {
+                mean_ned_m_s: air.mean_ned_m_s,
+                gust_sigma_m_s,
+                ..*scene.wind()
+            });
             Ok(())
         }
         (Verdict::Simulated(air), WindSource::Scenario) => {

@@ -6,7 +6,12 @@
 //! Each second contributes its best sample: without TIMESYNC, the smallest `arrival - boot`
 //! (the least delayed message bounds the offset from above by its transport latency, and
 //! jitter can only make a sample larger); with TIMESYNC round trips, the offset of the one
-//! with the shortest round trip (`(sent + received) / 2 - autopilot time`, latency cancelled).
+//! with the shortest round trip (`sent - autopilot time`: both autopilots stamp a request as
+//! it comes in, ArduPilot with its receive time, `GCS_MAVLINK::timesync_receive_timestamp_ns`
+//! in `GCS_Common.cpp`, PX4 as it handles it, `MavlinkTimesync::handle_message` in
+//! `mavlink_timesync.cpp`, and the answer then waits for a send slot: ArduPilot SITL's came
+//! back 4-5 ms later than a round trip's midpoint would have it, so the request's departure,
+//! early by the uplink only, is what pairs with the stamp).
 //! A line through the last seconds' samples follows the drift either way; no stamp is ever
 //! put before the message could have been sent. A boot time that jumps back means the
 //! autopilot rebooted: start again.
@@ -155,7 +160,7 @@ impl BootClock {
     }
 
     /// A TIMESYNC answer: our request went out at `sent_ns`, the autopilot's clock read
-    /// `autopilot_ns` (since its boot) when it answered, and the answer came back at
+    /// `autopilot_ns` (since its boot) when the request came in, and the answer came back at
     /// `received_ns`. From now on round trips set the offset. An answer that would put
     /// messages' stamps after their arrival (another unit, another clock) is refused.
     pub fn round_trip(
@@ -167,8 +172,7 @@ impl BootClock {
         if received_ns < sent_ns {
             return Err(RoundTripRefused::BeforeItWasSent);
         }
-        let midpoint = sent_ns + (received_ns - sent_ns) / 2;
-        let offset = midpoint as i64 - autopilot_ns as i64;
+        let offset = sent_ns as i64 - autopilot_ns as i64;
         // time_boot_ms truncates up to a millisecond; allow that and a little.
         let slack = 2_000_000;
         if let Some((_, bound)) = self.bound {
@@ -237,9 +241,11 @@ mod tests {
             let arrival = taken + floor_ns + jitter(k, 8 * MS);
             let stamp = clock.stamp(boot_ms, arrival);
             if timesync && k % 50 == 25 {
+                // As the autopilots answer: the request stamped as it comes in (a short
+                // uplink), the answer held for a send slot of up to 10 ms, then the downlink.
                 let sent = taken;
-                let there = sent + MS + jitter(k + 1, 3 * MS);
-                let back = there + MS + jitter(k + 2, 3 * MS);
+                let there = sent + 300_000 + jitter(k + 1, MS);
+                let back = there + jitter(k + 2, 10 * MS) + floor_ns;
                 clock
                     .round_trip(sent, boot_at(there, start, ppm), back)
                     .unwrap();
@@ -293,13 +299,39 @@ mod tests {
     }
 
     #[test]
+    fn an_answer_held_for_a_send_slot_does_not_skew_the_clock() {
+        // The autopilot's clock reads 0 at companion time 1 s; every request comes in 0.3 ms
+        // after it was sent and its answer waits 9 ms for a send slot (ArduPilot SITL: 4-5 ms
+        // past the round trip's midpoint). A message stamped `b` arrives 2 ms after it.
+        let mut clock = BootClock::default();
+        let offset = S;
+        for second in 1..30u64 {
+            let sent = offset + second * S;
+            let autopilot_ns = sent + 300_000 - offset;
+            clock
+                .round_trip(sent, autopilot_ns, sent + 10 * MS)
+                .unwrap();
+            let boot_ms = (second * 1_000 + 500) as u32;
+            let arrival = offset + u64::from(boot_ms) * MS + 2 * MS;
+            let stamp = clock.stamp(boot_ms, arrival);
+            let truth = offset + u64::from(boot_ms) * MS;
+            // Early by the uplink only (the midpoint would put it 4.7 ms late).
+            assert!(
+                stamp.abs_diff(truth) <= 300_000,
+                "{} ns off",
+                stamp.abs_diff(truth)
+            );
+        }
+    }
+
+    #[test]
     fn an_answer_in_another_unit_is_refused() {
         let mut clock = BootClock::default();
         clock.stamp(10_000, 10_005 * MS);
         // Microseconds where nanoseconds belong: the offset would be ~10 s late.
         assert_eq!(
             clock.round_trip(10_100 * MS, 10_050_000, 10_102 * MS),
-            Err(RoundTripRefused::AfterArrivals { by_ms: 10_085 })
+            Err(RoundTripRefused::AfterArrivals { by_ms: 10_084 })
         );
         assert_eq!(clock.source(), Source::Arrivals);
         assert!(clock

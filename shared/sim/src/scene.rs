@@ -64,10 +64,10 @@ impl Scene {
         &self.wind
     }
 
-    /// The mean wind from now on: an external autopilot's own, so that the payload falls
-    /// through the air its vehicle flies in.
-    pub fn set_mean_wind(&mut self, mean_ned_m_s: Vector3<f64>) {
-        self.wind.mean_ned_m_s = mean_ned_m_s;
+    /// The wind from now on: an external autopilot's own, so that the payload falls through
+    /// the air its vehicle flies in.
+    pub fn set_wind(&mut self, wind: WindModel) {
+        self.wind = wind;
     }
 
     /// Everything true now, with the vehicle and gimbal that fly over the scene.

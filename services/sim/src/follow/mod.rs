@@ -74,6 +74,11 @@ pub struct ExternalConfig {
     pub rate_hz: f64,
     /// SIM_STATE asked for and not come this long: follow the estimate instead.
     pub truth_wait_s: f64,
+    /// The scene's clock (its targets' motion) starts when the vehicle first climbs above this
+    /// height over the EKF origin, so that a scenario plays the same beside an autopilot that
+    /// takes off when its operator says; the targets wait at their start until then. None:
+    /// at once.
+    pub scene_starts_at_height_m: Option<f64>,
 }
 
 impl Default for ExternalConfig {
@@ -84,6 +89,7 @@ impl Default for ExternalConfig {
             wind: WindSource::default(),
             rate_hz: 50.0,
             truth_wait_s: 3.0,
+            scene_starts_at_height_m: None,
         }
     }
 }
@@ -99,6 +105,12 @@ impl ExternalConfig {
         }
         if !(self.truth_wait_s.is_finite() && self.truth_wait_s > 0.0) {
             return Err("external.truth_wait_s must be a positive number of seconds".into());
+        }
+        if self
+            .scene_starts_at_height_m
+            .is_some_and(|h| !(h.is_finite() && h > 0.0))
+        {
+            return Err("external.scene_starts_at_height_m must be a positive height".into());
         }
         Ok(())
     }
@@ -357,12 +369,7 @@ impl Follower {
     }
 
     fn sim_state(&mut self, arrival_ns: u64, s: &SIM_STATE_DATA, events: &mut Vec<Event>) -> bool {
-        let Some(origin) = self.origin else {
-            return true;
-        };
-        let Some(state) = physics_state(s, &origin, self.burst_stamp(arrival_ns)) else {
-            return false;
-        };
+        // The physics is there, placed or not yet: no estimate stands in for it.
         if self.truth != TruthSource::Physics {
             if self.truth == TruthSource::Estimate {
                 events.push(Event::Notice(
@@ -372,7 +379,13 @@ impl Follower {
             self.truth = TruthSource::Physics;
             self.track = PlatformTrack::default();
         }
-        self.track.push_state(state)
+        let Some(origin) = self.origin else {
+            return true;
+        };
+        match physics_state(s, &origin, self.burst_stamp(arrival_ns)) {
+            Some(state) => self.track.push_state(state),
+            None => false,
+        }
     }
 
     /// A SIM_STATE's time: that of the burst it came in, or its arrival.

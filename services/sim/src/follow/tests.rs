@@ -81,6 +81,15 @@ fn the_recorded_arducopter_is_followed_on_its_physics_from_its_ekf_origin() {
     );
     assert!((origin.altitude_m - 584.1).abs() < 0.5, "{origin:?}");
     assert_eq!(replay.follower.truth_source(), TruthSource::Physics);
+    // SIM_STATE came from the start, long before the origin (35 s): the estimate never stood in.
+    assert!(
+        !replay
+            .events
+            .iter()
+            .any(|(_, e)| matches!(e, Event::Notice(n) if n.contains("stands in"))),
+        "{:?}",
+        replay.events
+    );
     // The world asked for its truth first, and read the simulator's parameters.
     let first_interval = replay.sent.iter().find_map(|m| match m {
         MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {

@@ -1,5 +1,7 @@
 //! `trackdrop sim`: a scenario in real time as the simulator service (camera frames and truth
-//! on the bus, the autopilot on MAVLink), or `--fast` in-process as fast as the CPU allows.
+//! on the bus, the autopilot on MAVLink), or as its world and camera only over an external
+//! autopilot's vehicle (`--follow`, ArduPilot SITL), or `--fast` in-process as fast as the CPU
+//! allows.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,9 +13,10 @@ use opencv::imgcodecs;
 use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_render::SimCamera;
+use trackdrop_runtime::ServiceConfig;
 use trackdrop_runtime::{MonotonicClock, ServiceNode, StopFlag};
 use trackdrop_sim::scenario::{run_scripted, run_scripted_with, Scenario};
-use trackdrop_sim_service::SimConfig;
+use trackdrop_sim_service::{Role, SimConfig};
 
 #[derive(clap::Args)]
 pub struct SimArgs {
@@ -44,6 +47,14 @@ pub struct SimArgs {
     tcp_listen: Option<String>,
     #[arg(long)]
     udp_send: Option<String>,
+    /// Be the world and camera only, over the vehicle of the autopilot at this MAVLink
+    /// connection (ArduPilot SITL's SERIAL1: `tcpout:127.0.0.1:5762`), as the `world` role of
+    /// the simulator service with its `[external]` defaults (docs/simulator.md).
+    #[arg(long, conflicts_with_all = ["fast", "tcp_listen", "udp_send"])]
+    follow: Option<String>,
+    /// With --follow: start the scene when the vehicle first climbs past this height.
+    #[arg(long, requires = "follow")]
+    scene_starts_at_height_m: Option<f64>,
 }
 
 pub fn run(args: &SimArgs) -> anyhow::Result<()> {
@@ -53,12 +64,18 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let bus = IpcBus::open(&args.vehicle, "sim")?;
     let stop = StopFlag::on_signals().context("cannot install signal handlers")?;
     let mut node = ServiceNode::new(bus, Arc::new(MonotonicClock), &args.vehicle, "sim", stop)?;
-    let config = SimConfig {
+    let mut config = SimConfig {
         scenario: args.scenario.clone(),
         tcp_listen: args.tcp_listen.clone(),
         udp_send: args.udp_send.clone(),
         ..SimConfig::default()
     };
+    if let Some(connection) = &args.follow {
+        config.role = Role::World;
+        config.external.connection = connection.clone();
+        config.external.scene_starts_at_height_m = args.scene_starts_at_height_m;
+        config.validate().map_err(anyhow::Error::msg)?;
+    }
     let summary = trackdrop_sim_service::run(&mut node, &config)?;
     println!(
         "simulated {:.1} s, {} frames{}",

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{FrameSubscriber, Subscriber, Transport};
-use trackdrop_messages::{topics, PayloadPhase, PixelEncoding};
+use trackdrop_messages::{topics, Heartbeat, PayloadPhase, PixelEncoding, ServiceState};
 
 fn scenario(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -158,4 +158,68 @@ fn a_busy_port_or_a_bad_scenario_is_a_clear_error_at_start() {
         said.contains("cannot read scenario /nonexistent/scenario.toml"),
         "{said}"
     );
+}
+
+/// ArduPilot SITL serves one client per serial port, and so does the simulator's vehicle half:
+/// a world pointed at a port another client holds hears nothing and says why; once that client
+/// leaves, the port is the world's and it follows the vehicle.
+#[test]
+fn a_world_on_a_port_another_client_holds_says_so_then_follows_once_it_is_free() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("world-port");
+    let dir = tempfile::tempdir().unwrap();
+    let (vehicle_half, world_half, _bridge) = split_sims_and_bridge(dir.path());
+    let world_text = std::fs::read_to_string(&world_half).unwrap();
+    let connection = world_text
+        .lines()
+        .find_map(|l| l.strip_prefix("connection = \""))
+        .and_then(|l| l.strip_suffix('"'))
+        .unwrap()
+        .to_string();
+    let address = connection.strip_prefix("tcpout:").unwrap().to_string();
+    let bus = IpcBus::open(&vehicle, "test").unwrap();
+    let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
+    let _vehicle_half = named_service(
+        "trackdrop-sim",
+        &vehicle,
+        Some("vehicle-sim"),
+        Some(&vehicle_half),
+    );
+    // Someone else (a bridge on the wrong port, say) takes it first, and is served.
+    let mut squatter = wait_for(Duration::from_secs(20), || {
+        std::net::TcpStream::connect(&address).ok()
+    })
+    .expect("the vehicle half's second port");
+    squatter
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let mut first = [0u8; 1];
+    std::io::Read::read_exact(&mut squatter, &mut first).expect("served MAVLink");
+    assert_eq!(first[0], 0xFD, "a MAVLink 2 frame");
+
+    let _world = named_service("trackdrop-sim", &vehicle, Some("world"), Some(&world_half));
+    let world_state = |heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
+                       wanted: &dyn Fn(&Heartbeat) -> bool| {
+        wait_for(Duration::from_secs(30), || {
+            let mut seen = None;
+            while let Some(h) = heartbeats.try_recv().unwrap() {
+                if h.header.source.as_str() == "world" {
+                    seen = Some(h);
+                }
+            }
+            seen.filter(|h| wanted(h))
+        })
+    };
+    // Said only after 5 s of silence on a connected port: a port that served two clients would
+    // have had the world following by then.
+    let unheard = format!("nothing from {connection} for 5 s: another client on its port?");
+    let waiting = world_state(&mut heartbeats, &|h| {
+        h.state == ServiceState::Degraded && h.reason.as_str() == unheard
+    });
+    assert!(waiting.is_some(), "the world never said the port is silent");
+
+    drop(squatter);
+    let following = world_state(&mut heartbeats, &|h| h.state == ServiceState::Running);
+    let following = following.expect("the world follows once the port is free");
+    assert_eq!(following.reason.as_str(), "");
 }

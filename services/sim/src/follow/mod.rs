@@ -247,10 +247,14 @@ impl Follower {
     /// Why the world cannot render or drop yet, if it cannot.
     pub fn waiting_for(&mut self, now_ns: u64) -> Option<String> {
         if self.autopilot.is_none() {
-            return Some(format!(
-                "no autopilot heartbeat on {}",
-                self.config.connection
-            ));
+            // Short enough for a heartbeat's reason; the log says the rest.
+            return Some(match self.silence_noticed && !self.heard {
+                true => format!(
+                    "nothing from {} for 5 s: another client on its port?",
+                    self.config.connection
+                ),
+                false => format!("no autopilot heartbeat on {}", self.config.connection),
+            });
         }
         if self.origin.is_none() {
             return Some("waiting for the autopilot's EKF origin (GPS_GLOBAL_ORIGIN)".into());

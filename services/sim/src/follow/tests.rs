@@ -388,5 +388,5 @@ fn silence_on_the_port_points_at_sitls_one_client_per_port() {
     );
     assert!(follower
         .waiting_for(6_000_000_000)
-        .is_some_and(|w| w.contains("no autopilot heartbeat")));
+        .is_some_and(|w| w.contains("another client on its port?")));
 }

@@ -223,3 +223,51 @@ fn a_world_on_a_port_another_client_holds_says_so_then_follows_once_it_is_free()
     let following = following.expect("the world follows once the port is free");
     assert_eq!(following.reason.as_str(), "");
 }
+
+/// An autopilot whose simulation runs faster than real time (SITL's `--speedup 4`) cannot be
+/// followed, since the services stamp with this machine's clock: the world reads SIM_SPEEDUP
+/// from a pymavlink SITL stand-in, refuses with a configuration error (the supervisor gives up
+/// instead of restarting it) and says what to do.
+#[test]
+fn a_world_refuses_an_autopilot_that_simulates_faster_than_real_time() {
+    let _serial = serial();
+    let vehicle = unique_vehicle("world-speedup");
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let _peer = Running::spawn(
+        Command::new(python())
+            .arg(peer_script("sitl_parameters.py"))
+            .arg(port.to_string())
+            .args([
+                "SIM_SPEEDUP=4",
+                "SIM_WIND_SPD=0",
+                "SIM_WIND_DIR=180",
+                "SIM_WIND_DIR_Z=0",
+                "SIM_WIND_TURB=0",
+                "SIM_WIND_T=1",
+            ]),
+    );
+    let config = dir.path().join("world.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "scenario = \"{}\"\nrole = \"world\"\n[external]\nconnection = \"tcpout:127.0.0.1:{port}\"\n",
+            scenario("ardupilot-sitl")
+        ),
+    )
+    .unwrap();
+    let log = dir.path().join("world.log");
+    let mut world = Running::spawn(
+        Command::new(bin("trackdrop-sim"))
+            .args(["--vehicle", &vehicle, "--config"])
+            .arg(&config)
+            .stderr(std::fs::File::create(&log).unwrap()),
+    );
+    let status = world.wait_exit(Duration::from_secs(60));
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(status.and_then(|s| s.code()), Some(78), "{stderr}");
+    assert!(
+        stderr.contains("4 times real time") && stderr.contains("--speedup 1"),
+        "{stderr}"
+    );
+}

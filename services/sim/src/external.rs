@@ -14,7 +14,7 @@ use trackdrop_bus::{Publisher, Transport};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_mavlink_link::Link;
 use trackdrop_messages::{topics, ServiceState, SimTruth};
-use trackdrop_runtime::{Outbox, RunError, ServiceNode};
+use trackdrop_runtime::{ConfigError, Outbox, RunError, ServiceNode};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::scene::Scene;
 use trackdrop_sim::track::{TrueState, MAX_EXTRAPOLATION_NS};
@@ -221,7 +221,7 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
     let scenario = scene.wind().mean_ned_m_s;
     let show = |w: Vector3<f64>| format!("({:.1}, {:.1}, {:.1}) m/s NED", w.x, w.y, w.z);
     match (verdict, source) {
-        (Verdict::Refused(why), _) => Err(RunError::Failed(why)),
+        (Verdict::Refused(why), _) => Err(unfollowable(why)),
         (Verdict::Unknown, _) => {
             tracing::warn!(
                 "the autopilot has no SIM_ parameters: its wind cannot be checked; the payload \
@@ -259,7 +259,7 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
             let off = (air.mean_ned_m_s - scenario).norm();
             match off <= WIND_TOLERANCE_M_S {
                 true => Ok(()),
-                false => Err(RunError::Failed(format!(
+                false => Err(unfollowable(format!(
                     "the autopilot's vehicle flies in {} of wind (SIM_WIND_SPD, SIM_WIND_DIR), \
                      the scenario's payload would fall through {}: set the autopilot's wind to \
                      the scenario's, or wind = \"autopilot\" under [external]",
@@ -269,6 +269,15 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
             }
         }
     }
+}
+
+/// The autopilot is set up so that the world cannot follow it: a restart would not change
+/// that, so it is a configuration error (the supervisor gives up and says why).
+fn unfollowable(why: String) -> RunError {
+    RunError::Config(ConfigError::Invalid {
+        path: None,
+        message: why,
+    })
 }
 
 /// The truth at the scene's time, when it is due and the vehicle is known then.

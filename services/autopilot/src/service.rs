@@ -4,9 +4,8 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    MavCmd, MavMessage, MavResult, CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA,
+    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message as _};
 use nalgebra::Vector3;
@@ -712,14 +711,7 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Re
                 }
                 bridge.time_requests.push_back(now);
             }
-            bridge.sender.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                custom_mode: 0,
-                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-                base_mode: MavModeFlag::empty(),
-                system_status: MavState::MAV_STATE_ACTIVE,
-                mavlink_version: 3,
-            }));
+            bridge.sender.send(&outbound::companion_heartbeat());
             next_heartbeat_ns = now + 1_000_000_000;
         }
         node.keep_alive()?;

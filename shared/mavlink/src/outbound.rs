@@ -2,9 +2,9 @@
 //! manager's control) and the primary track for the GCS, as the autopilot expects them.
 
 use mavlink::dialects::ardupilotmega::{
-    CameraTrackingStatusFlags, MavCmd, MavFrame, MavMessage, PositionTargetTypemask,
-    CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    TIMESYNC_DATA,
+    CameraTrackingStatusFlags, MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavState,
+    MavType, PositionTargetTypemask, CAMERA_TRACKING_GEO_STATUS_DATA, COMMAND_LONG_DATA,
+    HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -134,6 +134,20 @@ pub fn guidance(setpoint: &GuidanceSetpoint, target: Target) -> Option<MavMessag
             ..Default::default()
         },
     ))
+}
+
+/// A companion computer's heartbeat (the bridge's, the simulated world's): an autopilot keeps a
+/// link's streams going while it hears one, and a GCS on the same network can tell it from the
+/// autopilot by its type.
+pub fn companion_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
 }
 
 /// A COMMAND_LONG to the autopilot.

@@ -15,9 +15,9 @@ pub mod gripper;
 pub mod params;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, ATTITUDE_DATA,
-    GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
-    LOCAL_POSITION_NED_DATA, SERVO_OUTPUT_RAW_DATA, SIM_STATE_DATA,
+    MavAutopilot, MavMessage, ATTITUDE_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
+    GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+    SERVO_OUTPUT_RAW_DATA, SIM_STATE_DATA,
 };
 use mavlink::{MavHeader, Message as _, MessageData};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -538,7 +538,7 @@ impl Follower {
         let mut events = Vec::new();
         if now_ns >= self.next_heartbeat_ns {
             self.next_heartbeat_ns = now_ns + 1_000_000_000;
-            send(&heartbeat());
+            send(&outbound::companion_heartbeat());
         }
         if !self.heard && !self.silence_noticed && now_ns > self.started_ns + SILENCE_NS {
             self.silence_noticed = true;
@@ -685,19 +685,6 @@ fn physics_state(s: &SIM_STATE_DATA, origin: &Home, t_ns: u64) -> Option<TrueSta
         velocity_ned_m_s: Vector3::new(s.vn, s.ve, s.vd).cast(),
         ned_from_body: UnitQuaternion::from_quaternion(q),
         body_rates_rad_s: Vector3::new(s.xgyro, s.ygyro, s.zgyro).cast(),
-    })
-}
-
-/// The world's heartbeat: a companion computer, so that the autopilot keeps the link's streams
-/// going and a GCS on the same network can tell it from the autopilot.
-fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
     })
 }
 

@@ -1,5 +1,5 @@
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavResult, COMMAND_ACK_DATA, LOCAL_POSITION_NED_DATA,
+    MavCmd, MavResult, MavType, COMMAND_ACK_DATA, LOCAL_POSITION_NED_DATA,
 };
 use trackdrop_mavlink::tlog::{self, TlogRecord};
 

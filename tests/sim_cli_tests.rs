@@ -88,3 +88,42 @@ fn a_missing_scenario_is_a_clear_error() {
         "{stderr}"
     );
 }
+
+/// `trackdrop sim --follow` is the world beside an external autopilot: one whose wind weakens
+/// with height (SITL's default SIM_WIND_T 0), read from a pymavlink SITL stand-in, is refused
+/// with what to set, since the payload falls through a wind that is the same at every height.
+#[test]
+fn following_an_autopilot_whose_wind_changes_with_height_is_refused() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let _peer = Running::spawn(
+        Command::new(python())
+            .arg(peer_script("sitl_parameters.py"))
+            .arg(port.to_string())
+            .args([
+                "SIM_SPEEDUP=1",
+                "SIM_WIND_SPD=3",
+                "SIM_WIND_DIR=270",
+                "SIM_WIND_DIR_Z=0",
+                "SIM_WIND_TURB=0",
+                "SIM_WIND_T=0",
+            ]),
+    );
+    let log = dir.path().join("sim.log");
+    let mut sim = Running::spawn(
+        Command::new(bin("trackdrop"))
+            .args(["sim", "--scenario", &scenario("ardupilot-sitl")])
+            .args(["--vehicle", &unique_vehicle("follow-cli")])
+            .args(["--follow", &format!("tcpout:127.0.0.1:{port}")])
+            .stderr(std::fs::File::create(&log).unwrap()),
+    );
+    let status = sim.wait_exit(std::time::Duration::from_secs(60));
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    assert!(status.is_some_and(|s| !s.success()), "{status:?}: {stderr}");
+    assert!(
+        stderr.contains("the autopilot's wind changes with height (SIM_WIND_T 0)")
+            && stderr.contains("set SIM_WIND_T 1"),
+        "{stderr}"
+    );
+}

@@ -97,9 +97,10 @@ impl Default for ExternalConfig {
 impl ExternalConfig {
     pub fn validate(&self) -> Result<(), String> {
         self.gripper.validate()?;
-        if !(self.rate_hz.is_finite() && (10.0..=400.0).contains(&self.rate_hz)) {
+        if !(self.rate_hz.is_finite() && (50.0..=400.0).contains(&self.rate_hz)) {
             return Err(format!(
-                "external.rate_hz {} is outside 10..400 (the gripper's instant is only as good as it)",
+                "external.rate_hz {} is outside 50..400 (the gripper's instant and the pose between \
+                 frames are only as good as it)",
                 self.rate_hz
             ));
         }

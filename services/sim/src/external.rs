@@ -88,7 +88,7 @@ pub fn run<T: Transport>(
                         altitude_m = origin.altitude_m,
                         "the scene is placed at the autopilot's EKF origin"
                     );
-                    check_home(&scenario.autopilot.home, &origin);
+                    check_scenario_home(&scenario.autopilot.home, &origin);
                 }
                 Event::Air(verdict) => adopt_air(verdict, external.wind, &mut scene)?,
                 Event::Released(state) => {
@@ -192,7 +192,7 @@ pub fn run<T: Transport>(
 /// The scenario's home against where the autopilot put its origin: the scene goes to the
 /// origin either way (the bridge's local frame is there), but a scenario written for another
 /// place says so.
-fn check_home(home: &Wgs84, origin: &Wgs84) {
+fn check_scenario_home(home: &Wgs84, origin: &Wgs84) {
     let off = Home(*origin).to_ned(home);
     if off.xy().norm() > 1.0 || off.z.abs() > 2.0 {
         tracing::warn!(
@@ -293,7 +293,8 @@ fn publish_truth<P: Publisher<SimTruth>>(
     if t + 1e-9 < *next_truth_s {
         return Ok(());
     }
-    *next_truth_s = (*next_truth_s + period_s).max(t);
+    // After a jump, one period on from now: never twice for one instant.
+    *next_truth_s = (*next_truth_s + period_s).max(t + period_s);
     let at = stamp(t);
     let track = follower.track();
     if let (Some(state), Some((gimbal, roll))) = (track.state_at(at), track.gimbal_at(at)) {

@@ -25,6 +25,8 @@ use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::GimbalJoints;
 use trackdrop_mavlink::payload::{GRIPPER_RELEASED_TEXT, GRIPPER_RELEASING_TEXT};
+
+use crate::follow::gripper::{GRIP_RELEASE_PWM, SITL_GRIPPER_SERVO};
 use trackdrop_mavlink::profile::Autopilot as Profile;
 use trackdrop_mavlink::units::{
     cm_s_from_m_s, deg_e7_from_deg, deg_from_deg_e7, mm_from_m, pitch_from_tilt, tilt_from_pitch,
@@ -49,8 +51,9 @@ const STREAMED: [u32; 4] = [30, 32, 33, 285];
 /// The vehicle's status (SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS, GPS_GLOBAL_ORIGIN,
 /// HOME_POSITION, EXTENDED_SYS_STATE), the physics' truth (SIM_STATE) and the servo outputs
 /// (SERVO_OUTPUT_RAW): sent only once asked for, as ArduCopter, whose stream groups all
-/// default to 0 Hz on a companion's port and which streams SIM_STATE in none.
-const ON_REQUEST: [u32; 8] = [1, 24, 147, 49, 242, 245, 108, 36];
+/// default to 0 Hz on a companion's port and which streams SIM_STATE in none. SIM_STATE last,
+/// after the undelayed SERVO_OUTPUT_RAW of its instant, as in the recorded ArduCopter's bursts.
+const ON_REQUEST: [u32; 8] = [1, 24, 147, 49, 242, 245, 36, 108];
 
 /// A message to send, from the autopilot component, `delay_s` from now (sensor latency).
 #[derive(Debug, Clone, PartialEq)]
@@ -387,8 +390,8 @@ impl MavlinkFace {
             // Grabbing again in flight does not bring the payload back.
             MavCmd::MAV_CMD_DO_GRIPPER => MavResult::MAV_RESULT_ACCEPTED,
             MavCmd::MAV_CMD_DO_SET_SERVO
-                if p[0] as u8 == sitl::GRIPPER_SERVO
-                    && (p[1] - f32::from(sitl::GRIPPER_RELEASE_PWM)).abs() < 100.0 =>
+                if p[0] as u8 == SITL_GRIPPER_SERVO
+                    && (p[1] - f32::from(GRIP_RELEASE_PWM)).abs() < 100.0 =>
             {
                 self.release(autopilot, world, &mut extra)
             }
@@ -458,10 +461,16 @@ impl MavlinkFace {
             let Some(period) = self.period_s(id) else {
                 continue;
             };
-            let due = *self.next_due_s.entry(id).or_insert(now);
+            // On the multiples of its period since boot, as ArduPilot sends the messages of one
+            // interval together: SIM_STATE goes out in the same burst as the stamped messages
+            // of its instant. After a stall it catches up from now rather than bursting.
+            let due = *self
+                .next_due_s
+                .entry(id)
+                .or_insert_with(|| (now / period - 1e-6).ceil() * period);
             if now + 1e-9 >= due {
-                // Catch up from now after a stall rather than bursting.
-                self.next_due_s.insert(id, (due + period).max(now));
+                let next = ((now / period + 1e-6).floor() + 1.0) * period;
+                self.next_due_s.insert(id, next);
                 out.extend(self.message(id, autopilot, world));
             }
         }

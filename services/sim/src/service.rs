@@ -80,6 +80,9 @@ impl ServiceConfig for SimConfig {
         if self.role == Role::World {
             self.external.validate()?;
         }
+        if !self.serial_ports.is_empty() && self.role != Role::Vehicle {
+            return Err("serial_ports serve the vehicle half only: set role = \"vehicle\"".into());
+        }
         Ok(())
     }
 }

@@ -291,6 +291,14 @@ impl StreamWatch {
         Some(s.stream)
     }
 
+    /// Whether the stream of message `id` is one the pipeline cannot run without, from now on
+    /// (a follower that falls back to another source).
+    pub fn set_required(&mut self, id: u32, required: bool) {
+        for s in self.streams.iter_mut().filter(|s| s.stream.kind.id == id) {
+            s.stream.required = required;
+        }
+    }
+
     /// A message with id `id` arrived; `good`: it became state (false: it was rejected).
     pub fn arrived(&mut self, id: u32, good: bool, now_ns: u64) {
         if let Some(s) = self.streams.iter_mut().find(|s| s.stream.kind.id == id) {

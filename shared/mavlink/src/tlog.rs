@@ -30,12 +30,13 @@ pub fn read(bytes: &[u8]) -> Result<Vec<TlogRecord>, TlogError> {
         let mut stamp = [0u8; 8];
         stamp.copy_from_slice(&bytes[at..at + 8]);
         let frame = &bytes[at + 8..];
+        if frame.len() < 3 {
+            break;
+        }
         let length = match frame[0] {
             // MAVLink 2: 10 header bytes, the payload, the CRC, a signature if flagged.
-            0xFD if frame.len() > 2 => {
-                12 + usize::from(frame[1]) + if frame[2] & 1 != 0 { 13 } else { 0 }
-            }
-            0xFE if frame.len() > 1 => 8 + usize::from(frame[1]),
+            0xFD => 12 + usize::from(frame[1]) + if frame[2] & 1 != 0 { 13 } else { 0 },
+            0xFE => 8 + usize::from(frame[1]),
             found => return Err(TlogError::NoFrame { at, found }),
         };
         if length > frame.len() {

@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use trackdrop_control::{Rates, ServoState};
+use trackdrop_geometry::frames::wrap_pi;
 use trackdrop_geometry::{GimbalJoints, Pose};
 
 use crate::vehicle::VehicleState;
@@ -146,27 +147,38 @@ impl PlatformTrack {
         })
     }
 
-    /// The joints at `t_ns` and their rates (yaw, tilt), between the samples around it; the
-    /// last ones held past the newest (a servo mount reports what it was told, and holds it).
+    /// The joints at `t_ns` and their rates (yaw, tilt), between the samples around it (yaw the
+    /// short way round); past the newest, held still for up to [`MAX_EXTRAPOLATION_NS`] (a
+    /// servo mount reports what it was told, and holds it); `None` before the first sample or
+    /// further past the last.
     fn joints_at(&self, t_ns: u64) -> Option<(GimbalJoints, f64, (f64, f64))> {
         let (a, b) = bracket(&self.joints, t_ns, |s| s.t_ns)?;
+        if t_ns < a.t_ns {
+            return None;
+        }
+        if t_ns > b.t_ns {
+            return (t_ns - b.t_ns <= MAX_EXTRAPOLATION_NS).then_some((
+                b.joints,
+                b.roll_rad,
+                (0.0, 0.0),
+            ));
+        }
         let f = fraction(a.t_ns, b.t_ns, t_ns);
-        let lerp = |x: f64, y: f64| x + (y - x) * f;
+        let yaw_step = wrap_pi(b.joints.yaw_rad - a.joints.yaw_rad);
+        let tilt_step = b.joints.tilt_rad - a.joints.tilt_rad;
         let joints = GimbalJoints {
-            yaw_rad: lerp(a.joints.yaw_rad, b.joints.yaw_rad),
-            tilt_rad: lerp(a.joints.tilt_rad, b.joints.tilt_rad),
+            yaw_rad: wrap_pi(a.joints.yaw_rad + yaw_step * f),
+            tilt_rad: a.joints.tilt_rad + tilt_step * f,
         };
-        let rates = match b.t_ns.saturating_sub(a.t_ns) {
+        let rates = match b.t_ns - a.t_ns {
             0 => (0.0, 0.0),
             dt => {
                 let dt = dt as f64 * 1e-9;
-                (
-                    (b.joints.yaw_rad - a.joints.yaw_rad) / dt,
-                    (b.joints.tilt_rad - a.joints.tilt_rad) / dt,
-                )
+                (yaw_step / dt, tilt_step / dt)
             }
         };
-        Some((joints, lerp(a.roll_rad, b.roll_rad), rates))
+        let roll = a.roll_rad + (b.roll_rad - a.roll_rad) * f;
+        Some((joints, roll, rates))
     }
 
     /// The gimbal at `t_ns` as a servo state, and its roll.
@@ -261,5 +273,40 @@ mod tests {
         assert!((pose.joints.yaw_rad - 0.15).abs() < 1e-9);
         assert!((pose.joint_rates_rad_s.0 - 1.0).abs() < 1e-6);
         assert_eq!(pose.joint_rates_rad_s.1, 0.0);
+        // Past the last sample the gimbal holds still, briefly, then is not known.
+        let held = track.pose_at(1_150_000_000).unwrap();
+        assert_eq!(held.joints.yaw_rad, 0.2);
+        assert_eq!(held.joint_rates_rad_s, (0.0, 0.0));
+        track.push_state(state(1.3, 10.9, 0.0));
+        assert_eq!(track.pose_at(1_250_000_000), None);
+        assert_eq!(track.pose_at(990_000_000), None);
+    }
+
+    #[test]
+    fn a_pan_across_the_back_goes_the_short_way_round() {
+        let mut track = PlatformTrack::default();
+        for (t_s, yaw) in [(1.0, 3.1), (1.1, -3.1)] {
+            track.push_joints(JointSample {
+                t_ns: (t_s * 1e9) as u64,
+                joints: GimbalJoints {
+                    yaw_rad: yaw,
+                    tilt_rad: 0.5,
+                },
+                roll_rad: 0.0,
+            });
+        }
+        let (gimbal, _) = track.gimbal_at(1_050_000_000).unwrap();
+        // Through pi, not through 0: 2 pi - 6.2 rad in 0.1 s.
+        assert!(
+            gimbal.angles.yaw_rad.abs() > 3.1,
+            "{}",
+            gimbal.angles.yaw_rad
+        );
+        let rate = (2.0 * std::f64::consts::PI - 6.2) / 0.1;
+        assert!(
+            (gimbal.rates.yaw_rad_s - rate).abs() < 1e-6,
+            "{}",
+            gimbal.rates.yaw_rad_s
+        );
     }
 }

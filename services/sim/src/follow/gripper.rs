@@ -1,10 +1,17 @@
 //! The gripper's servo output as the autopilot reports it in SERVO_OUTPUT_RAW: the instant it
 //! reaches the release pulse width is the instant the payload starts to fall. The autopilot
-//! sets the pulse at once (`AP_Gripper_Servo::release`), so the report's own `time_usec` (the
-//! autopilot's microseconds since boot) says when, not the report's arrival.
+//! sets the pulse at once (`AP_Gripper_Servo::release`) and stamps each report with its
+//! microseconds since boot as it sends it, so the pulse changed between the last report that
+//! held and the first that opened, both on the autopilot's clock, not at their arrival.
 
 use mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA;
 use serde::{Deserialize, Serialize};
+
+/// The gripper's output in deploy/ardupilot-sitl.parm (SERVO9, function 28), at ArduPilot's
+/// GRIP_GRAB and GRIP_RELEASE defaults; the simulator's vehicle half drives the same.
+pub const SITL_GRIPPER_SERVO: u8 = 9;
+pub const GRIP_GRAB_PWM: u16 = 1900;
+pub const GRIP_RELEASE_PWM: u16 = 1100;
 
 /// Which output drives the gripper and its two pulse widths.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -12,7 +19,7 @@ use serde::{Deserialize, Serialize};
 pub struct GripperOutput {
     /// SERVOn, 1..=16.
     pub channel: u8,
-    /// ArduPilot's GRIP_GRAB and GRIP_RELEASE (its defaults 1900 and 1100 us).
+    /// ArduPilot's GRIP_GRAB and GRIP_RELEASE.
     pub grab_pwm: u16,
     pub release_pwm: u16,
 }
@@ -20,9 +27,9 @@ pub struct GripperOutput {
 impl Default for GripperOutput {
     fn default() -> Self {
         Self {
-            channel: 9,
-            grab_pwm: 1900,
-            release_pwm: 1100,
+            channel: SITL_GRIPPER_SERVO,
+            grab_pwm: GRIP_GRAB_PWM,
+            release_pwm: GRIP_RELEASE_PWM,
         }
     }
 }

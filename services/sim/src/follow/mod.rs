@@ -65,8 +65,8 @@ pub enum WindSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExternalConfig {
-    /// A MAVLink connection string: ArduPilot SITL's SERIAL2 (`--serial2 tcp:2`) by default,
-    /// as the bridge holds SERIAL0 and SITL serves one client per port.
+    /// A MAVLink connection string: ArduPilot SITL's SERIAL1 (TCP 5762 by SITL's defaults) by
+    /// default, as the bridge holds SERIAL0 and SITL serves one client per port.
     pub connection: String,
     pub gripper: GripperOutput,
     pub wind: WindSource,
@@ -156,6 +156,8 @@ pub struct Follower {
     track: PlatformTrack,
     gimbal: GimbalReader,
     gripper: GripperWatch,
+    /// The last servo report that held the payload.
+    held_ns: Option<u64>,
     /// The gripper's opening instant, waiting for the state after it.
     opening_ns: Option<u64>,
     releasing_said_ns: Option<u64>,
@@ -215,6 +217,7 @@ impl Follower {
             track: PlatformTrack::default(),
             gimbal: GimbalReader::default(),
             gripper: GripperWatch::default(),
+            held_ns: None,
             opening_ns: None,
             releasing_said_ns: None,
             gripper_noticed: false,
@@ -249,7 +252,13 @@ impl Follower {
     pub fn waiting_for(&mut self, now_ns: u64) -> Option<String> {
         if self.autopilot.is_none() {
             // Short enough for a heartbeat's reason; the log says the rest.
-            return Some(match self.silence_noticed && !self.heard {
+            if self.heard {
+                return Some(format!(
+                    "an autopilot of unknown conventions on {}",
+                    self.config.connection
+                ));
+            }
+            return Some(match self.silence_noticed {
                 true => format!(
                     "nothing from {} for 5 s: another client on its port?",
                     self.config.connection
@@ -312,7 +321,7 @@ impl Follower {
                 true
             }
             MavMessage::HOME_POSITION(h) => {
-                self.check_home(h, &mut events);
+                self.check_ground(h, &mut events);
                 true
             }
             MavMessage::PARAM_VALUE(v) => {
@@ -326,7 +335,11 @@ impl Follower {
                 }
                 true
             }
-            MavMessage::COMMAND_ACK(ack) => {
+            // Another client's answer (a port shared as the simulator's vehicle half shares
+            // them) is not ours; ArduPilot answers on the command's own link only.
+            MavMessage::COMMAND_ACK(ack)
+                if ack.target_component == 0 || ack.target_component == WORLD_COMPONENT =>
+            {
                 if let Some(event) = self
                     .commands
                     .acknowledged(ack.command, ack.result, arrival_ns)
@@ -383,6 +396,9 @@ impl Follower {
             }
             self.truth = TruthSource::Physics;
             self.track = PlatformTrack::default();
+            self.streams.set_required(SIM_STATE_DATA::ID, true);
+            self.streams
+                .set_required(LOCAL_POSITION_NED_DATA::ID, false);
         }
         let Some(origin) = self.origin else {
             return true;
@@ -451,10 +467,18 @@ impl Follower {
         s: &SERVO_OUTPUT_RAW_DATA,
         events: &mut Vec<Event>,
     ) -> bool {
-        let boot_ms = self.full_boot_ms(s.time_usec);
-        let stamp = self.stamp(boot_ms, arrival_ns) + u64::from(s.time_usec % 1000) * 1000;
+        let boot_us = self.full_boot_us(s.time_usec);
+        let stamp = self.stamp((boot_us / 1000) as u32, arrival_ns) + (boot_us % 1000) * 1000;
         match self.gripper.read(&self.config.gripper, s) {
-            Reading::Opened => self.opening_ns = Some(stamp),
+            Reading::Held => self.held_ns = Some(stamp),
+            // `time_usec` is when the report went out (`send_servo_output_raw`); the pulse
+            // changed after the last report that held: halfway, within half a period.
+            Reading::Opened => {
+                self.opening_ns = Some(match self.held_ns {
+                    Some(held) if held < stamp => held + (stamp - held) / 2,
+                    _ => stamp,
+                })
+            }
             Reading::Undriven if !self.gripper_noticed => {
                 self.gripper_noticed = true;
                 events.push(Event::Notice(format!(
@@ -468,21 +492,21 @@ impl Follower {
         true
     }
 
-    /// SERVO_OUTPUT_RAW's 32-bit microseconds wrap every 71 minutes: their milliseconds, in the
-    /// wrap nearest the last boot time seen.
-    fn full_boot_ms(&self, time_usec: u32) -> u32 {
-        let ms = u64::from(time_usec / 1000);
-        let wrap_ms = (1u64 << 32) / 1000;
+    /// SERVO_OUTPUT_RAW's 32-bit microseconds since boot wrap every 71.6 minutes: in full, in
+    /// the wrap nearest the last boot time seen (the first ones are taken as they are).
+    fn full_boot_us(&self, time_usec: u32) -> u64 {
+        const WRAP_US: u64 = 1 << 32;
+        let us = u64::from(time_usec);
         let Some((_, last_ms, _)) = self.last_stamped else {
-            return ms as u32;
+            return us;
         };
-        let last = u64::from(last_ms);
-        let base = last - last % wrap_ms;
-        [base.saturating_sub(wrap_ms), base, base + wrap_ms]
+        let last = u64::from(last_ms) * 1000;
+        let base = last - last % WRAP_US;
+        [base.saturating_sub(WRAP_US), base, base + WRAP_US]
             .into_iter()
-            .map(|b| b + ms)
+            .map(|b| b + us)
             .min_by_key(|candidate| candidate.abs_diff(last))
-            .unwrap_or(ms) as u32
+            .unwrap_or(us)
     }
 
     fn place(&mut self, o: &GPS_GLOBAL_ORIGIN_DATA, events: &mut Vec<Event>) {
@@ -507,7 +531,7 @@ impl Follower {
         }
     }
 
-    fn check_home(&mut self, h: &HOME_POSITION_DATA, events: &mut Vec<Event>) {
+    fn check_ground(&mut self, h: &HOME_POSITION_DATA, events: &mut Vec<Event>) {
         let Some(origin) = self.origin else {
             return;
         };
@@ -610,6 +634,8 @@ impl Follower {
             return;
         }
         self.truth = TruthSource::Estimate;
+        self.streams.set_required(SIM_STATE_DATA::ID, false);
+        self.streams.set_required(LOCAL_POSITION_NED_DATA::ID, true);
         events.push(Event::Notice(
             "the autopilot sends no SIM_STATE: following its estimate (ATTITUDE and \
              LOCAL_POSITION_NED), which stands in for the truth; the miss is measured against \

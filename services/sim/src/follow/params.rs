@@ -112,7 +112,7 @@ impl SitlParams {
         let Some(&speedup) = self.values.get(SPEEDUP) else {
             return Some(Verdict::Unknown);
         };
-        if speedup > 1.0 {
+        if speedup != 1.0 {
             return Some(Verdict::Refused(format!(
                 "the autopilot simulates at {speedup} times real time (SIM_SPEEDUP, --speedup): \
                  the services stamp with this machine's clock, so the world follows real time \
@@ -121,11 +121,12 @@ impl SitlParams {
         }
         let value = |name| f64::from(self.values.get(name).copied().unwrap_or(0.0));
         let speed = value(WIND_SPEED);
-        if speed > 0.0 && self.values.get(WIND_PROFILE) != Some(&UNIFORM_PROFILE) {
+        let profile = self.values.get(WIND_PROFILE);
+        if speed > 0.0 && profile != Some(&UNIFORM_PROFILE) {
+            let profile = profile.map_or("unanswered".into(), |p| p.to_string());
             return Some(Verdict::Refused(format!(
-                "the autopilot's wind changes with height (SIM_WIND_T {}), the world's is the same \
-                 at every height: set SIM_WIND_T 1",
-                value(WIND_PROFILE)
+                "the autopilot's wind changes with height (SIM_WIND_T {profile}), the world's is \
+                 the same at every height: set SIM_WIND_T 1"
             )));
         }
         let (from, up) = (value(WIND_FROM).to_radians(), value(WIND_UP).to_radians());

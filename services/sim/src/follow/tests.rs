@@ -332,6 +332,19 @@ fn without_sim_state_the_estimate_stands_in_with_a_warning() {
     });
     assert!(sent.iter().any(|m| matches!(m,
         MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && c.param1 == 108.0)));
+    // The bridge's answer on a shared port is not the world's.
+    follower.handle(
+        at(3),
+        header,
+        &MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            result: MavResult::MAV_RESULT_DENIED,
+            target_component: 191,
+            ..Default::default()
+        }),
+    );
+    follower.poll(at(3), |_| true);
+    assert_eq!(follower.truth_source(), TruthSource::Waiting);
     // An autopilot without the message in its map denies it.
     follower.handle(
         at(3),
@@ -373,6 +386,8 @@ fn without_sim_state_the_estimate_stands_in_with_a_warning() {
     let state = follower.track().latest_state().copied().unwrap();
     assert!((state.position_ned_m - Vector3::new(5.0, -2.0, -20.0)).norm() < 1e-3);
     assert!((state.ned_from_body.euler_angles().2 - 0.5).abs() < 1e-6);
+    // The refused SIM_STATE no longer holds the world back: it runs on the estimate.
+    assert_eq!(follower.waiting_for(at(40)), None);
 }
 
 #[test]

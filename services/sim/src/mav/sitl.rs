@@ -15,11 +15,7 @@ use trackdrop_geometry::geodesy::Home;
 use trackdrop_mavlink::units::deg_e7_from_deg;
 use trackdrop_sim::world::World;
 
-/// SERVOn_FUNCTION 28 (gripper) on this output, at ArduPilot's GRIP_GRAB and GRIP_RELEASE
-/// defaults.
-pub const GRIPPER_SERVO: u8 = 9;
-pub const GRIPPER_GRAB_PWM: u16 = 1900;
-pub const GRIPPER_RELEASE_PWM: u16 = 1100;
+use crate::follow::gripper::{GRIP_GRAB_PWM, GRIP_RELEASE_PWM};
 
 /// The physics' truth: attitude, body rates, specific force in the body frame, position
 /// (ArduPilot fills the float latitude and longitude with degrees times 1e7 too), altitude
@@ -61,7 +57,8 @@ pub fn sim_state(world: &World, home: &Home) -> MavMessage {
     })
 }
 
-/// The outputs: four motors (1000 us disarmed, a hover's 1500 armed) and the gripper.
+/// The outputs: four motors (1000 us disarmed, a hover's 1500 armed) and the gripper on
+/// SERVO9 (`SITL_GRIPPER_SERVO`).
 pub fn servo_output(world: &World, armed: bool, gripper_open: bool) -> MavMessage {
     let motor = if armed { 1500 } else { 1000 };
     MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
@@ -72,8 +69,8 @@ pub fn servo_output(world: &World, armed: bool, gripper_open: bool) -> MavMessag
         servo3_raw: motor,
         servo4_raw: motor,
         servo9_raw: match gripper_open {
-            true => GRIPPER_RELEASE_PWM,
-            false => GRIPPER_GRAB_PWM,
+            true => GRIP_RELEASE_PWM,
+            false => GRIP_GRAB_PWM,
         },
         port: 0,
         ..Default::default()
@@ -104,4 +101,66 @@ pub fn param_value(request: &PARAM_REQUEST_READ_DATA, world: &World) -> Option<M
         param_id: request.param_id,
         param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use mavlink::dialects::ardupilotmega::PARAM_REQUEST_READ_DATA;
+    use trackdrop_sim::scenario::Scenario;
+
+    use super::*;
+    use crate::follow::params::{SitlParams, Verdict};
+
+    fn world() -> World {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/drop-20m.toml"
+        );
+        let scenario = Scenario::load(std::path::Path::new(path)).unwrap();
+        World::new(scenario.world, scenario.seed)
+    }
+
+    /// The vehicle half says its wind as SITL would be set for it, and the world's reading of
+    /// SITL's parameters gives the scenario's wind back: one sign wrong on either side and it
+    /// blows the other way.
+    #[test]
+    fn the_world_reads_back_the_wind_the_vehicle_half_says() {
+        let world = world();
+        let mut params = SitlParams::default();
+        for request in params.requests(0, 1, 1) {
+            let MavMessage::PARAM_REQUEST_READ(r) = request else {
+                panic!("{request:?}");
+            };
+            let Some(MavMessage::PARAM_VALUE(v)) = param_value(&r, &world) else {
+                panic!("no answer to {:?}", r.param_id.to_str());
+            };
+            assert_eq!(v.param_index, u16::MAX, "the index -1 echoed");
+            assert!(params.answered(&v));
+        }
+        let Some(Verdict::Simulated(air)) = params.verdict(0) else {
+            panic!("{:?}", params.verdict(0));
+        };
+        let wanted = world.config().wind.mean_ned_m_s;
+        assert!(
+            (air.mean_ned_m_s - wanted).norm() < 1e-5,
+            "{} against {wanted}",
+            air.mean_ned_m_s
+        );
+        let unknown = PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            param_id: "SIM_NOPE".into(),
+            ..Default::default()
+        };
+        assert_eq!(param_value(&unknown, &world), None);
+    }
+
+    #[test]
+    fn the_gripper_output_opens_at_the_release_command() {
+        let world = world();
+        let pwm = |open| match servo_output(&world, true, open) {
+            MavMessage::SERVO_OUTPUT_RAW(s) => s.servo9_raw,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!((pwm(false), pwm(true)), (GRIP_GRAB_PWM, GRIP_RELEASE_PWM));
+    }
 }

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs every fuzz target (fuzz/, bodies in shared/fuzzing) for a bounded time under libFuzzer
+# Runs every fuzz target (fuzz/, bodies in fuzzing/) for a bounded time under libFuzzer
 # with AddressSanitizer, and prints a table: target, seconds, executions, crashes.
 # New inputs go to target/fuzz-corpus/TARGET, the kept ones in fuzz/corpus/TARGET are read
 # only; a crash leaves its input in fuzz/artifacts/TARGET and fails the run. Needs nightly and

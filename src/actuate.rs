@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{recv_timeout, Subscriber, Transport};
-use trackdrop_gimbal::BENCH_GIMBAL;
+use trackdrop_messages::BENCH_GIMBAL;
 use trackdrop_messages::{
     topics, BenchTakeover, CommandAck, GimbalMode, GimbalRateCommand, GimbalState,
     GuidanceSetpoint, Heartbeat, Message, Name, OperatorAction, OperatorCommand, PayloadState,

@@ -115,18 +115,7 @@ impl Flight {
                     self.commands.push((stamp, update));
                 }
             }
-            t if t == topics::RELEASE_PLAN.name() => {
-                match v["state"].as_str() {
-                    Some("Approaching") => self.event(stamp, "approach", String::new()),
-                    Some("Armed") => self.event(stamp, "armed on the line", String::new()),
-                    Some("Refused") => {
-                        let why = v["refusal"].as_str().unwrap_or("?").to_owned();
-                        *self.refusals.entry(why).or_default() += 1;
-                    }
-                    _ => {}
-                }
-                self.last_plan = Some(v);
-            }
+            t if t == topics::RELEASE_PLAN.name() => self.plan(stamp, v),
             t if t == topics::OPERATOR_COMMAND.name() => {
                 let action = v["action"].as_str().unwrap_or("?").to_lowercase();
                 let what = if action == "abort" {
@@ -155,35 +144,9 @@ impl Flight {
                 );
                 self.impact = Some(v);
             }
-            t if t == topics::COMMAND_ACK.name() => {
-                let what = v["what"].as_str().unwrap_or("?").to_owned();
-                let outcome = v["outcome"].as_str().unwrap_or("?").to_owned();
-                if what == "release" {
-                    let attempts = v["attempts"].as_u64().unwrap_or(0);
-                    let event = match outcome.as_str() {
-                        "Accepted" => "release accepted by the autopilot",
-                        "InProgress" => "release in progress on the autopilot",
-                        _ => "release not accepted",
-                    };
-                    self.event(stamp, event, format!("{outcome}, {attempts} sent"));
-                }
-                *self.acks.entry((what, outcome)).or_default() += 1;
-            }
+            t if t == topics::COMMAND_ACK.name() => self.ack(stamp, &v),
             t if t == topics::PAYLOAD.name() && v["state"] == "Released" => {
-                let released = v["released_ns"].as_u64().unwrap_or(stamp);
-                let requested = v["requested_ns"].as_u64().unwrap_or(0);
-                let after = match requested {
-                    0 => String::new(),
-                    r => format!(
-                        ", {:.0} ms after the command",
-                        released.saturating_sub(r) as f64 * 1e-6
-                    ),
-                };
-                self.event(
-                    released,
-                    "payload released (autopilot)",
-                    format!("{}{after}", v["evidence"].as_str().unwrap_or("?")),
-                );
+                self.payload_released(stamp, &v)
             }
             t if t == topics::HEARTBEAT.name() => {
                 if let Some(source) = v["header"]["source"].as_str() {
@@ -192,6 +155,53 @@ impl Flight {
             }
             _ => {}
         }
+    }
+}
+
+impl Flight {
+    fn plan(&mut self, stamp: u64, v: Value) {
+        match v["state"].as_str() {
+            Some("Approaching") => self.event(stamp, "approach", String::new()),
+            Some("Armed") => self.event(stamp, "armed on the line", String::new()),
+            Some("Refused") => {
+                let why = v["refusal"].as_str().unwrap_or("?").to_owned();
+                *self.refusals.entry(why).or_default() += 1;
+            }
+            _ => {}
+        }
+        self.last_plan = Some(v);
+    }
+
+    fn ack(&mut self, stamp: u64, v: &Value) {
+        let what = v["what"].as_str().unwrap_or("?").to_owned();
+        let outcome = v["outcome"].as_str().unwrap_or("?").to_owned();
+        if what == "release" {
+            let attempts = v["attempts"].as_u64().unwrap_or(0);
+            let event = match outcome.as_str() {
+                "Accepted" => "release accepted by the autopilot",
+                "InProgress" => "release in progress on the autopilot",
+                _ => "release not accepted",
+            };
+            self.event(stamp, event, format!("{outcome}, {attempts} sent"));
+        }
+        *self.acks.entry((what, outcome)).or_default() += 1;
+    }
+
+    fn payload_released(&mut self, stamp: u64, v: &Value) {
+        let released = v["released_ns"].as_u64().unwrap_or(stamp);
+        let requested = v["requested_ns"].as_u64().unwrap_or(0);
+        let after = match requested {
+            0 => String::new(),
+            r => format!(
+                ", {:.0} ms after the command",
+                released.saturating_sub(r) as f64 * 1e-6
+            ),
+        };
+        self.event(
+            released,
+            "payload released (autopilot)",
+            format!("{}{after}", v["evidence"].as_str().unwrap_or("?")),
+        );
     }
 }
 
@@ -212,8 +222,6 @@ fn latency_row(name: &str, mut ms: Vec<f64>) -> String {
 }
 
 fn render(flight: &Flight, log: &Path) -> String {
-    let start = flight.start_ns.unwrap_or(0);
-    let at = |ns: u64| ns.saturating_sub(start) as f64 * 1e-9;
     let mut out = String::new();
     let _ = writeln!(out, "# Flight report: {}\n", log.display());
     let _ = writeln!(out, "{} messages", flight.messages);
@@ -223,6 +231,17 @@ fn render(flight: &Flight, log: &Path) -> String {
             "\nThe log ends early (its recorder did not close it): {why}"
         );
     }
+    engagement(&mut out, flight);
+    latency(&mut out, flight);
+    frames(&mut out, flight);
+    topics_and_services(&mut out, flight);
+    out
+}
+
+/// The timeline, the impact against the plan, the refusals.
+fn engagement(out: &mut String, flight: &Flight) {
+    let start = flight.start_ns.unwrap_or(0);
+    let at = |ns: u64| ns.saturating_sub(start) as f64 * 1e-9;
     let _ = writeln!(
         out,
         "\n## Engagement\n\n| t (s) | event | |\n|---:|---|---|"
@@ -285,7 +304,9 @@ fn render(flight: &Flight, log: &Path) -> String {
             let _ = writeln!(out, "- {why}: {n}");
         }
     }
+}
 
+fn latency(out: &mut String, flight: &Flight) {
     let _ = writeln!(
         out,
         "\n## Latency\n\nFrom message stamps: a command counts once, the first that follows a \
@@ -318,7 +339,10 @@ fn render(flight: &Flight, log: &Path) -> String {
     out.push_str(&latency_row("frame on the bus -> gimbal command", from_bus));
     out.push_str(&latency_row("capture -> gimbal command", from_capture));
     out.push_str(&latency_row("capture -> frame on the bus (camera)", camera));
+}
 
+/// Frames recorded against published, and the detector's share of them.
+fn frames(out: &mut String, flight: &Flight) {
     let mut seqs = flight.frame_seqs.clone();
     seqs.sort_unstable();
     seqs.dedup();
@@ -343,7 +367,10 @@ fn render(flight: &Flight, log: &Path) -> String {
             (recorded - processed) as f64 * 100.0 / recorded.max(1) as f64
         );
     }
+}
 
+/// Every topic's rate, the autopilot's answers, each service's last heartbeat and rejections.
+fn topics_and_services(out: &mut String, flight: &Flight) {
     let _ = writeln!(
         out,
         "\n## Topics\n\n| topic | messages | rate Hz |\n|---|---:|---:|"
@@ -407,7 +434,6 @@ fn render(flight: &Flight, log: &Path) -> String {
             rejections.join("\n")
         );
     }
-    out
 }
 
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {

@@ -70,7 +70,7 @@ fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>>
     Ok(Box::new(observations.into_iter().map(
         move |(number, o)| {
             let line = o.map(|o| {
-                let fused = trackdrop_fusion_service::observation(&o);
+                let fused = trackdrop_fusion::messages::observation(&o);
                 Record {
                     stamp_ns: Some(fused.stamp_ns),
                     point_ned_m: Some(fused.point_ned_m.into()),
@@ -202,7 +202,8 @@ pub fn fuse(
             };
             Ok(json!({ "stamp_ns": stamp_ns, "outcome": outcome, "primary": primary }))
         });
-        let mut record = record.unwrap_or_else(|e| json!({ "error": format!("{e:#}") }));
+        let mut record =
+            record.unwrap_or_else(|e| json!({ "error": trackdrop_runtime::one_line(e.as_ref()) }));
         record["line"] = json!(number);
         writeln!(writer, "{record}")?;
     }

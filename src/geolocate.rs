@@ -46,7 +46,8 @@ pub fn run(input: Option<PathBuf>) -> anyhow::Result<()> {
         let result = serde_json::from_str::<Request>(&line)
             .map_err(anyhow::Error::from)
             .and_then(|request| located(&request, &mut cameras));
-        let mut record = result.unwrap_or_else(|e| json!({ "error": format!("{e:#}") }));
+        let mut record =
+            result.unwrap_or_else(|e| json!({ "error": trackdrop_runtime::one_line(e.as_ref()) }));
         record["line"] = json!(index + 1);
         writeln!(out, "{record}")?;
     }

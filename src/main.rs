@@ -210,7 +210,7 @@ fn report(result: anyhow::Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", trackdrop_runtime::one_line(e.as_ref()));
             ExitCode::FAILURE
         }
     }

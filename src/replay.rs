@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{Publisher, Transport};
+use trackdrop_fusion::messages::{observation, tracks_message};
 use trackdrop_fusion::tracker::Tracker;
-use trackdrop_fusion_service::{observation, tracks_message, FusionConfig};
+use trackdrop_fusion::FusionConfig;
 use trackdrop_messages::{topics, visit_topic, Message, Observation, Topic, TopicVisitor, Tracks};
 use trackdrop_record::{decode, LogReader};
 
@@ -115,7 +116,10 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
             Ok(()) => sent += 1,
             Err(e) => {
                 failed += 1;
-                eprintln!("skipped a record on {topic}: {e:#}");
+                eprintln!(
+                    "skipped a record on {topic}: {}",
+                    trackdrop_runtime::one_line(e.as_ref())
+                );
             }
         }
     }

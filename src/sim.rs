@@ -4,19 +4,14 @@
 //! allows.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
 use opencv::core::Vector;
 use opencv::imgcodecs;
 use trackdrop_ballistics::dispersion::Dispersion;
-use trackdrop_bus::ipc::IpcBus;
 use trackdrop_render::SimCamera;
-use trackdrop_runtime::ServiceConfig;
-use trackdrop_runtime::{MonotonicClock, ServiceNode, StopFlag};
 use trackdrop_sim::scenario::{run_scripted, run_scripted_with, Scenario};
-use trackdrop_sim_service::{Role, SimConfig};
 
 #[derive(clap::Args)]
 pub struct SimArgs {
@@ -61,32 +56,51 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     if args.fast {
         return fast(args);
     }
-    let bus = IpcBus::open(&args.vehicle, "sim")?;
-    let stop = StopFlag::on_signals().context("cannot install signal handlers")?;
-    let mut node = ServiceNode::new(bus, Arc::new(MonotonicClock), &args.vehicle, "sim", stop)?;
-    let mut config = SimConfig {
-        scenario: args.scenario.clone(),
-        tcp_listen: args.tcp_listen.clone(),
-        udp_send: args.udp_send.clone(),
-        ..SimConfig::default()
-    };
-    if let Some(connection) = &args.follow {
-        config.role = Role::World;
-        config.external.connection = connection.clone();
-        config.external.scene_starts_at_height_m = args.scene_starts_at_height_m;
-        config.validate().map_err(anyhow::Error::msg)?;
+    // The simulator service itself runs, with a config from these arguments: the scenario's
+    // path absolute, as a config file's paths are relative to its own folder.
+    let scenario = std::path::absolute(&args.scenario)
+        .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
+    let mut config = toml::Table::new();
+    config.insert("scenario".into(), scenario.display().to_string().into());
+    for (key, value) in [
+        ("tcp_listen", &args.tcp_listen),
+        ("udp_send", &args.udp_send),
+    ] {
+        if let Some(value) = value {
+            config.insert(key.into(), value.clone().into());
+        }
     }
-    let summary = trackdrop_sim_service::run(&mut node, &config)?;
-    println!(
-        "simulated {:.1} s, {} frames{}",
-        summary.sim_time_s,
-        summary.frames,
-        summary
-            .miss_m
-            .map(|m| format!(", payload landed {m:.2} m from the target"))
-            .unwrap_or_default()
-    );
-    Ok(())
+    if let Some(connection) = &args.follow {
+        config.insert("role".into(), "world".into());
+        let mut external = toml::Table::new();
+        external.insert("connection".into(), connection.clone().into());
+        if let Some(height) = args.scene_starts_at_height_m {
+            external.insert("scene_starts_at_height_m".into(), height.into());
+        }
+        config.insert("external".into(), external.into());
+    }
+    let file = tempfile::Builder::new()
+        .prefix("trackdrop-sim-")
+        .suffix(".toml")
+        .tempfile()
+        .context("cannot write the simulator's config")?;
+    std::fs::write(file.path(), toml::to_string(&config)?)
+        .context("cannot write the simulator's config")?;
+    let binary = trackdrop_supervision::child::resolve_binary(Path::new("trackdrop-sim"))
+        .map_err(anyhow::Error::msg)?;
+    // Signals reach the whole foreground process group, so the simulator stops with us.
+    let status = std::process::Command::new(binary)
+        .arg("--config")
+        .arg(file.path())
+        .args(["--vehicle", &args.vehicle])
+        .status()
+        .context("cannot start trackdrop-sim")?;
+    drop(file);
+    match status.code() {
+        Some(0) => Ok(()),
+        Some(code) => std::process::exit(code),
+        None => anyhow::bail!("trackdrop-sim ended by a signal ({status})"),
+    }
 }
 
 fn fast(args: &SimArgs) -> anyhow::Result<()> {

@@ -14,13 +14,15 @@ use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::FilterSpec;
-use trackdrop_gimbal::{Pointing, PointingConfig};
 use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
 use trackdrop_mavlink::profile::Autopilot as AutopilotProfile;
 use trackdrop_mavlink::state::heading_rad;
 use trackdrop_mavlink::Target;
-use trackdrop_messages::{RefusalReason, TrackStatus};
-use trackdrop_planner::decision::{Inputs, Planner, PlannerConfig};
+use trackdrop_messages::{
+    GuidanceSetpoint, Observation, RefusalReason, Track, TrackStatus, Tracks,
+};
+use trackdrop_planning::decision::{Inputs, Planner, PlannerConfig};
+use trackdrop_pointing::{Pointing, PointingConfig};
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
@@ -43,6 +45,77 @@ const VEHICLE: &str = "eval";
 /// The simulator's autopilot, whose conventions the bridge would apply.
 const ARDUCOPTER: AutopilotProfile = AutopilotProfile::ArduCopter;
 const UNIX_MS: u64 = 1_700_000_000_000;
+
+/// The observations into the tracker as the fusion service takes them; its tracks after the
+/// last, if there was one.
+fn fuse(
+    tracker: &mut Tracker,
+    observations: &[Observation],
+    now: u64,
+    taken: &mut u64,
+) -> Option<Tracks> {
+    let mut tracks = None;
+    for o in observations {
+        tracker.observe(&trackdrop_fusion::messages::observation(o));
+        *taken += 1;
+        tracker.maintain(now);
+        tracks = Some(trackdrop_fusion::messages::tracks_message(
+            tracker, now, *taken,
+        ));
+    }
+    tracks
+}
+
+/// The operator at the ground station, who authorizes the confirmed primary track, and a new
+/// one if the target is re-acquired under another id (as `trackdrop authorize --follow`).
+struct Operator {
+    key: SigningKey,
+    authorized: Option<u32>,
+    nonce: u64,
+}
+
+impl Operator {
+    fn follow(
+        &mut self,
+        primary: Option<&Track>,
+        authorizer: &mut Authorizer,
+    ) -> anyhow::Result<()> {
+        if let Some(p) = primary.filter(|p| p.status == TrackStatus::Confirmed) {
+            if self.authorized != Some(p.id) {
+                self.nonce += 1;
+                let expires = UNIX_MS + 3_600_000;
+                let command = sign_authorization(&self.key, 1, VEHICLE, p.id, self.nonce, expires);
+                authorizer.apply(&command, UNIX_MS)?;
+                self.authorized = Some(p.id);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The planner's guidance as the bridge flies it: GUIDED asked for, the heading held unless
+/// the planner gives one.
+fn fly(
+    guidance: &GuidanceSetpoint,
+    heading_rad: Option<f64>,
+    now: u64,
+    engagement: &mut Engagement,
+    autopilot: &mut Autopilot,
+    world: &World,
+) {
+    if let Ok(steering) = engagement.steer(guidance, heading_rad, Some(ARDUCOPTER), now) {
+        if steering.mode_request.is_some() {
+            autopilot.set_mode(FlightMode::Guided, world);
+        }
+        let s = steering.setpoint;
+        let setpoint = Setpoint::Velocity {
+            velocity_ned_m_s: s.velocity_ned_m_s.into(),
+            yaw_rad: s.yaw_rad.is_finite().then_some(s.yaw_rad),
+        };
+        // Refused only outside GUIDED, which was just set.
+        let _ = autopilot.guide(setpoint, world);
+    }
+}
 
 fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<Ending> {
     let scenario = Scenario {
@@ -76,9 +149,12 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
     let latency_s = planner_config.release_latency_s;
     let mut release_at: Option<f64> = None;
     let mut planner = Planner::new(planner_config);
-    let key = SigningKey::from_bytes(&[5u8; 32]);
-    let mut authorizer = Authorizer::new(VEHICLE, &[OperatorKey::of(1, &key)])?;
-    let (mut authorized, mut nonce) = (None, 0);
+    let mut operator = Operator {
+        key: SigningKey::from_bytes(&[5u8; 32]),
+        authorized: None,
+        nonce: 0,
+    };
+    let mut authorizer = Authorizer::new(VEHICLE, &[OperatorKey::of(1, &operator.key)])?;
     let mut tracks = None;
     let mut taken = 0;
     let mut last_refusal = RefusalReason::NoConfirmedTrack;
@@ -87,14 +163,8 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
     while world.time_s() < limit_s {
         let t = world.time_s();
         let now = ns(t);
-        for o in sensing.step(&mut world)?.observations {
-            tracker.observe(&trackdrop_fusion_service::observation(&o));
-            taken += 1;
-            tracker.maintain(now);
-            tracks = Some(trackdrop_fusion_service::tracks_message(
-                &tracker, now, taken,
-            ));
-        }
+        let observations = sensing.step(&mut world)?.observations;
+        tracks = fuse(&mut tracker, &observations, now, &mut taken).or(tracks);
         if k % control_every == 0 {
             let (_, rates) = pointing.command(
                 now,
@@ -107,17 +177,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                 tilt_rad_s: rates.tilt_rad_s,
             }));
             let primary = tracks.as_ref().and_then(|t| t.primary().copied());
-            // The operator authorizes the confirmed primary track, and a new one if the target
-            // is re-acquired under another id (as `trackdrop authorize --follow`).
-            if let Some(p) = primary.filter(|p| p.status == TrackStatus::Confirmed) {
-                if authorized != Some(p.id) {
-                    nonce += 1;
-                    let expires = UNIX_MS + 3_600_000;
-                    let command = sign_authorization(&key, 1, VEHICLE, p.id, nonce, expires);
-                    authorizer.apply(&command, UNIX_MS)?;
-                    authorized = Some(p.id);
-                }
-            }
+            operator.follow(primary.as_ref(), &mut authorizer)?;
             let decision = planner.step(
                 &Inputs {
                     now_ns: now,
@@ -133,20 +193,8 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
                 last_refusal = decision.plan.refusal;
             }
             if let Some(g) = decision.guidance {
-                // As the bridge flies it: the heading held unless the planner gives one.
                 let heading = sensing.uav.as_ref().map(heading_rad);
-                if let Ok(steering) = engagement.steer(&g, heading, Some(ARDUCOPTER), now) {
-                    if steering.mode_request.is_some() {
-                        autopilot.set_mode(FlightMode::Guided, &world);
-                    }
-                    let s = steering.setpoint;
-                    let setpoint = Setpoint::Velocity {
-                        velocity_ned_m_s: s.velocity_ned_m_s.into(),
-                        yaw_rad: s.yaw_rad.is_finite().then_some(s.yaw_rad),
-                    };
-                    // Refused only outside GUIDED, which was just set.
-                    let _ = autopilot.guide(setpoint, &world);
-                }
+                fly(&g, heading, now, &mut engagement, &mut autopilot, &world);
             }
             if decision.release.is_some() {
                 release_at.get_or_insert(t + latency_s);

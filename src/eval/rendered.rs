@@ -43,7 +43,7 @@ pub fn observe(scenario: &Scenario) -> anyhow::Result<Vec<Simulated>> {
                 truth_by_frame.get(&o.frame_seq).with_context(|| {
                     format!("an observation of frame {}, never exposed", o.frame_seq)
                 })?;
-            let observation = trackdrop_fusion_service::observation(&o);
+            let observation = trackdrop_fusion::messages::observation(&o);
             out.push(Simulated {
                 error_m: (observation.point_ned_m - truth_ned_m).xy().norm(),
                 observation,

@@ -6,7 +6,7 @@
 
 use std::collections::VecDeque;
 
-use trackdrop_geolocator::{LocateConfig, Locator};
+use trackdrop_geolocation::{LocateConfig, Locator};
 use trackdrop_messages::{Detections, GimbalState, Observation, UavState};
 use trackdrop_perception::ColourDetector;
 use trackdrop_render::SimCamera;
@@ -117,7 +117,7 @@ impl Sensing {
                 ..Default::default()
             };
             found.header.stamp_ns = now;
-            trackdrop_detector::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
+            trackdrop_perception::frame::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
             self.frames.push_back((t + self.camera_latency_s, found));
         }
         while let Some(d) = pop_arrived(&mut self.frames, t) {

@@ -1,19 +1,22 @@
 //! Helpers for the multi-process tests: the workspace's binaries, unique names, child processes
 //! that never outlive a test, and waiting with a deadline instead of sleeping.
 
-#![allow(dead_code)] // each test file uses a different part
-
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-/// The folder cargo builds every workspace binary into (`cargo build --workspace` first).
+/// The repository's root: deploy files, fixtures, peers and the test virtual environment.
+pub const REPO_ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// The folder cargo builds every workspace binary into (`cargo build --workspace` first): this
+/// test binary lives in its `deps/`.
 pub fn bin_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_trackdrop"))
-        .parent()
-        .expect("binary folder")
+    let exe = std::env::current_exe().expect("the test binary's path");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("the binary folder above deps/")
         .to_owned()
 }
 
@@ -116,6 +119,26 @@ pub fn alive(pid: u32) -> bool {
     }
 }
 
+/// Waits until each of `services` has sent a Running heartbeat on `beats`: a service says
+/// Running only once it has subscribed to its inputs, so what is published after this reaches
+/// it. False if one has not within `timeout`.
+pub fn wait_running(
+    beats: &mut impl trackdrop_bus::Subscriber<trackdrop_messages::Heartbeat>,
+    services: &[&str],
+    timeout: Duration,
+) -> bool {
+    let mut waiting: Vec<&str> = services.to_vec();
+    wait_for(timeout, || {
+        while let Ok(Some(beat)) = beats.try_recv() {
+            if beat.state == trackdrop_messages::ServiceState::Running {
+                waiting.retain(|s| *s != beat.header.source.as_str());
+            }
+        }
+        waiting.is_empty().then_some(())
+    })
+    .is_some()
+}
+
 /// Polls `probe` until it yields a value or `timeout` passes.
 pub fn wait_for<T>(timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> Option<T> {
     let deadline = Instant::now() + timeout;
@@ -145,7 +168,7 @@ pub fn output_with_stdin(command: &mut Command, input: &[u8]) -> std::process::O
 /// The Python of the virtual environment that `scripts/setup.sh` makes, with the test peers
 /// from PyPI (eclipse-zenoh, pymavlink, ...).
 pub fn python() -> PathBuf {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let path = Path::new(REPO_ROOT).join(".venv/bin/python");
     assert!(
         path.is_file(),
         "{} is missing: run scripts/setup.sh first (the README's test command does)",
@@ -155,9 +178,7 @@ pub fn python() -> PathBuf {
 }
 
 pub fn peer_script(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/peers")
-        .join(name)
+    Path::new(REPO_ROOT).join("tests/peers").join(name)
 }
 
 /// A temporary deploy file; `services` is TOML for the `[[service]]` entries.
@@ -212,7 +233,7 @@ pub enum SimMount {
 
 /// [`sim_and_bridge`] with the simulator's gimbal behaving as `mount`.
 pub fn sim_and_bridge_with(dir: &Path, mount: SimMount, bridge_extra: &str) -> (PathBuf, PathBuf) {
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = REPO_ROOT;
     let port = free_port();
     let mut scenario = PathBuf::from(format!("{root}/deploy/scenarios/drop-20m.toml"));
     let bridge_mount = match mount {
@@ -251,7 +272,7 @@ pub fn sim_and_bridge_with(dir: &Path, mount: SimMount, bridge_extra: &str) -> (
 /// second) and the world and camera following it. Returns the vehicle's, the world's and the
 /// bridge's configs, written into `dir`.
 pub fn split_sims_and_bridge(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = REPO_ROOT;
     let (serial0, serial1) = (free_port(), free_port());
     let text = std::fs::read_to_string(format!("{root}/deploy/scenarios/drop-20m.toml")).unwrap();
     let scenario = dir.join("drop-20m-ardupilot-mount.toml");
@@ -302,7 +323,7 @@ pub fn first_file_in(dir: &Path, timeout: Duration) -> Option<PathBuf> {
 /// with free MAVLink and Zenoh ports, the SIL planner (the demo operator key) and gateway, and
 /// `extra` TOML appended (more services). Returns the deploy file and the Zenoh port.
 pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = REPO_ROOT;
     let zenoh = free_port();
     let (sim, bridge) = sim_and_bridge(dir, "");
     let gateway = dir.join("gateway.toml");
@@ -346,7 +367,7 @@ pub fn sil_deploy(dir: &Path, vehicle: &str, extra: &str) -> (PathBuf, u16) {
 
 /// The SIL demo operator's private key, which deploy/sil/planner.toml trusts.
 pub fn demo_operator_key() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/sil/operator-demo.key")
+    Path::new(REPO_ROOT).join("deploy/sil/operator-demo.key")
 }
 
 /// One HTTP/1.1 request to a server on this machine (the ground station's API): the status code

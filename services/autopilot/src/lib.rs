@@ -8,4 +8,5 @@
 
 mod service;
 
-pub use service::{run, BridgeConfig};
+pub use service::run;
+pub use trackdrop_mavlink::BridgeConfig;

@@ -60,6 +60,12 @@ impl Default for CameraConfig {
 }
 
 impl ServiceConfig for CameraConfig {
+    fn resolve(&mut self, base: &std::path::Path) {
+        if let Source::File { path, .. } = &mut self.source {
+            *path = base.join(&*path);
+        }
+    }
+
     fn validate(&self) -> Result<(), String> {
         self.source.validate()?;
         require_positive(&[("retry_s", self.retry_s)])?;

@@ -223,8 +223,25 @@ mod tests {
     }
 
     #[test]
-    fn the_default_routes_are_valid() {
-        GatewayConfig::default().validate().unwrap();
+    fn the_default_routes_pass_the_checks_and_carry_what_a_ground_station_needs() {
+        let config = GatewayConfig::default();
+        assert_eq!(config.validate(), Ok(()));
+        let to_ground: Vec<&str> = config
+            .routes
+            .iter()
+            .filter(|r| r.direction == Direction::ToGround)
+            .map(|r| r.topic.as_str())
+            .collect();
+        for needed in ["system/health", "autopilot/uav_state", "fusion/tracks"] {
+            assert!(to_ground.contains(&needed), "{needed} is not routed");
+        }
+        let from_ground: Vec<&str> = config
+            .routes
+            .iter()
+            .filter(|r| r.direction == Direction::FromGround)
+            .map(|r| r.topic.as_str())
+            .collect();
+        assert_eq!(from_ground, ["ground/operator_command"]);
     }
 
     #[test]

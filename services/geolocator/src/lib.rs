@@ -1,8 +1,6 @@
-//! The geolocator service: detections, UAV state and gimbal state in; for each detection, the
-//! pose at the frame's capture time and the point on the ground, with the error model's
-//! features, out on `geolocator/observations`.
-
-mod locate;
+//! The geolocator service, a loop around `trackdrop_geolocation::Locator`: detections, UAV
+//! state and gimbal state in; for each detection, the pose at the frame's capture time and the
+//! point on the ground, with the error model's features, out on `geolocator/observations`.
 
 use std::time::Duration;
 
@@ -11,7 +9,7 @@ use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, ServiceState};
 use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
 
-pub use locate::{CameraConfig, LocateConfig, LocateError, Locator};
+use trackdrop_geolocation::{LocateConfig, LocateError, Locator};
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -22,19 +20,11 @@ pub struct GeolocatorConfig {
 
 impl ServiceConfig for GeolocatorConfig {
     fn validate(&self) -> Result<(), String> {
-        let l = &self.locate;
-        for (name, v) in [("history_s", l.history_s), ("max_wait_s", l.max_wait_s)] {
-            if !(v.is_finite() && v > 0.0 && v <= 60.0) {
-                return Err(format!("{name} = {v} is outside (0, 60] s"));
-            }
-        }
-        if !(0.0..45.0).contains(&l.horizon_margin_deg) {
-            return Err(format!(
-                "horizon_margin_deg = {} is outside [0, 45)",
-                l.horizon_margin_deg
-            ));
-        }
-        Ok(())
+        self.locate.validate()
+    }
+
+    fn resolve(&mut self, base: &std::path::Path) {
+        self.locate.resolve(base);
     }
 }
 

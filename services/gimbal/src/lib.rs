@@ -1,9 +1,7 @@
-//! The gimbal service: the joint rates that keep the camera on the primary track (paper 4), or
-//! a search sweep without one, on `gimbal/rate_command`: at once when the track has a new
-//! observation (so a frame's latency is one pass through the pipeline, not a wait for a tick),
-//! and at `rate_hz` in between.
-
-mod pointing;
+//! The gimbal service, a loop around `trackdrop_pointing::Pointing`: the joint rates that keep
+//! the camera on the primary track (paper 4), or a search sweep without one, on
+//! `gimbal/rate_command`: at once when the track has a new observation (so a frame's latency is
+//! one pass through the pipeline, not a wait for a tick), and at `rate_hz` in between.
 
 use std::time::Duration;
 
@@ -12,7 +10,8 @@ use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, GimbalMode, GimbalRateCommand, ServiceState, Tracks};
 use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
 
-pub use pointing::{Pointing, PointingConfig, WhenLost};
+use trackdrop_messages::BENCH_GIMBAL;
+use trackdrop_pointing::{Pointing, PointingConfig};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -37,19 +36,7 @@ impl ServiceConfig for GimbalConfig {
         if !(self.rate_hz > 0.0 && self.rate_hz <= 500.0) {
             return Err(format!("rate_hz = {} is outside (0, 500]", self.rate_hz));
         }
-        let c = &self.pointing.controller;
-        let positive = [
-            ("controller.kp_per_s", c.kp_per_s),
-            ("controller.max_speed_m_s", c.max_speed_m_s),
-            ("controller.max_rate_rad_s", c.max_rate_rad_s),
-            ("plane_distance_m", self.pointing.plane_distance_m),
-            ("max_age_s", self.pointing.max_age_s),
-        ];
-        trackdrop_runtime::require_positive(&positive)?;
-        if !(c.damping_m.is_finite() && c.damping_m >= 0.0) {
-            return Err("controller.damping_m must not be negative".into());
-        }
-        Ok(())
+        self.pointing.validate()
     }
 }
 
@@ -113,9 +100,6 @@ pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &GimbalConfig) -> Re
     }
     Ok(())
 }
-
-/// What `trackdrop actuate` calls the gimbal in its takeover.
-pub const BENCH_GIMBAL: &str = "gimbal";
 
 fn primary_update_ns(tracks: &Tracks) -> u64 {
     tracks.primary().map_or(0, |t| t.last_update_ns)

@@ -168,7 +168,7 @@ fn serve_vehicle(
         let bus = match connect(link) {
             Ok(bus) => bus,
             Err(e) => {
-                let error = format!("{e:#}");
+                let error = trackdrop_runtime::one_line(e.as_ref());
                 if error != last_error {
                     tracing::warn!(vehicle = %link.vehicle, "{error} (trying again every {} s)", RETRY.as_secs());
                     last_error.clone_from(&error);
@@ -188,9 +188,9 @@ fn serve_vehicle(
         tracing::info!(vehicle = %link.vehicle, endpoints = %link.endpoints(), "connected");
         vehicle.set_link(Link::Connected);
         if let Err(e) = follow(&bus, vehicle, stop) {
-            tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {e:#}");
+            tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {}", trackdrop_runtime::one_line(e.as_ref()));
             vehicle.set_link(Link::Unreachable {
-                error: format!("{e:#}"),
+                error: trackdrop_runtime::one_line(e.as_ref()),
             });
             *vehicle.operator.lock().unwrap_or_else(|e| e.into_inner()) = None;
             std::thread::sleep(RETRY);

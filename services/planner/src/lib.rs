@@ -1,11 +1,7 @@
-//! The planner service: approach guidance, the release decision and the safety envelope
-//! (`decision`), and the operator's authorization (`authorization`). At `rate_hz` it publishes
+//! The planner service: a loop around `trackdrop_planning`'s decision (approach guidance, the
+//! release decision and the safety envelope) and the operator's authorization. At `rate_hz` it publishes
 //! the plan with the reason for any refusal on `planner/release_plan`, the approach on
 //! `planner/guidance`, and, once, `planner/release_command`.
-
-pub mod bench;
-pub mod decision;
-pub mod target_fit;
 
 use std::time::Duration;
 
@@ -14,8 +10,9 @@ use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, PlannerState, ServiceState};
 use trackdrop_runtime::{unix_ms, ConfigError, RunError, ServiceConfig, ServiceNode};
 
-use decision::{Inputs, Planner, PlannerConfig};
 use trackdrop_authorization::{Authorizer, OperatorKey};
+use trackdrop_planning::bench;
+use trackdrop_planning::decision::{Inputs, Planner, PlannerConfig};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

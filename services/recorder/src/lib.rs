@@ -58,6 +58,10 @@ impl Default for RecorderConfig {
 }
 
 impl ServiceConfig for RecorderConfig {
+    fn resolve(&mut self, base: &std::path::Path) {
+        self.dir = base.join(&self.dir);
+    }
+
     fn validate(&self) -> Result<(), String> {
         require_positive(&[
             ("flush_s", self.flush_s),

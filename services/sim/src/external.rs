@@ -29,6 +29,21 @@ use crate::truth::truth_message;
 /// The autopilot's wind and the scenario's may differ this much under `wind = "scenario"`.
 const WIND_TOLERANCE_M_S: f64 = 0.5;
 
+/// The scene over the followed vehicle, with what is due in it: the next exposure, a release
+/// whose instant the scene has not reached, and the truth's schedule.
+struct World<'a, T: Transport> {
+    scenario: &'a Scenario,
+    scene: Scene,
+    rng: ChaCha8Rng,
+    camera: CameraOut<T>,
+    truth: Outbox<T::Publisher<SimTruth>, SimTruth>,
+    truth_period_s: f64,
+    next_truth_s: f64,
+    exposure: Option<Exposure>,
+    release: Option<TrueState>,
+    unrendered: u64,
+}
+
 pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &SimConfig,
@@ -48,27 +63,17 @@ pub fn run<T: Transport>(
         .scene_starts_at_height_m
         .is_none()
         .then_some(start_ns);
-    let mut camera = CameraOut::new(node, scenario)?;
-    let mut truth = node.outbox(topics::SIM_TRUTH)?;
-    let mut scene = Scene::new(&scenario.world);
-    let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
-    rng.set_stream(1);
+    let mut world = World::new(node, config, scenario)?;
     let mut header = MavHeader {
         system_id: 1,
         component_id: WORLD_COMPONENT,
         sequence: 0,
     };
-    let truth_period = 1.0 / config.truth_rate_hz;
-    let mut next_truth_s = 0.0;
-    let mut exposure: Option<Exposure> = None;
-    let mut release: Option<TrueState> = None;
-    let mut unrendered = 0u64;
     tracing::info!(
         scenario = %scenario.name,
         autopilot = %external.connection,
         "following an external autopilot"
     );
-
     while !node.should_stop() {
         let now = node.now_ns();
         let mut events = Vec::new();
@@ -80,29 +85,8 @@ pub fn run<T: Transport>(
             link.send(&header, message)
         }));
         for event in events {
-            match event {
-                Event::Origin(origin) => {
-                    tracing::info!(
-                        latitude_deg = origin.latitude_deg,
-                        longitude_deg = origin.longitude_deg,
-                        altitude_m = origin.altitude_m,
-                        "the scene is placed at the autopilot's EKF origin"
-                    );
-                    check_scenario_home(&scenario.autopilot.home, &origin);
-                }
-                Event::Air(verdict) => adopt_air(verdict, external.wind, &mut scene)?,
-                Event::Released(state) => {
-                    tracing::info!(
-                        height_m = -state.position_ned_m.z,
-                        speed_m_s = state.velocity_ned_m_s.norm(),
-                        "the gripper opened: the payload falls"
-                    );
-                    release = Some(state);
-                }
-                Event::Notice(text) => tracing::warn!("{text}"),
-            }
+            world.apply(event, external.wind)?;
         }
-
         if zero_ns.is_none() {
             zero_ns = scene_start(&follower, external.scene_starts_at_height_m);
         }
@@ -118,36 +102,121 @@ pub fn run<T: Transport>(
             std::thread::sleep(node.until_next_beat().min(Duration::from_millis(5)));
             continue;
         };
+        world.advance(node, &follower, zero, now)?;
+        match follower.waiting_for(now) {
+            Some(why) => node.degrade(&why)?,
+            None => node.set_state(ServiceState::Running)?,
+        }
+        node.keep_alive()?;
+        std::thread::sleep(node.until_next_beat().min(Duration::from_millis(2)));
+    }
+    let summary = world.summary();
+    tracing::info!(
+        sim_time_s = summary.sim_time_s,
+        frames = summary.frames,
+        unrendered = world.unrendered,
+        miss_m = ?summary.miss_m,
+        mavlink_garbage = link.garbage.load(std::sync::atomic::Ordering::Relaxed),
+        "following done"
+    );
+    Ok(summary)
+}
+
+impl<'a, T: Transport> World<'a, T> {
+    fn new(
+        node: &ServiceNode<T>,
+        config: &SimConfig,
+        scenario: &'a Scenario,
+    ) -> Result<Self, RunError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
+        rng.set_stream(1);
+        Ok(Self {
+            scenario,
+            scene: Scene::new(&scenario.world),
+            rng,
+            camera: CameraOut::new(node, scenario)?,
+            truth: node.outbox(topics::SIM_TRUTH)?,
+            truth_period_s: 1.0 / config.truth_rate_hz,
+            next_truth_s: 0.0,
+            exposure: None,
+            release: None,
+            unrendered: 0,
+        })
+    }
+
+    /// What the follower saw: the scene placed, its air settled, the gripper opened.
+    fn apply(&mut self, event: Event, wind: WindSource) -> Result<(), RunError> {
+        match event {
+            Event::Origin(origin) => {
+                tracing::info!(
+                    latitude_deg = origin.latitude_deg,
+                    longitude_deg = origin.longitude_deg,
+                    altitude_m = origin.altitude_m,
+                    "the scene is placed at the autopilot's EKF origin"
+                );
+                check_scenario_home(&self.scenario.autopilot.home, &origin);
+            }
+            Event::Air(verdict) => adopt_air(verdict, wind, &mut self.scene)?,
+            Event::Released(state) => {
+                tracing::info!(
+                    height_m = -state.position_ned_m.z,
+                    speed_m_s = state.velocity_ned_m_s.norm(),
+                    "the gripper opened: the payload falls"
+                );
+                self.release = Some(state);
+            }
+            Event::Notice(text) => tracing::warn!("{text}"),
+        }
+        Ok(())
+    }
+
+    /// The scene up to now (`zero` is the companion time of its zero), stopping at the
+    /// release and at the exposure, which is rendered once the vehicle's pose for it is in
+    /// (or could only be extrapolated); then the frames due go out.
+    fn advance(
+        &mut self,
+        node: &ServiceNode<T>,
+        follower: &Follower,
+        zero: u64,
+        now: u64,
+    ) -> Result<(), RunError> {
         let t_of = |ns: u64| ns.saturating_sub(zero) as f64 * 1e-9;
         let stamp = |t_s: f64| zero + (t_s * 1e9) as u64;
         let t_now = t_of(now);
-        if exposure.is_none() {
-            exposure = camera.exposure_due(t_now);
+        if self.exposure.is_none() {
+            self.exposure = self.camera.exposure_due(t_now);
         }
-        // The scene goes up to now, stopping at the release and at the exposure.
         loop {
             let mut until = t_now;
-            if let Some(e) = exposure {
+            if let Some(e) = self.exposure {
                 until = until.min(e.t_s);
             }
-            if let Some(r) = release {
+            if let Some(r) = self.release {
                 until = until.min(t_of(r.t_ns));
             }
-            scene.advance_to(until, scenario.step_s, &mut rng);
+            self.scene
+                .advance_to(until, self.scenario.step_s, &mut self.rng);
             publish_truth(
-                &scene,
-                &follower,
-                &mut next_truth_s,
-                truth_period,
+                &self.scene,
+                follower,
+                &mut self.next_truth_s,
+                self.truth_period_s,
                 &stamp,
-                &mut truth,
+                &mut self.truth,
             )?;
-            if let Some(r) = release.filter(|r| t_of(r.t_ns) <= scene.time_s() + 1e-9) {
-                scene.release(t_of(r.t_ns), r.position_ned_m, r.velocity_ned_m_s);
-                release = None;
+            if let Some(r) = self
+                .release
+                .filter(|r| t_of(r.t_ns) <= self.scene.time_s() + 1e-9)
+            {
+                self.scene
+                    .release(t_of(r.t_ns), r.position_ned_m, r.velocity_ned_m_s);
+                self.release = None;
                 continue;
             }
-            let Some(e) = exposure.filter(|e| e.t_s <= scene.time_s() + 1e-9) else {
+            let Some(e) = self
+                .exposure
+                .filter(|e| e.t_s <= self.scene.time_s() + 1e-9)
+            else {
                 break;
             };
             let at = stamp(e.t_s);
@@ -159,34 +228,21 @@ pub fn run<T: Transport>(
                 break;
             }
             match follower.track().pose_at(at) {
-                Some(pose) => camera.take(e, &scene, &pose)?,
-                None => unrendered += 1,
+                Some(pose) => self.camera.take(e, &self.scene, &pose)?,
+                None => self.unrendered += 1,
             }
-            exposure = None;
+            self.exposure = None;
         }
-        camera.publish_due(t_now, node, stamp)?;
-
-        match follower.waiting_for(now) {
-            Some(why) => node.degrade(&why)?,
-            None => node.set_state(ServiceState::Running)?,
-        }
-        node.keep_alive()?;
-        std::thread::sleep(node.until_next_beat().min(Duration::from_millis(2)));
+        self.camera.publish_due(t_now, node, stamp)
     }
-    let summary = SimSummary {
-        sim_time_s: scene.time_s(),
-        frames: camera.sent(),
-        miss_m: scene.payload().impact().map(|i| i.miss_m),
-    };
-    tracing::info!(
-        sim_time_s = summary.sim_time_s,
-        frames = summary.frames,
-        unrendered,
-        miss_m = ?summary.miss_m,
-        mavlink_garbage = link.garbage.load(std::sync::atomic::Ordering::Relaxed),
-        "following done"
-    );
-    Ok(summary)
+
+    fn summary(&self) -> SimSummary {
+        SimSummary {
+            sim_time_s: self.scene.time_s(),
+            frames: self.camera.sent(),
+            miss_m: self.scene.payload().impact().map(|i| i.miss_m),
+        }
+    }
 }
 
 /// The scenario's home against where the autopilot put its origin: the scene goes to the

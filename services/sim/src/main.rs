@@ -2,6 +2,8 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     trackdrop_runtime::ipc_service_main("sim", |node, config| {
-        trackdrop_sim_service::run(node, &config).map(drop)
+        let summary = trackdrop_sim_service::run(node, &config)?;
+        println!("{summary}");
+        Ok(())
     })
 }

@@ -2,7 +2,7 @@
 //! autopilot on MAVLink and the truth on its own topic.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use mavlink::MavHeader;
@@ -11,7 +11,7 @@ use trackdrop_bus::Transport;
 use trackdrop_messages::{topics, ServiceState};
 use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
 use trackdrop_sim::autopilot::Autopilot;
-use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::scenario::{AutopilotSpec, Scenario};
 use trackdrop_sim::world::World;
 
 use crate::camera_out::CameraOut;
@@ -37,7 +37,7 @@ pub enum Role {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
-    /// The scenario file, relative to the working directory.
+    /// The scenario file, relative to the config file's folder.
     pub scenario: PathBuf,
     pub truth_rate_hz: f64,
     /// Overrides the scenario's MAVLink endpoints (tests use free ports).
@@ -85,6 +85,10 @@ impl ServiceConfig for SimConfig {
         }
         Ok(())
     }
+
+    fn resolve(&mut self, base: &Path) {
+        self.scenario = base.join(&self.scenario);
+    }
 }
 
 /// What a run ended with.
@@ -93,6 +97,20 @@ pub struct SimSummary {
     pub sim_time_s: f64,
     pub frames: u64,
     pub miss_m: Option<f64>,
+}
+
+impl std::fmt::Display for SimSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "simulated {:.1} s, {} frames",
+            self.sim_time_s, self.frames
+        )?;
+        match self.miss_m {
+            Some(m) => write!(f, ", payload landed {m:.2} m from the target"),
+            None => Ok(()),
+        }
+    }
 }
 
 struct Sender {
@@ -105,6 +123,26 @@ struct Sender {
 }
 
 impl Sender {
+    /// The autopilot's MAVLink face on the scenario's endpoints, or on SITL-like serial ports.
+    fn open(config: &SimConfig, spec: &AutopilotSpec) -> Result<Self, RunError> {
+        let udp_send = config.udp_send.as_deref().unwrap_or(&spec.udp_send);
+        let links = match config.serial_ports.as_slice() {
+            [] => Links::open(
+                config.tcp_listen.as_deref().unwrap_or(&spec.tcp_listen),
+                udp_send,
+            ),
+            ports => Links::open_serial(ports, udp_send),
+        }
+        .map_err(|e| RunError::Unavailable(e.to_string()))?;
+        Ok(Self {
+            face: MavlinkFace::new(spec),
+            links,
+            system_id: spec.system_id,
+            sequence: 0,
+            delayed: VecDeque::new(),
+        })
+    }
+
     fn queue(&mut self, now_s: f64, outgoing: Vec<Outgoing>) {
         for out in outgoing {
             let at = now_s + out.delay_s;
@@ -143,24 +181,8 @@ pub fn run<T: Transport>(
     if config.role == Role::World {
         return crate::external::run(node, config, &scenario);
     }
-    let spec = &scenario.autopilot;
-    let udp_send = config.udp_send.as_deref().unwrap_or(&spec.udp_send);
-    let links = match config.serial_ports.as_slice() {
-        [] => Links::open(
-            config.tcp_listen.as_deref().unwrap_or(&spec.tcp_listen),
-            udp_send,
-        ),
-        ports => Links::open_serial(ports, udp_send),
-    }
-    .map_err(|e| RunError::Unavailable(e.to_string()))?;
+    let mut sender = Sender::open(config, &scenario.autopilot)?;
     let world_on_bus = config.role == Role::Whole;
-    let mut sender = Sender {
-        face: MavlinkFace::new(spec),
-        links,
-        system_id: spec.system_id,
-        sequence: 0,
-        delayed: VecDeque::new(),
-    };
     let mut camera = match world_on_bus {
         true => Some(CameraOut::new(node, &scenario)?),
         false => None,

@@ -11,14 +11,19 @@
 //! Service names are `trackdrop/<vehicle>/<topic>` on every transport, so one vehicle id keeps
 //! vehicles (and parallel tests) apart.
 //!
+//! The iceoryx2 and Zenoh transports are the features `iceoryx2` and `zenoh` (both by default):
+//! a ground station builds with Zenoh alone.
+//!
 //! Publishers send what they are given: filling in the header (sequence number, source) is the
 //! service runtime's job, so that a gateway can forward a message unchanged.
 
 mod error;
 pub mod in_process;
+#[cfg(feature = "iceoryx2")]
 pub mod ipc;
 mod queue;
 mod signal;
+#[cfg(feature = "zenoh")]
 pub mod zenoh;
 
 use core::time::Duration;

@@ -17,16 +17,19 @@
 //! Pure: time comes in with each observation, nothing reads a clock or does I/O.
 
 pub mod baselines;
+mod config;
 pub mod dac_cv;
 pub mod dac_imm;
 pub mod error_model;
 pub mod filter;
 mod kind;
+pub mod messages;
 pub mod records;
 pub mod tracker;
 
 pub use kind::{AnyFilter, FilterSpec, TargetFilter};
 
+pub use config::FusionConfig;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 

@@ -39,6 +39,19 @@ impl Default for TrackerConfig {
     }
 }
 
+impl TrackerConfig {
+    /// Says which value is out of its range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.association_distance_m > 0.0
+            && self.delete_after_s > self.coast_after_s
+            && self.max_tracks > 0)
+        {
+            return Err("tracker: need association_distance_m > 0, delete_after_s > coast_after_s, max_tracks > 0".into());
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Status {
     Tentative,

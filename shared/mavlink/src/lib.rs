@@ -7,6 +7,7 @@
 //! closure the caller passes); time comes in as an argument.
 
 pub mod boot_clock;
+mod bridge_config;
 pub mod commands;
 pub mod engagement;
 pub mod gimbal;
@@ -20,6 +21,8 @@ pub mod streams;
 pub mod tlog;
 pub mod units;
 pub mod vehicle;
+
+pub use bridge_config::{BridgeConfig, LinkConfig};
 
 /// Who the bridge talks to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,5 +1,6 @@
 //! A list of fixed capacity that can live in shared memory.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{de, ser::SerializeSeq, Deserialize, Deserializer, Serialize, Serializer};
 
@@ -12,6 +13,7 @@ pub struct BoundedVec<T, const N: usize> {
 }
 
 // SAFETY: `#[repr(C)]`, no pointers, and every field is `ZeroCopySend` when `T` is.
+#[cfg(feature = "iceoryx2")]
 unsafe impl<T: ZeroCopySend, const N: usize> ZeroCopySend for BoundedVec<T, N> {}
 
 /// The list is full: the item was not added.

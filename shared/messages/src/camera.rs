@@ -1,12 +1,14 @@
 //! Camera frames: a [`FrameHeader`] travels as the user header of a dynamic byte slice that holds
 //! the pixels, so a 640x480x3 frame is written once, in place, into shared memory.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, Header};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum PixelEncoding {
     /// 8-bit blue, green, red: OpenCV's native order.
@@ -28,7 +30,8 @@ impl PixelEncoding {
 /// Describes the pixels that follow it. `header.stamp_ns` is the exposure (capture) time;
 /// `published_ns` is when the frame went onto the bus, so the camera's own delay and the
 /// pipeline's are told apart.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct FrameHeader {
     pub header: Header,
@@ -102,7 +105,8 @@ impl FrameHeader {
 /// frames and sends it over Zenoh only (frames themselves never leave the vehicle).
 pub const MAX_THUMBNAIL_BYTES: usize = 48 * 1024;
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct CameraThumbnail {
     /// `stamp_ns` is the frame's capture time.

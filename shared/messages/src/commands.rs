@@ -1,11 +1,13 @@
 //! Commands the pipeline gives: gimbal rates, guidance, the release plan and the release itself.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, Header};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum GimbalMode {
     /// No target: hold the current angles.
@@ -18,7 +20,8 @@ pub enum GimbalMode {
 }
 
 /// Joint rates for the gimbal, in trackdrop's convention (see `GimbalState`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct GimbalRateCommand {
     pub header: Header,
@@ -30,7 +33,8 @@ pub struct GimbalRateCommand {
     pub track_update_ns: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum SetpointKind {
     /// Fly at `velocity_ned_m_s`.
@@ -41,7 +45,8 @@ pub enum SetpointKind {
 }
 
 /// Approach guidance for the autopilot.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct GuidanceSetpoint {
     pub header: Header,
@@ -51,7 +56,8 @@ pub struct GuidanceSetpoint {
     pub yaw_rad: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum PlannerState {
     /// No confirmed target.
@@ -67,7 +73,8 @@ pub enum PlannerState {
 }
 
 /// Why the planner does not release. Every refusal names its reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum RefusalReason {
     #[default]
@@ -89,7 +96,8 @@ pub enum RefusalReason {
 }
 
 /// The planner's current solution of paper eq 3, published continuously.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct ReleasePlan {
     pub header: Header,
@@ -107,7 +115,8 @@ pub struct ReleasePlan {
 }
 
 /// The one message that opens the payload hook.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct ReleaseCommand {
     pub header: Header,

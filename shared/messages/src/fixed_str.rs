@@ -1,10 +1,12 @@
 //! A string of fixed capacity that can live in shared memory.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{de, Deserialize, Deserializer, Serialize, Serializer};
 
 /// UTF-8 text of at most `N` bytes, stored inline and zero-padded.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, ZeroCopySend)]
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct FixedStr<const N: usize> {
     len: u8,

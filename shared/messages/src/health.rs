@@ -1,12 +1,14 @@
 //! Liveness and health: heartbeats from every service, the supervisor's table, service events.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, BoundedVec, FixedStr, Header, Name};
 
 /// How a service says it is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum ServiceState {
     #[default]
@@ -18,7 +20,8 @@ pub enum ServiceState {
 }
 
 /// Message counters every service keeps and reports in its heartbeat.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Counters {
     pub received: u64,
@@ -33,7 +36,8 @@ pub struct Counters {
 pub type Reason = FixedStr<96>;
 
 /// How many rejected inputs had one reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct RejectionCount {
     /// The reason with its numbers left out, so that one kind of fault is one line.
@@ -46,7 +50,8 @@ pub struct RejectionCount {
 pub const MAX_REJECTION_REASONS: usize = 6;
 
 /// Published by every service at a fixed rate; `header.source` names it.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Heartbeat {
     pub header: Header,
@@ -60,7 +65,8 @@ pub struct Heartbeat {
 }
 
 /// The supervisor's view of one service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum SupervisedState {
     #[default]
@@ -73,7 +79,8 @@ pub enum SupervisedState {
     GaveUp,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct ServiceHealth {
     pub name: Name,
@@ -93,14 +100,16 @@ pub struct ServiceHealth {
 pub const MAX_SUPERVISED_SERVICES: usize = 16;
 
 /// The supervisor's table of every service it runs.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
     pub services: BoundedVec<ServiceHealth, MAX_SUPERVISED_SERVICES>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum EventKind {
     #[default]
@@ -114,7 +123,8 @@ pub enum EventKind {
     Stopped,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct ServiceEvent {
     pub header: Header,

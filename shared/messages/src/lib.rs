@@ -1,8 +1,8 @@
 //! The message catalogue of trackdrop: every type that travels between services.
 //!
 //! Each message is a plain-old-data `#[repr(C)]` struct of fixed capacity, so iceoryx2 can place
-//! it in shared memory as it is ([`ZeroCopySend`]), and each also serializes with serde + bincode
-//! for Zenoh links ([`wire`]). Every message starts with a [`Header`]: the monotonic source
+//! it in shared memory as it is (`ZeroCopySend`, with the `iceoryx2` feature), and each also
+//! serializes with serde + bincode for Zenoh links ([`wire`]). Every message starts with a [`Header`]: the monotonic source
 //! timestamp, a per-publisher sequence number and the producing service's name.
 //!
 //! Units are SI and angles radians; frames are named in the field names (`position_ned_m`).
@@ -37,7 +37,9 @@ pub use health::{
     Counters, EventKind, Health, Heartbeat, Reason, RejectionCount, ServiceEvent, ServiceHealth,
     ServiceState, SupervisedState, MAX_REJECTION_REASONS, MAX_SUPERVISED_SERVICES,
 };
-pub use operator::{BenchTakeover, CredentialScheme, Credentials, OperatorAction, OperatorCommand};
+pub use operator::{
+    BenchTakeover, CredentialScheme, Credentials, OperatorAction, OperatorCommand, BENCH_GIMBAL,
+};
 pub use payload::{CommandAck, CommandOutcome, PayloadState, PayloadStatus, ReleaseEvidence};
 pub use perception::{Detection, Detections, Observation, PlatformFeatures, MAX_DETECTIONS};
 pub use state::{
@@ -50,7 +52,21 @@ pub use topic::{
 pub use tracks::{Track, TrackStatus, Tracks, MAX_TRACKS};
 pub use truth::{PayloadPhase, SimTruth};
 
+#[cfg(feature = "iceoryx2")]
 pub use iceoryx2::prelude::ZeroCopySend;
+
+/// What iceoryx2 needs of a message to place it in shared memory; without the `iceoryx2`
+/// feature (a ground station's build, Zenoh only) nothing.
+#[cfg(feature = "iceoryx2")]
+pub trait Shareable: ZeroCopySend {}
+#[cfg(feature = "iceoryx2")]
+impl<T: ZeroCopySend> Shareable for T {}
+/// What iceoryx2 needs of a message to place it in shared memory; without the `iceoryx2`
+/// feature (a ground station's build, Zenoh only) nothing.
+#[cfg(not(feature = "iceoryx2"))]
+pub trait Shareable {}
+#[cfg(not(feature = "iceoryx2"))]
+impl<T> Shareable for T {}
 
 /// Version of the wire and shared-memory layout. Bump it on any change to a message's fields;
 /// the golden-bytes tests in `wire` fail until the pinned bytes are renewed on purpose.
@@ -58,7 +74,7 @@ pub const SCHEMA_VERSION: u16 = 5;
 
 /// A message that can travel on a topic: plain data, shareable in place, serializable.
 pub trait Message:
-    ZeroCopySend
+    Shareable
     + Copy
     + core::fmt::Debug
     + Default

@@ -1,12 +1,14 @@
 //! Commands from the operator on the ground station. Those that can lead to a release carry
 //! credentials; the vehicle checks them before it acts (see docs/security.md).
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, BoundedVec, Header};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum OperatorAction {
     /// Allow a release on `target_track_id` until `expires_unix_ms`.
@@ -22,7 +24,8 @@ pub enum OperatorAction {
 
 /// `trackdrop actuate` drives `what` ("gimbal" or "guidance") until `until_ns` (the stack's
 /// clock): the service that normally does yields until then and says so.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct BenchTakeover {
     pub header: Header,
@@ -30,7 +33,11 @@ pub struct BenchTakeover {
     pub until_ns: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+/// What `trackdrop actuate` calls the gimbal in its takeover.
+pub const BENCH_GIMBAL: &str = "gimbal";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum CredentialScheme {
     /// No credentials: refused for any action that can lead to a release.
@@ -40,7 +47,8 @@ pub enum CredentialScheme {
     Ed25519,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Credentials {
     pub scheme: CredentialScheme,
@@ -49,7 +57,8 @@ pub struct Credentials {
     pub signature: BoundedVec<u8, 64>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct OperatorCommand {
     pub header: Header,

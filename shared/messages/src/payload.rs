@@ -1,13 +1,15 @@
 //! What the autopilot did with the bridge's commands, and where the payload is: for the
 //! operator, the flight log and `trackdrop report`.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, FixedStr, Header};
 
 /// A command's end: the autopilot's COMMAND_ACK result, or why none came.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum CommandOutcome {
     #[default]
@@ -28,7 +30,8 @@ pub enum CommandOutcome {
 }
 
 /// One command's outcome, published when it is known.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct CommandAck {
     pub header: Header,
@@ -41,7 +44,8 @@ pub struct CommandAck {
 }
 
 /// Where the payload is, as far as the companion can know.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum PayloadState {
     #[default]
@@ -57,7 +61,8 @@ pub enum PayloadState {
 }
 
 /// How the release was seen to happen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum ReleaseEvidence {
     #[default]
@@ -72,7 +77,8 @@ pub enum ReleaseEvidence {
 }
 
 /// The payload's state with the times (companion clock, 0: not yet) of each step of its release.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct PayloadStatus {
     pub header: Header,

@@ -1,5 +1,6 @@
 //! What the detector sees and where the geolocator puts it on the ground.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -8,7 +9,8 @@ use crate::{impl_message, BoundedVec, Header};
 pub const MAX_DETECTIONS: usize = 16;
 
 /// One box in pixel coordinates of the frame it came from (x right, y down).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Detection {
     pub min_px: [f32; 2],
@@ -20,7 +22,8 @@ pub struct Detection {
 }
 
 /// All detections of one frame; `header.stamp_ns` is the frame's capture time.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Detections {
     pub header: Header,
@@ -31,7 +34,8 @@ pub struct Detections {
 }
 
 /// The platform-state features of the paper's error model (eqs 15-16).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct PlatformFeatures {
     /// UAV pitch rate w_p.
@@ -47,7 +51,8 @@ pub struct PlatformFeatures {
 }
 
 /// A detection cast onto the ground; `header.stamp_ns` is the frame's capture time.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Observation {
     pub header: Header,

@@ -1,5 +1,6 @@
 //! Platform state from the autopilot bridge: the UAV and the gimbal.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -7,7 +8,8 @@ use crate::{impl_message, Header, Name};
 
 /// Where `UavState::height_above_ground_m` comes from; the paper notes that altitude is the
 /// least accurate input, so consumers may weigh it by source.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum AltitudeSource {
     #[default]
@@ -20,7 +22,8 @@ pub enum AltitudeSource {
 }
 
 /// The vehicle's state, in local NED at the home point and in WGS84.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct UavState {
     pub header: Header,
@@ -42,7 +45,8 @@ pub struct UavState {
 /// right, seen from above), tilt from nadir (0 looks straight down, positive raises the axis
 /// toward the nose), and a roll joint about the optical axis, innermost (0 on a two-axis
 /// gimbal; a servo mount that levels roll reports it).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct GimbalState {
     pub header: Header,
@@ -54,7 +58,8 @@ pub struct GimbalState {
 }
 
 /// Which autopilot the bridge talks to, as it identified it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum AutopilotKind {
     /// No heartbeat yet, or one from an autopilot whose conventions are not known.
@@ -67,7 +72,8 @@ pub enum AutopilotKind {
 }
 
 /// On the ground or in the air, as the autopilot judges it (EXTENDED_SYS_STATE).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum LandedState {
     /// Not reported (the stream was refused or has not come yet).
@@ -80,7 +86,8 @@ pub enum LandedState {
 }
 
 /// The GNSS receiver's fix (GPS_RAW_INT's `fix_type`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum GpsFix {
     /// Not reported.
@@ -98,7 +105,8 @@ pub enum GpsFix {
 }
 
 /// A point in WGS84 that the autopilot may not have yet.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct GeoPoint {
     /// False until the autopilot reported it; the coordinates are 0 until then.
@@ -109,7 +117,8 @@ pub struct GeoPoint {
 }
 
 /// The flight battery; NaN for what the autopilot does not know.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Battery {
     pub voltage_v: f64,
@@ -120,7 +129,8 @@ pub struct Battery {
 
 /// What the autopilot says of the vehicle (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT,
 /// EXTENDED_SYS_STATE, GPS_GLOBAL_ORIGIN, HOME_POSITION), and whether the bridge is flying it.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct VehicleStatus {
     pub header: Header,

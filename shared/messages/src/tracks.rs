@@ -1,5 +1,6 @@
 //! Fused targets from the fusion service (paper 3.2, Algorithm 1).
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -7,7 +8,8 @@ use crate::{impl_message, BoundedVec, Header};
 
 pub const MAX_TRACKS: usize = 8;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum TrackStatus {
     /// Seen, not yet confirmed (fewer than M hits of N).
@@ -18,7 +20,8 @@ pub enum TrackStatus {
     Coasting,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Track {
     pub id: u32,
@@ -36,7 +39,8 @@ pub struct Track {
     pub last_update_ns: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Tracks {
     pub header: Header,

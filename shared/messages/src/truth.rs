@@ -2,12 +2,14 @@
 //! subscribed to it would be cheating. The gateway's default routes leave it on the vehicle; a
 //! SIL deploy may route it to the ground to show the truth next to the estimate.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::{impl_message, Header};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub enum PayloadPhase {
     #[default]
@@ -17,7 +19,8 @@ pub enum PayloadPhase {
 }
 
 /// The true world at `header.stamp_ns`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct SimTruth {
     pub header: Header,

@@ -2,6 +2,7 @@
 //! confidence; the detector service wraps one around the camera topic.
 
 mod colour;
+pub mod frame;
 mod yolo;
 
 use opencv::core::ToInputArray;

@@ -6,22 +6,25 @@
 
 mod args;
 mod clock;
-mod config;
 mod counters;
 mod exit;
 mod logging;
 mod node;
+mod one_line;
 mod outbox;
 mod stop;
 
 pub use args::ServiceArgs;
 pub use clock::{unix_ms, unix_ns, Clock, ManualClock, MonotonicClock};
-pub use config::{load_config, parse_config, require_positive, ConfigError, ServiceConfig};
 pub use counters::SharedCounters;
 pub use exit::{
     ipc_service_main, service_main, RunError, EXIT_CONFIG, EXIT_FAILURE, EXIT_UNAVAILABLE,
 };
 pub use logging::init_logging;
 pub use node::{ServiceNode, DEFAULT_HEARTBEAT_PERIOD};
+pub use one_line::one_line;
 pub use outbox::Outbox;
 pub use stop::StopFlag;
+pub use trackdrop_config::{
+    load_config, parse_config, require_positive, ConfigError, ServiceConfig,
+};

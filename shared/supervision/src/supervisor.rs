@@ -114,6 +114,8 @@ pub struct Supervisor<T: Transport> {
     health_period_ns: u64,
     next_health_ns: u64,
     stop_grace: Duration,
+    /// Each service given up on, and why: the run then ends in failure.
+    given_up: Vec<String>,
 }
 
 impl<T: Transport> Supervisor<T> {
@@ -170,16 +172,26 @@ impl<T: Transport> Supervisor<T> {
             health_period_ns: deploy.supervisor.health_period_ms * MS,
             next_health_ns: now,
             stop_grace: Duration::from_millis(deploy.supervisor.stop_grace_ms),
+            given_up: Vec::new(),
             node,
         })
     }
 
-    /// Supervises until the stop flag is raised, then stops every service.
+    /// Supervises until the stop flag is raised, then stops every service. A service given up on
+    /// makes the run a failure that names it, though the others ran on.
     pub fn run(mut self) -> Result<(), RunError> {
         self.node.set_state(ServiceState::Running)?;
         let result = self.supervise();
         self.shutdown();
-        result
+        result?;
+        if self.given_up.is_empty() {
+            Ok(())
+        } else {
+            Err(RunError::Failed(format!(
+                "gave up on {}",
+                self.given_up.join("; ")
+            )))
+        }
     }
 
     fn supervise(&mut self) -> Result<(), RunError> {
@@ -292,6 +304,13 @@ impl<T: Transport> Supervisor<T> {
                 format!("{cause}; {reason}"),
             ),
         };
+        if kind == EventKind::GaveUp {
+            self.given_up.push(format!(
+                "{} (exit {}): {detail}",
+                service.spec.name,
+                exit.as_code()
+            ));
+        }
         service.phase = phase;
         self.event(i, kind, pid, exit.as_code(), &detail);
     }
@@ -456,7 +475,9 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
             return ExitCode::from(EXIT_CONFIG);
         }
     };
-    if check {
+    // A run checks what `--check` checks, so that the two agree and a broken config stops
+    // everything before anything starts.
+    {
         // The router's TLS files are read when it starts; a check finds them missing first.
         let router = deploy.supervisor.zenoh.as_ref().map(|zenoh| {
             zenoh
@@ -480,6 +501,8 @@ pub fn supervise_main(args: &SuperviseArgs, log_filter: &str, log_json: bool) ->
             }
             return ExitCode::from(EXIT_CONFIG);
         }
+    }
+    if check {
         println!(
             "{} is valid: {} services for vehicle {}",
             deploy_path.display(),

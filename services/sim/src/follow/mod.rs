@@ -11,8 +11,12 @@
 //! before it, and its arrival otherwise. An autopilot without SIM_STATE is followed on its
 //! estimate (ATTITUDE and LOCAL_POSITION_NED), with a warning.
 
+mod config;
 pub mod gripper;
+mod origin;
 pub mod params;
+
+pub use config::{ExternalConfig, WindSource};
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, ATTITUDE_DATA, GIMBAL_DEVICE_ATTITUDE_STATUS_DATA,
@@ -20,8 +24,7 @@ use mavlink::dialects::ardupilotmega::{
     SERVO_OUTPUT_RAW_DATA, SIM_STATE_DATA,
 };
 use mavlink::{MavHeader, Message as _, MessageData};
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use serde::{Deserialize, Serialize};
+use nalgebra::{Quaternion, UnitQuaternion};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::GimbalJoints;
 use trackdrop_mavlink::boot_clock::BootClock;
@@ -32,12 +35,12 @@ use trackdrop_mavlink::payload::GRIPPER_RELEASING_TEXT;
 use trackdrop_mavlink::profile::Autopilot as Profile;
 use trackdrop_mavlink::state::StateAssembler;
 use trackdrop_mavlink::streams::{MessageKind, Stream, StreamWatch, WatchConfig};
-use trackdrop_mavlink::units::{deg_from_deg_e7, m_from_mm};
 use trackdrop_mavlink::Target;
 use trackdrop_messages::CommandOutcome;
 use trackdrop_sim::track::{JointSample, PlatformTrack, TrueState};
 
-use gripper::{GripperOutput, GripperWatch, Reading};
+use gripper::{GripperWatch, Reading};
+use origin::physics_state;
 use params::{SitlParams, Verdict};
 
 /// A user component id (MAV_COMP_ID_USER66): no autopilot gives it a meaning, and it is not the
@@ -49,73 +52,6 @@ const SAME_BURST_NS: u64 = 10_000_000;
 const SILENCE_NS: u64 = 5_000_000_000;
 /// The autopilot said its gripper releases and the output has not moved this long after.
 const GRIPPER_STILL_NS: u64 = 2_000_000_000;
-
-/// Which air the payload falls through.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WindSource {
-    /// The autopilot's simulated wind (its mean; its turbulence is not reproduced).
-    #[default]
-    Autopilot,
-    /// The scenario's, and a refusal when the autopilot's differs by more than 0.5 m/s.
-    Scenario,
-}
-
-/// `[external]`: the autopilot whose vehicle the world follows.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ExternalConfig {
-    /// A MAVLink connection string: ArduPilot SITL's SERIAL1 (TCP 5762 by SITL's defaults) by
-    /// default, as the bridge holds SERIAL0 and SITL serves one client per port.
-    pub connection: String,
-    pub gripper: GripperOutput,
-    pub wind: WindSource,
-    /// The truth streams' rate.
-    pub rate_hz: f64,
-    /// SIM_STATE asked for and not come this long: follow the estimate instead.
-    pub truth_wait_s: f64,
-    /// The scene's clock (its targets' motion) starts when the vehicle first climbs above this
-    /// height over the EKF origin, so that a scenario plays the same beside an autopilot that
-    /// takes off when its operator says; the targets wait at their start until then. None:
-    /// at once.
-    pub scene_starts_at_height_m: Option<f64>,
-}
-
-impl Default for ExternalConfig {
-    fn default() -> Self {
-        Self {
-            connection: "tcpout:127.0.0.1:5762".into(),
-            gripper: GripperOutput::default(),
-            wind: WindSource::default(),
-            rate_hz: 50.0,
-            truth_wait_s: 3.0,
-            scene_starts_at_height_m: None,
-        }
-    }
-}
-
-impl ExternalConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        self.gripper.validate()?;
-        if !(self.rate_hz.is_finite() && (50.0..=400.0).contains(&self.rate_hz)) {
-            return Err(format!(
-                "external.rate_hz {} is outside 50..400 (the gripper's instant and the pose between \
-                 frames are only as good as it)",
-                self.rate_hz
-            ));
-        }
-        if !(self.truth_wait_s.is_finite() && self.truth_wait_s > 0.0) {
-            return Err("external.truth_wait_s must be a positive number of seconds".into());
-        }
-        if self
-            .scene_starts_at_height_m
-            .is_some_and(|h| !(h.is_finite() && h > 0.0))
-        {
-            return Err("external.scene_starts_at_height_m must be a positive height".into());
-        }
-        Ok(())
-    }
-}
 
 /// Where the vehicle's state comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -509,53 +445,6 @@ impl Follower {
             .unwrap_or(us)
     }
 
-    fn place(&mut self, o: &GPS_GLOBAL_ORIGIN_DATA, events: &mut Vec<Event>) {
-        let origin = Wgs84 {
-            latitude_deg: deg_from_deg_e7(o.latitude),
-            longitude_deg: deg_from_deg_e7(o.longitude),
-            altitude_m: m_from_mm(o.altitude),
-        };
-        match &self.origin {
-            None => {
-                self.origin = Some(Home(origin));
-                events.push(Event::Origin(origin));
-            }
-            Some(home) => {
-                let moved = home.to_ned(&origin).norm();
-                if moved > 0.5 && !std::mem::replace(&mut self.origin_moved_said, true) {
-                    events.push(Event::Notice(format!(
-                        "the autopilot moved its EKF origin by {moved:.1} m; the world keeps the first"
-                    )));
-                }
-            }
-        }
-    }
-
-    fn check_ground(&mut self, h: &HOME_POSITION_DATA, events: &mut Vec<Event>) {
-        let Some(origin) = self.origin else {
-            return;
-        };
-        if self.home_checked {
-            return;
-        }
-        self.home_checked = true;
-        let home = Wgs84 {
-            latitude_deg: deg_from_deg_e7(h.latitude),
-            longitude_deg: deg_from_deg_e7(h.longitude),
-            altitude_m: m_from_mm(h.altitude),
-        };
-        let below = origin.to_ned(&home).z;
-        // The scene's ground is flat at the origin's height; SITL's is at home's.
-        if below.abs() > 1.0 {
-            events.push(Event::Notice(format!(
-                "the autopilot's home is {:.1} m {} its EKF origin: the scene's ground (at the \
-                 origin's height) is off by as much",
-                below.abs(),
-                if below < 0.0 { "above" } else { "below" }
-            )));
-        }
-    }
-
     /// What is due now: the heartbeat, stream requests and their retries, parameter reads;
     /// and the events time brings (a release whose state has arrived, the fallbacks, the
     /// checks). `send` puts a message on the link and says whether it could.
@@ -681,38 +570,6 @@ impl Follower {
             self.config.gripper.channel, self.config.gripper.release_pwm
         )));
     }
-}
-
-/// SIM_STATE as a state in the scene: its position from the integer latitude and longitude
-/// (ArduPilot fills the float ones with degrees times 1e7 as well, `SITL.cpp`), its altitude
-/// above mean sea level, its NED velocity and its quaternion `ned_from_body`.
-fn physics_state(s: &SIM_STATE_DATA, origin: &Home, t_ns: u64) -> Option<TrueState> {
-    let values = [
-        s.q1, s.q2, s.q3, s.q4, s.alt, s.vn, s.ve, s.vd, s.xgyro, s.ygyro, s.zgyro,
-    ];
-    if !values.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    let (lat_e7, lon_e7) = match (s.lat_int, s.lon_int) {
-        (0, 0) => (s.lat as f64, s.lon as f64),
-        (lat, lon) => (f64::from(lat), f64::from(lon)),
-    };
-    let q = Quaternion::new(s.q1, s.q2, s.q3, s.q4).cast::<f64>();
-    if (q.norm() - 1.0).abs() > 0.1 {
-        return None;
-    }
-    let position = Wgs84 {
-        latitude_deg: lat_e7 * 1e-7,
-        longitude_deg: lon_e7 * 1e-7,
-        altitude_m: f64::from(s.alt),
-    };
-    Some(TrueState {
-        t_ns,
-        position_ned_m: origin.to_ned(&position),
-        velocity_ned_m_s: Vector3::new(s.vn, s.ve, s.vd).cast(),
-        ned_from_body: UnitQuaternion::from_quaternion(q),
-        body_rates_rad_s: Vector3::new(s.xgyro, s.ygyro, s.zgyro).cast(),
-    })
 }
 
 #[cfg(test)]

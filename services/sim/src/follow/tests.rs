@@ -3,6 +3,10 @@ use mavlink::dialects::ardupilotmega::{
 };
 use trackdrop_mavlink::tlog::{self, TlogRecord};
 
+use nalgebra::Vector3;
+use trackdrop_mavlink::units::{deg_from_deg_e7, m_from_mm};
+
+use super::gripper::GripperOutput;
 use super::*;
 
 const TLOG: &str = concat!(

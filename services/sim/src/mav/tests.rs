@@ -1,8 +1,9 @@
 use std::path::Path;
 
 use mavlink::dialects::ardupilotmega::{
-    GimbalManagerFlags, MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask,
-    COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    GimbalManagerFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult,
+    PositionTargetTypemask, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use nalgebra::{UnitQuaternion, Vector3};

@@ -39,6 +39,10 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 #[test]
+#[allow(
+    clippy::too_many_lines,
+    reason = "one round trip per message type, listed in one place"
+)]
 fn every_message_type_round_trips() {
     fn round_trip<M: Message>(message: M) {
         let bytes = encode(&message).unwrap();

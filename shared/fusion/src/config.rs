@@ -1,0 +1,66 @@
+//! The fusion service's config: which filter, the tracker's rules and how often the tracks go
+//! out.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use trackdrop_config::ServiceConfig;
+
+use crate::error_model::{ErrorModel, ModelFileError};
+use crate::filter::AdaptiveNoise;
+use crate::tracker::TrackerConfig;
+use crate::FilterSpec;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionConfig {
+    pub filter: FilterSpec,
+    /// With a model from `trackdrop fit-error-model`, the filter is DAC-KF with it.
+    pub error_model_file: Option<PathBuf>,
+    pub tracker: TrackerConfig,
+    pub publish_rate_hz: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self {
+            filter: FilterSpec::Kf {
+                measurement_m2: 0.25,
+                process_m2: 0.05,
+            },
+            error_model_file: None,
+            tracker: TrackerConfig::default(),
+            publish_rate_hz: 20.0,
+        }
+    }
+}
+
+impl ServiceConfig for FusionConfig {
+    fn validate(&self) -> Result<(), String> {
+        if !(self.publish_rate_hz > 0.0 && self.publish_rate_hz <= 1000.0) {
+            return Err(format!(
+                "publish_rate_hz = {} is outside (0, 1000]",
+                self.publish_rate_hz
+            ));
+        }
+        self.filter.validate()?;
+        self.tracker.validate()
+    }
+
+    fn resolve(&mut self, base: &Path) {
+        self.error_model_file = self.error_model_file.as_ref().map(|f| base.join(f));
+    }
+}
+
+impl FusionConfig {
+    /// The filter to run: DAC-KF with the model file's fit when the config names one.
+    pub fn spec(&self) -> Result<FilterSpec, ModelFileError> {
+        match &self.error_model_file {
+            Some(path) => Ok(FilterSpec::DacKf {
+                model: ErrorModel::load(path)?,
+                adaptation: AdaptiveNoise::default(),
+            }),
+            None => Ok(self.filter),
+        }
+    }
+}

@@ -1,0 +1,528 @@
+//! The planner's judgement, pure: approach guidance onto the target's track, paper eq 3 for
+//! when to let go, the predicted dispersion, and the safety envelope. It never releases on
+//! its own: every release needs the operator's authorization (see `authorization`), and
+//! every "no" carries its reason.
+
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+use trackdrop_ballistics::dispersion::{dispersion, Uncertainty};
+use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
+use trackdrop_ballistics::{Drag, Environment};
+use trackdrop_config::ServiceConfig;
+use trackdrop_messages::{
+    GuidanceSetpoint, Health, PlannerState, RefusalReason, ReleaseCommand, ReleasePlan,
+    ServiceState, SetpointKind, SupervisedState, Track, TrackStatus, UavState, VehicleStatus,
+};
+
+use crate::target_fit::{Fit, TargetFit};
+use trackdrop_authorization::Authorizer;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Height above the ground to release from; the approach holds it.
+    pub release_height_m: f64,
+    pub height_window_m: [f64; 2],
+    pub speed_window_m_s: [f64; 2],
+    /// The approach comes up behind the target at this speed relative to it.
+    pub closing_speed_m_s: f64,
+    pub lateral_gain_per_s: f64,
+    pub height_gain_per_s: f64,
+    pub max_speed_m_s: f64,
+    pub ground_down_m: f64,
+    pub drag: Drag,
+    pub wind_ned_m_s: [f64; 3],
+    /// From the release command to the payload leaving the hook.
+    pub release_latency_s: f64,
+    /// Largest predicted miss (eq 3) that counts as on target.
+    pub hit_radius_m: f64,
+    /// Largest predicted CEP50 allowed to release.
+    pub max_cep_m: f64,
+    pub uav_velocity_sigma_m_s: f64,
+    pub height_sigma_m: f64,
+    pub drag_sigma_fraction: f64,
+    pub wind_sigma_m_s: f64,
+    pub latency_sigma_s: f64,
+    pub dispersion_samples: usize,
+    pub max_track_age_s: f64,
+    pub max_state_age_s: f64,
+    pub max_health_age_s: f64,
+    /// The impact must fall inside this polygon (north, east; metres; any orientation).
+    pub geofence_ned_m: Vec<[f64; 2]>,
+    /// Services the supervisor must report running and healthy for a release.
+    pub required_services: Vec<String>,
+    /// The target's line is fitted over this much of the track (see `target_fit`).
+    pub fit_window_s: f64,
+    pub fit_variance_inflation: f64,
+    /// Until the fit spans this long, no guidance and no release (refused as `TrackStale`).
+    pub min_track_age_s: f64,
+    /// Turn the nose along the target's track during the approach.
+    pub align_yaw: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            release_height_m: 20.0,
+            height_window_m: [15.0, 30.0],
+            speed_window_m_s: [0.0, 10.0],
+            closing_speed_m_s: 4.0,
+            lateral_gain_per_s: 0.5,
+            height_gain_per_s: 0.5,
+            max_speed_m_s: 10.0,
+            ground_down_m: 0.0,
+            drag: Drag::Linear { k_per_s: 0.05 },
+            wind_ned_m_s: [0.0; 3],
+            release_latency_s: 0.05,
+            hit_radius_m: 1.0,
+            max_cep_m: 0.75,
+            uav_velocity_sigma_m_s: 0.1,
+            height_sigma_m: 0.5,
+            drag_sigma_fraction: 0.1,
+            wind_sigma_m_s: 0.3,
+            latency_sigma_s: 0.01,
+            dispersion_samples: 200,
+            max_track_age_s: 0.3,
+            max_state_age_s: 0.3,
+            max_health_age_s: 2.0,
+            geofence_ned_m: vec![
+                [-200.0, -200.0],
+                [200.0, -200.0],
+                [200.0, 200.0],
+                [-200.0, 200.0],
+            ],
+            required_services: Vec::new(),
+            fit_window_s: 3.0,
+            fit_variance_inflation: 4.0,
+            min_track_age_s: 1.5,
+            align_yaw: false,
+        }
+    }
+}
+
+impl ServiceConfig for PlannerConfig {
+    fn validate(&self) -> Result<(), String> {
+        let ordered = |name: &str, w: [f64; 2]| {
+            if w[0].is_finite() && w[1].is_finite() && w[0] < w[1] {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{name} = {w:?} must be [low, high] with low < high"
+                ))
+            }
+        };
+        ordered("height_window_m", self.height_window_m)?;
+        ordered("speed_window_m_s", self.speed_window_m_s)?;
+        if self.geofence_ned_m.len() < 3 {
+            return Err("geofence_ned_m needs at least three corners".into());
+        }
+        let positive = [
+            ("release_height_m", self.release_height_m),
+            ("hit_radius_m", self.hit_radius_m),
+            ("max_cep_m", self.max_cep_m),
+            ("max_speed_m_s", self.max_speed_m_s),
+            ("max_track_age_s", self.max_track_age_s),
+            ("max_state_age_s", self.max_state_age_s),
+        ];
+        trackdrop_config::require_positive(&positive)?;
+        if self.dispersion_samples < 10 {
+            return Err("dispersion_samples must be at least 10".into());
+        }
+        Ok(())
+    }
+}
+
+/// Everything the planner looks at, at one moment.
+pub struct Inputs<'a> {
+    pub now_ns: u64,
+    pub now_unix_ms: u64,
+    /// The fused primary target.
+    pub track: Option<&'a Track>,
+    pub uav: Option<&'a UavState>,
+    pub health: Option<&'a Health>,
+    /// The autopilot bridge's word on the vehicle: the pilot's overrides.
+    pub vehicle: Option<&'a VehicleStatus>,
+}
+
+/// What the planner wants now.
+pub struct Decision {
+    pub plan: ReleasePlan,
+    pub guidance: Option<GuidanceSetpoint>,
+    pub release: Option<ReleaseCommand>,
+}
+
+pub struct Planner {
+    config: PlannerConfig,
+    released: bool,
+    plans: u64,
+    /// Too close to (or past) the target to release on this pass: falling back behind it.
+    repositioning: bool,
+    fit: TargetFit,
+    takeover: Takeover,
+}
+
+/// The pilot's (or a ground station's) last takeover, and whether the operator has decided
+/// again since.
+#[derive(Debug, Default)]
+struct Takeover {
+    /// The newest pilot override seen (companion clock).
+    last_override_ns: u64,
+    /// Since that override, the authorizer's count of accepted authorizations: while it has
+    /// not grown, the operator has not decided again.
+    at_accepted: Option<u64>,
+}
+
+impl Takeover {
+    /// Whether the pilot has the vehicle: no guidance and no release until the operator
+    /// authorizes again after a takeover.
+    fn holds(&mut self, vehicle: Option<&VehicleStatus>, authorizer: &Authorizer) -> bool {
+        if let Some(at) = vehicle
+            .map(|v| v.pilot_override_ns)
+            .filter(|&at| at > self.last_override_ns)
+        {
+            self.last_override_ns = at;
+            self.at_accepted = Some(authorizer.accepted());
+        }
+        self.at_accepted == Some(authorizer.accepted())
+    }
+}
+
+/// Even-odd rule.
+fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
+    let mut inside = false;
+    for i in 0..polygon.len() {
+        let (a, b) = (polygon[i], polygon[(i + 1) % polygon.len()]);
+        if (a[1] > p.y) != (b[1] > p.y) {
+            let x = a[0] + (p.y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// Approach: onto the line the target moves along, behind it, closing at the configured
+/// speed, at the release height. Closer than the payload's throw (or past the target), it
+/// falls back first, for a new pass.
+pub(crate) fn approach(
+    c: &PlannerConfig,
+    repositioning: &mut bool,
+    fit: &Fit,
+    uav: &UavState,
+) -> GuidanceSetpoint {
+    let v_target = fit.velocity_ned_m_s;
+    let target = fit.position_ned_m;
+    let uav_p = Vector3::from(uav.position_ned_m);
+    let to_target = (target - uav_p).xy();
+    let along = v_target
+        .xy()
+        .try_normalize(0.3)
+        .or_else(|| to_target.try_normalize(1e-3))
+        .unwrap_or(Vector2::x());
+    let lateral = to_target - along * to_target.dot(&along);
+    let gap = to_target.dot(&along);
+    // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
+    // (closing speed x fall time): the gap at the release.
+    let fall_s = (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
+    let throw_m = c.closing_speed_m_s * fall_s;
+    if gap < throw_m - 2.0 {
+        *repositioning = true;
+    } else if gap > throw_m + 10.0 {
+        *repositioning = false;
+    }
+    let closing = if *repositioning {
+        -c.closing_speed_m_s
+    } else {
+        c.closing_speed_m_s
+    };
+    let mut horizontal = v_target.xy() + along * closing + lateral * c.lateral_gain_per_s;
+    if horizontal.norm() > c.max_speed_m_s {
+        horizontal *= c.max_speed_m_s / horizontal.norm();
+    }
+    let wanted_down = c.ground_down_m - c.release_height_m;
+    let vertical = (c.height_gain_per_s * (wanted_down - uav_p.z)).clamp(-2.0, 2.0);
+    GuidanceSetpoint {
+        kind: SetpointKind::Velocity,
+        velocity_ned_m_s: [horizontal.x, horizontal.y, vertical],
+        // Turning the vehicle faster than the gimbal can turn back would lose the target.
+        yaw_rad: if c.align_yaw {
+            along.y.atan2(along.x)
+        } else {
+            f64::NAN
+        },
+        ..Default::default()
+    }
+}
+
+impl Planner {
+    pub fn new(config: PlannerConfig) -> Self {
+        Self {
+            released: false,
+            plans: 0,
+            repositioning: false,
+            fit: TargetFit::new(config.fit_window_s, config.fit_variance_inflation),
+            takeover: Takeover::default(),
+            config,
+        }
+    }
+
+    fn environment(&self) -> Environment {
+        Environment::new(self.config.drag, self.config.wind_ned_m_s.into())
+    }
+
+    fn problem(&self, fit: &Fit, uav: &UavState, now_ns: u64) -> ReleaseProblem {
+        // The UAV's state is as old as its stamp: carry it to now as well.
+        let uav_ahead = now_ns.saturating_sub(uav.header.stamp_ns) as f64 * 1e-9;
+        let uav_v = Vector3::from(uav.velocity_ned_m_s);
+        ReleaseProblem {
+            uav_position_ned_m: Vector3::from(uav.position_ned_m) + uav_v * uav_ahead,
+            uav_velocity_ned_m_s: uav_v,
+            target: Target {
+                position_ned_m: fit.position_ned_m,
+                velocity_ned_m_s: fit.velocity_ned_m_s,
+            },
+            ground_down_m: self.config.ground_down_m,
+            latency_s: self.config.release_latency_s,
+            horizon_s: 3.0,
+            hit_radius_m: self.config.hit_radius_m,
+        }
+    }
+
+    fn predicted_cep(
+        &self,
+        seed: u64,
+        fit: &Fit,
+        problem: &ReleaseProblem,
+        solution: &ReleaseSolution,
+    ) -> f64 {
+        let c = &self.config;
+        let uncertainty = Uncertainty {
+            target_position_cov_m2: fit.position_cov_m2,
+            target_velocity_cov_m2_s2: fit.velocity_cov_m2_s2,
+            uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s,
+            height_sigma_m: c.height_sigma_m,
+            drag_sigma_fraction: c.drag_sigma_fraction,
+            wind_sigma_m_s: c.wind_sigma_m_s,
+            latency_sigma_s: c.latency_sigma_s,
+        };
+        dispersion(
+            &self.environment(),
+            problem,
+            solution.command_in_s,
+            &uncertainty,
+            c.dispersion_samples,
+            seed,
+        )
+        .map_or(f64::INFINITY, |d| d.cep50_m)
+    }
+
+    fn unhealthy(&self, inputs: &Inputs) -> bool {
+        if self.config.required_services.is_empty() {
+            return false;
+        }
+        let Some(health) = inputs.health else {
+            return true;
+        };
+        let max_age = (self.config.max_health_age_s * 1e9) as u64;
+        if inputs.now_ns.saturating_sub(health.header.stamp_ns) > max_age {
+            return true;
+        }
+        self.config.required_services.iter().any(|name| {
+            !health.services.iter().any(|s| {
+                s.name.as_str() == name
+                    && s.state == SupervisedState::Running
+                    && s.reported == ServiceState::Running
+            })
+        })
+    }
+
+    /// One planning step.
+    pub fn step(&mut self, inputs: &Inputs, authorizer: &Authorizer) -> Decision {
+        let c = &self.config;
+        let mut plan = ReleasePlan {
+            state: if self.released {
+                PlannerState::Released
+            } else {
+                PlannerState::Idle
+            },
+            predicted_miss_m: f64::NAN,
+            time_to_release_s: f64::NAN,
+            predicted_cep_m: f64::NAN,
+            ..Default::default()
+        };
+        plan.header.stamp_ns = inputs.now_ns;
+        self.plans += 1;
+        let fresh =
+            |stamp: u64, max_s: f64| inputs.now_ns.saturating_sub(stamp) as f64 * 1e-9 <= max_s;
+        let decision = |plan: ReleasePlan, guidance| Decision {
+            plan,
+            guidance,
+            release: None,
+        };
+        let Some(uav) = inputs
+            .uav
+            .filter(|u| fresh(u.header.stamp_ns, c.max_state_age_s))
+        else {
+            plan.refusal = RefusalReason::AutopilotLinkLost;
+            return decision(plan, None);
+        };
+        if self.takeover.holds(inputs.vehicle, authorizer) {
+            if !self.released {
+                plan.state = PlannerState::Refused;
+            }
+            plan.refusal = RefusalReason::PilotOverride;
+            return decision(plan, None);
+        }
+        if self.released {
+            // Done: stop where we are.
+            let hold = GuidanceSetpoint {
+                kind: SetpointKind::Velocity,
+                yaw_rad: f64::NAN,
+                ..Default::default()
+            };
+            return decision(plan, Some(hold));
+        }
+        let Some(track) = inputs.track.filter(|t| t.status != TrackStatus::Tentative) else {
+            plan.refusal = RefusalReason::NoConfirmedTrack;
+            return decision(plan, None);
+        };
+        plan.track_id = track.id;
+        if track.status != TrackStatus::Confirmed || !fresh(track.last_update_ns, c.max_track_age_s)
+        {
+            plan.refusal = RefusalReason::TrackStale;
+            return decision(plan, None);
+        }
+        self.fit.push(track);
+        // A young track's velocity is not known well enough to steer, let alone release, by.
+        let Some(fit) = self
+            .fit
+            .at(inputs.now_ns)
+            .filter(|f| f.span_s >= c.min_track_age_s)
+        else {
+            plan.refusal = RefusalReason::TrackStale;
+            return decision(plan, None);
+        };
+        let guidance = approach(c, &mut self.repositioning, &fit, uav);
+        plan.state = PlannerState::Approaching;
+        let problem = self.problem(&fit, uav, inputs.now_ns);
+        let Some(solution) = self.solve(&problem, &mut plan) else {
+            return decision(plan, Some(guidance));
+        };
+        // Only close to the release is the envelope's verdict needed (and the dispersion's
+        // Monte Carlo worth its cost).
+        // Half the 50 ms planning period: the release is sent within 25 ms of its time.
+        let period_s = 0.025;
+        if solution.command_in_s > 1.0 {
+            return decision(plan, Some(guidance));
+        }
+        plan.predicted_cep_m = self.predicted_cep(u64::from(track.id), &fit, &problem, &solution);
+        let refusal = self.envelope_refusal(
+            inputs,
+            authorizer,
+            track.id,
+            &problem,
+            &solution,
+            plan.predicted_cep_m,
+        );
+        if let Some(why) = refusal {
+            plan.state = PlannerState::Refused;
+            plan.refusal = why;
+            return decision(plan, Some(guidance));
+        }
+        plan.state = PlannerState::Armed;
+        if solution.command_in_s > period_s {
+            return decision(plan, Some(guidance));
+        }
+        plan.state = PlannerState::Released;
+        Decision {
+            plan,
+            guidance: Some(guidance),
+            release: Some(self.release(inputs, authorizer, track.id, &solution)),
+        }
+    }
+
+    /// Eq 3 for this pass, its answer in the plan; `None` when no release point is in reach
+    /// (the plan then says how near the best one comes) or the problem has no answer.
+    fn solve(&self, problem: &ReleaseProblem, plan: &mut ReleasePlan) -> Option<ReleaseSolution> {
+        match solve(&self.environment(), problem) {
+            Ok(solution) => {
+                plan.release_point_ned_m = solution.release_point_ned_m.into();
+                plan.predicted_impact_ned_m = solution.impact.position_ned_m.into();
+                plan.predicted_miss_m = solution.miss_m;
+                plan.time_to_release_s = solution.command_in_s;
+                Some(solution)
+            }
+            Err(ReleaseError::OutOfReach {
+                best_miss_m,
+                best_command_in_s,
+                ..
+            }) => {
+                plan.predicted_miss_m = best_miss_m;
+                plan.time_to_release_s = best_command_in_s;
+                None
+            }
+            Err(_) => {
+                plan.refusal = RefusalReason::TrackStale;
+                None
+            }
+        }
+    }
+
+    /// The safety envelope's verdict on a release now: the pipeline's health, the height and
+    /// speed windows, the geofence, the predicted dispersion, and the operator's authorization.
+    fn envelope_refusal(
+        &self,
+        inputs: &Inputs,
+        authorizer: &Authorizer,
+        track_id: u32,
+        problem: &ReleaseProblem,
+        solution: &ReleaseSolution,
+        predicted_cep_m: f64,
+    ) -> Option<RefusalReason> {
+        let c = &self.config;
+        let height = c.ground_down_m - problem.uav_position_ned_m.z;
+        let speed = problem.uav_velocity_ned_m_s.xy().norm();
+        let inside_window = |w: [f64; 2], v: f64| w[0] <= v && v <= w[1];
+        if self.unhealthy(inputs) {
+            Some(RefusalReason::UpstreamUnhealthy)
+        } else if !inside_window(c.height_window_m, height) {
+            Some(RefusalReason::HeightOutsideWindow)
+        } else if !inside_window(c.speed_window_m_s, speed) {
+            Some(RefusalReason::SpeedOutsideWindow)
+        } else if !inside(&c.geofence_ned_m, solution.impact.position_ned_m.xy()) {
+            Some(RefusalReason::ImpactOutsideGeofence)
+        } else if predicted_cep_m.is_nan() || predicted_cep_m > c.max_cep_m {
+            Some(RefusalReason::DispersionTooLarge)
+        } else {
+            authorizer.check(track_id, inputs.now_unix_ms).err()
+        }
+    }
+
+    /// The one release command, under the authorization that allowed it.
+    fn release(
+        &mut self,
+        inputs: &Inputs,
+        authorizer: &Authorizer,
+        track_id: u32,
+        solution: &ReleaseSolution,
+    ) -> ReleaseCommand {
+        let nonce = authorizer
+            .check(track_id, inputs.now_unix_ms)
+            .map(|a| a.nonce)
+            .unwrap_or_default();
+        self.released = true;
+        let mut release = ReleaseCommand {
+            track_id,
+            plan_seq: self.plans,
+            predicted_miss_m: solution.miss_m,
+            authorization_nonce: nonce,
+            ..Default::default()
+        };
+        release.header.stamp_ns = inputs.now_ns;
+        release
+    }
+}
+
+#[cfg(test)]
+mod tests;

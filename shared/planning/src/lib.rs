@@ -1,0 +1,8 @@
+//! The planner's judgement without any bus: approach guidance onto the target's track and the
+//! release decision (`decision`), the straight-line fit that gives it the target's velocity
+//! (`target_fit`), and the signed bench release on the ground (`bench`). The planner service
+//! is a loop around `decision::Planner::step`.
+
+pub mod bench;
+pub mod decision;
+pub mod target_fit;

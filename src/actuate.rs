@@ -368,7 +368,10 @@ fn release(
     key_id: u32,
     timeout: Duration,
 ) -> anyhow::Result<()> {
-    let signing = trackdrop_ground::read_key(key)?;
+    let text = std::fs::read_to_string(key)
+        .with_context(|| format!("cannot read the operator key {}", key.display()))?;
+    let signing = trackdrop_authorization::signing_key_from_hex(&text)
+        .with_context(|| format!("{} is not an operator key (64 hex digits)", key.display()))?;
     let status = bench.status()?;
     if status.armed {
         bail!("refused: the vehicle is armed (a bench release is for the ground, disarmed)");

@@ -4,17 +4,31 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+// The CLI is assembled from features: `ground` (the operator's side, Zenoh only), `vehicle`
+// (on board and beside the simulator) and `lab` (the evaluations); all three by default.
+#[cfg(feature = "vehicle")]
 mod actuate;
+#[cfg(feature = "ground")]
 mod authorize;
+#[cfg(feature = "vehicle")]
 mod bench;
+#[cfg(feature = "ground")]
 mod certs;
+#[cfg(feature = "lab")]
 mod eval;
+#[cfg(feature = "vehicle")]
 mod flight_report;
+#[cfg(feature = "vehicle")]
 mod fusion_cli;
+#[cfg(feature = "vehicle")]
 mod geolocate;
+#[cfg(feature = "vehicle")]
 mod replay;
+#[cfg(feature = "vehicle")]
 mod sim;
+#[cfg(feature = "ground")]
 mod status;
+#[cfg(feature = "ground")]
 mod tail;
 
 #[derive(Parser)]
@@ -38,16 +52,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    #[cfg(feature = "vehicle")]
     /// Start the supervisor with a deploy file: every service it lists runs and is watched.
     Run(trackdrop_supervision::SuperviseArgs),
+    #[cfg(feature = "ground")]
     /// Print the supervisor's health table, received over Zenoh.
     Status(status::StatusArgs),
+    #[cfg(feature = "vehicle")]
     /// Pixels to ground points: JSON lines on stdin (or a file) to JSON lines on stdout
     /// (docs/geolocate.md).
     Geolocate {
         /// Read from this file instead of stdin.
         input: Option<std::path::PathBuf>,
     },
+    #[cfg(feature = "vehicle")]
     /// Fit the observation error model (paper eqs 15-19) to observations with ground truth.
     FitErrorModel {
         /// JSON lines or CSV: `features` and `error_m`, or `point_ned_m` and `truth_ned_m`; or a
@@ -61,6 +79,7 @@ enum Command {
         #[arg(long)]
         eq16: bool,
     },
+    #[cfg(feature = "vehicle")]
     /// Run a filter and the Algorithm 1 tracker over recorded observations (JSON lines, CSV or
     /// a flight log, .mcap).
     Fuse {
@@ -82,44 +101,69 @@ enum Command {
         #[arg(long, default_value_t = 0.05)]
         process_m2: f64,
     },
+    #[cfg(feature = "lab")]
     /// Evaluations of the pure cores against the paper's scenarios.
     Eval {
         #[command(subcommand)]
         eval: eval::EvalCommand,
     },
+    #[cfg(feature = "ground")]
     /// Ground station: sign and send the operator's authorization (or abort) to the vehicle.
     Authorize(authorize::AuthorizeArgs),
+    #[cfg(feature = "ground")]
     /// Ground station: withdraw every authorization on the vehicle now.
     Abort(authorize::AbortArgs),
+    #[cfg(feature = "vehicle")]
     /// On the vehicle: move the gimbal, fly a setpoint or fire the gripper by hand (bench
     /// tests), over the local bus only.
     Actuate(actuate::ActuateArgs),
+    #[cfg(feature = "ground")]
     /// Print a topic the vehicle routes to the ground, as JSON lines.
     Tail(tail::TailArgs),
+    #[cfg(feature = "vehicle")]
     /// Summarise a recorded flight (MCAP): timeline, miss, latency, drops, rates, counters.
     Report(flight_report::ReportArgs),
+    #[cfg(feature = "vehicle")]
     /// Play a recorded flight (MCAP) back onto the bus, or re-run fusion on it offline.
     Replay(replay::ReplayArgs),
+    #[cfg(feature = "ground")]
     /// The ground station: a web dashboard of one or more vehicles, with Authorize and Abort.
     Ground(trackdrop_ground::GroundArgs),
+    #[cfg(feature = "ground")]
     /// Make an operator key pair: the private key to FILE, the public key printed.
     Keygen {
         #[arg(long)]
         out: std::path::PathBuf,
     },
+    #[cfg(feature = "ground")]
     /// Certificates for the Zenoh link's mutual TLS: the fleet's CA, and one per vehicle or
     /// ground station.
     Certs {
         #[command(subcommand)]
         certs: certs::CertsCommand,
     },
+    #[cfg(feature = "vehicle")]
     /// Play a scenario: in real time as the simulator service, or --fast in-process.
     Sim(sim::SimArgs),
+    #[cfg(feature = "vehicle")]
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
         bench: bench::BenchCommand,
     },
+}
+
+impl Command {
+    /// The supervisor and the ground station serve until stopped.
+    fn serves(&self) -> bool {
+        match self {
+            #[cfg(feature = "vehicle")]
+            Command::Run(_) => true,
+            #[cfg(feature = "ground")]
+            Command::Ground(_) => true,
+            _ => false,
+        }
+    }
 }
 
 /// Commands that print and end behave like other Unix tools when their reader goes away
@@ -135,18 +179,22 @@ fn end_quietly_on_a_closed_pipe() {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if !matches!(cli.command, Command::Run(_) | Command::Ground(_)) {
+    if !cli.command.serves() {
         end_quietly_on_a_closed_pipe();
     }
     match cli.command {
+        #[cfg(feature = "vehicle")]
         Command::Run(args) => {
             trackdrop_supervision::supervise_main(&args, &cli.log_level, cli.log_json)
         }
+        #[cfg(feature = "ground")]
         Command::Status(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(status::run(&args))
         }
+        #[cfg(feature = "vehicle")]
         Command::Geolocate { input } => report(geolocate::run(input)),
+        #[cfg(feature = "vehicle")]
         Command::FitErrorModel { input, out, eq16 } => {
             let form = if eq16 {
                 trackdrop_fusion::error_model::ModelForm::Eq16
@@ -155,6 +203,7 @@ fn main() -> ExitCode {
             };
             report(fusion_cli::fit(&input, &out, form))
         }
+        #[cfg(feature = "vehicle")]
         Command::Fuse {
             filter,
             input,
@@ -170,35 +219,47 @@ fn main() -> ExitCode {
             measurement_m2,
             process_m2,
         )),
+        #[cfg(feature = "lab")]
         Command::Eval { eval } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(eval::run(eval))
         }
+        #[cfg(feature = "ground")]
         Command::Authorize(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(authorize::run(&args))
         }
+        #[cfg(feature = "ground")]
         Command::Abort(args) => report(authorize::abort(&args)),
+        #[cfg(feature = "vehicle")]
         Command::Actuate(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(actuate::run(&args))
         }
+        #[cfg(feature = "ground")]
         Command::Tail(args) => report(tail::run(&args)),
+        #[cfg(feature = "ground")]
         Command::Keygen { out } => report(authorize::keygen(&out)),
+        #[cfg(feature = "ground")]
         Command::Certs { certs } => report(certs::run(&certs)),
+        #[cfg(feature = "vehicle")]
         Command::Report(args) => report(flight_report::run(&args)),
+        #[cfg(feature = "ground")]
         Command::Ground(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(trackdrop_ground::run(&args))
         }
+        #[cfg(feature = "vehicle")]
         Command::Replay(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(replay::run(&args))
         }
+        #[cfg(feature = "vehicle")]
         Command::Sim(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(sim::run(&args))
         }
+        #[cfg(feature = "vehicle")]
         Command::Bench { bench } => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
             report(bench::run(bench))

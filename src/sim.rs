@@ -206,7 +206,7 @@ fn monte_carlo(scenario: &Scenario, runs: u64) -> anyhow::Result<()> {
     }
     let max = misses.iter().copied().fold(0.0, f64::max);
     let n = misses.len() as f64;
-    crate::eval::print_spread(&Dispersion::from_misses(misses, offset / n), max, false);
+    print_spread(&Dispersion::from_misses(misses, offset / n), max, false);
     println!("wall              {wall_s:.2} s");
     Ok(())
 }
@@ -215,4 +215,24 @@ fn save_png(path: &Path, image: &opencv::core::Mat) -> anyhow::Result<()> {
     let written = imgcodecs::imwrite(path, image, &Vector::new())?;
     anyhow::ensure!(written, "OpenCV could not write {}", path.display());
     Ok(())
+}
+
+/// The spread of a set of impacts, as `sim --runs` and `eval drops` print it.
+pub fn print_spread(
+    d: &trackdrop_ballistics::dispersion::Dispersion,
+    max_m: f64,
+    with_goals: bool,
+) {
+    let (cep_goal, r95_goal) = if with_goals {
+        ("   (goal <= 0.5 m)", "   (goal <= 1.0 m)")
+    } else {
+        ("", "")
+    };
+    println!("CEP50             {:.3} m{cep_goal}", d.cep50_m);
+    println!("R95               {:.3} m{r95_goal}", d.r95_m);
+    println!("max               {max_m:.3} m");
+    println!(
+        "mean offset       ({:.3}, {:.3}) m north, east",
+        d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
+    );
 }

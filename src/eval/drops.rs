@@ -271,7 +271,7 @@ pub fn run(scenario: &Path, runs: u64, out: &Path, json: bool) -> anyhow::Result
             refusals.len()
         );
         if let Some(d) = stats {
-            super::print_spread(&d, max, true);
+            crate::sim::print_spread(&d, max, true);
         }
         for (name, count) in &reasons {
             println!("no release        {count} x last refusal {name}");

@@ -58,26 +58,6 @@ pub enum EvalCommand {
     },
 }
 
-/// The spread of a set of impacts, as `sim --runs` and `eval drops` print it.
-pub fn print_spread(
-    d: &trackdrop_ballistics::dispersion::Dispersion,
-    max_m: f64,
-    with_goals: bool,
-) {
-    let (cep_goal, r95_goal) = if with_goals {
-        ("   (goal <= 0.5 m)", "   (goal <= 1.0 m)")
-    } else {
-        ("", "")
-    };
-    println!("CEP50             {:.3} m{cep_goal}", d.cep50_m);
-    println!("R95               {:.3} m{r95_goal}", d.r95_m);
-    println!("max               {max_m:.3} m");
-    println!(
-        "mean offset       ({:.3}, {:.3}) m north, east",
-        d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
-    );
-}
-
 pub fn run(command: EvalCommand) -> anyhow::Result<()> {
     if let EvalCommand::Drops {
         scenario,

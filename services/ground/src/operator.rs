@@ -27,11 +27,8 @@ pub fn read_key(path: &Path) -> Result<SigningKey, KeyError> {
         path: path.to_owned(),
         source,
     })?;
-    let bytes: [u8; 32] = hex::decode(text.trim())
-        .ok()
-        .and_then(|b| b.try_into().ok())
-        .ok_or_else(|| KeyError::Malformed(path.to_owned()))?;
-    Ok(SigningKey::from_bytes(&bytes))
+    trackdrop_authorization::signing_key_from_hex(&text)
+        .ok_or_else(|| KeyError::Malformed(path.to_owned()))
 }
 
 /// Signs and sends commands for one operator key to one vehicle.

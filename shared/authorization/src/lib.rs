@@ -53,6 +53,13 @@ pub enum AuthError {
     WrongAction,
 }
 
+/// An operator's private key as `trackdrop keygen` writes it: 64 hex digits (surrounding
+/// whitespace ignored); `None` if the text is not one.
+pub fn signing_key_from_hex(text: &str) -> Option<ed25519_dalek::SigningKey> {
+    let bytes: [u8; 32] = hex::decode(text.trim()).ok()?.try_into().ok()?;
+    Some(ed25519_dalek::SigningKey::from_bytes(&bytes))
+}
+
 /// The bytes an operator signs.
 pub fn signed_bytes(vehicle: &str, command: &OperatorCommand) -> Vec<u8> {
     let mut bytes = SIGNED_DOMAIN.to_vec();

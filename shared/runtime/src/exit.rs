@@ -11,15 +11,12 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use std::sync::Arc;
 
+#[cfg(feature = "iceoryx2")]
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{OpenError, ReceiveError, SendError, WaitError};
 
-use crate::{
-    init_logging, load_config, ConfigError, MonotonicClock, ServiceArgs, ServiceConfig,
-    ServiceNode, StopFlag,
-};
+use crate::{init_logging, load_config, ConfigError, ServiceArgs, ServiceConfig, StopFlag};
 
 pub const EXIT_FAILURE: u8 = 1;
 pub const EXIT_UNAVAILABLE: u8 = 69;
@@ -102,17 +99,24 @@ where
     }
 }
 
+#[cfg(feature = "iceoryx2")]
 /// [`service_main`] for a service on the shared-memory bus: opens this process's iceoryx2 node
 /// (cleaning up after dead predecessors) and hands `run` a ready [`ServiceNode`].
 pub fn ipc_service_main<C, F>(kind: &str, run: F) -> ExitCode
 where
     C: ServiceConfig,
-    F: FnOnce(&mut ServiceNode<IpcBus>, C) -> Result<(), RunError>,
+    F: FnOnce(&mut crate::ServiceNode<IpcBus>, C) -> Result<(), RunError>,
 {
     service_main(kind, |args, config, stop| {
         let name = args.name.as_deref().unwrap_or(kind);
         let bus = IpcBus::open(&args.vehicle, name)?;
-        let mut node = ServiceNode::new(bus, Arc::new(MonotonicClock), &args.vehicle, name, stop)?;
+        let mut node = crate::ServiceNode::new(
+            bus,
+            std::sync::Arc::new(crate::MonotonicClock),
+            &args.vehicle,
+            name,
+            stop,
+        )?;
         run(&mut node, config)
     })
 }

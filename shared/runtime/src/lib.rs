@@ -17,9 +17,9 @@ mod stop;
 pub use args::ServiceArgs;
 pub use clock::{unix_ms, unix_ns, Clock, ManualClock, MonotonicClock};
 pub use counters::SharedCounters;
-pub use exit::{
-    ipc_service_main, service_main, RunError, EXIT_CONFIG, EXIT_FAILURE, EXIT_UNAVAILABLE,
-};
+#[cfg(feature = "iceoryx2")]
+pub use exit::ipc_service_main;
+pub use exit::{service_main, RunError, EXIT_CONFIG, EXIT_FAILURE, EXIT_UNAVAILABLE};
 pub use logging::init_logging;
 pub use node::{ServiceNode, DEFAULT_HEARTBEAT_PERIOD};
 pub use one_line::one_line;

@@ -79,6 +79,7 @@ fn a_yolo_detector_service_finds_the_models_box_in_published_frames() {
 
 #[test]
 fn a_broken_yolo_model_stops_the_service_with_the_config_code_and_the_reason() {
+    let _serial = serial();
     let vehicle = unique_vehicle("yolo-broken");
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("broken.onnx");

@@ -65,6 +65,7 @@ fn next_command<S: Subscriber<OperatorCommand>>(commands: &mut S) -> Option<Oper
 
 #[test]
 fn one_station_follows_and_commands_several_vehicles_over_mutual_tls() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let tls = dir.path().join("tls");
     make_certs(

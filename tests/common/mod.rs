@@ -50,7 +50,9 @@ pub fn free_port() -> u16 {
         .port()
 }
 
-/// Multi-process tests share two cores: one at a time keeps their timings meaningful.
+/// Tests that start services take this, one at a time: they share two cores, and iceoryx2's
+/// shared state (a dead node's cleanup by whichever node opens next) is the whole machine's, so
+/// one test's restarts must not meet another's services.
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())

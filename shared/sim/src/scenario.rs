@@ -197,12 +197,35 @@ impl Scenario {
                 "world.wind.gust_time_constant_s",
                 self.world.wind.gust_time_constant_s,
             ),
+            (
+                "world.vehicle.max_horizontal_speed_m_s",
+                self.world.vehicle.max_horizontal_speed_m_s,
+            ),
+            (
+                "world.vehicle.max_vertical_speed_m_s",
+                self.world.vehicle.max_vertical_speed_m_s,
+            ),
+            (
+                "world.vehicle.max_acceleration_m_s2",
+                self.world.vehicle.max_acceleration_m_s2,
+            ),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
                 return Err(format!("{name} must be a positive number, not {value}"));
             }
         }
+        let gust = self.world.wind.gust_sigma_m_s;
+        if !(gust.is_finite() && gust >= 0.0) {
+            return Err(format!(
+                "world.wind.gust_sigma_m_s must be 0 or positive, not {gust}"
+            ));
+        }
+        self.world
+            .target
+            .motion
+            .validate()
+            .map_err(|e| format!("world.target.motion.{e}"))?;
         if self.step_s > 0.05 {
             return Err(format!(
                 "step_s {} is too coarse for the dynamics (at most 0.05)",

@@ -35,6 +35,42 @@ pub enum TargetMotion {
     },
 }
 
+impl TargetMotion {
+    /// Says which value cannot describe a motion (the key, then why).
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{key} must be a positive number, not {v}"))
+            }
+        };
+        match *self {
+            TargetMotion::Weaving {
+                amplitude_m,
+                period_s,
+                ..
+            } => {
+                positive("period_s", period_s)?;
+                // Its sign says to which side the weave starts.
+                if !amplitude_m.is_finite() {
+                    return Err(format!("amplitude_m must be a number, not {amplitude_m}"));
+                }
+                Ok(())
+            }
+            TargetMotion::Turning {
+                radius_m,
+                speed_m_s,
+                ..
+            } => {
+                positive("radius_m", radius_m)?;
+                positive("speed_m_s", speed_m_s)
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// A box on the ground as the camera sees it: its footprint and its colour.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

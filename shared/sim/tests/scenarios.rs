@@ -98,6 +98,53 @@ fn a_bad_scenario_says_what_is_wrong() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Values that would make the world unphysical or panic in it are refused by name, in the
+/// file as a user wrote it.
+#[test]
+fn every_unphysical_value_is_refused_with_its_key() {
+    // Its own folder: the other test removes the shared one when it ends.
+    let dir = std::env::temp_dir().join(format!("trackdrop-sim-unphysical-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let read = |name: &str| {
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(format!("../../deploy/scenarios/{name}.toml")),
+        )
+        .unwrap()
+    };
+    let cases = [
+        (
+            read("test3").replace(
+                "radius_m = 15.0, speed_m_s = 2.0",
+                "radius_m = 15.0, speed_m_s = -2.0",
+            ),
+            "world.target.motion.speed_m_s must be a positive number",
+        ),
+        (
+            read("test2").replace("period_s = 8.0", "period_s = -8.0"),
+            "world.target.motion.period_s must be a positive number",
+        ),
+        (
+            read("test3").replace("gust_sigma_m_s = 1.0", "gust_sigma_m_s = -1.0"),
+            "world.wind.gust_sigma_m_s must be 0 or positive",
+        ),
+        (
+            read("test1").replace(
+                "[world]\n",
+                "[world]\nvehicle = { max_vertical_speed_m_s = -2.0 }\n",
+            ),
+            "world.vehicle.max_vertical_speed_m_s must be a positive number",
+        ),
+    ];
+    for (k, (text, expected)) in cases.iter().enumerate() {
+        let path = dir.join(format!("case{k}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let error = Scenario::load(&path).unwrap_err().to_string();
+        assert!(error.contains(expected), "case {k}: {error}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn tempfile_dir() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trackdrop-sim-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

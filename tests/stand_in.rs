@@ -4,6 +4,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use crate::common::wait_for;
 use trackdrop_bus::in_process::InProcessBus;
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, Heartbeat, ServiceState};
@@ -36,11 +37,10 @@ fn ticker_and_echo_exchange_pings_on_the_in_process_bus_and_stop_on_request() {
         let ticker = scope.spawn(move || trackdrop_ticker::run(&mut ticker_node, &config));
         // 25 answers seen here: the ticker has measured at least 20 of them by then.
         let mut answers = 0;
-        let deadline = std::time::Instant::now() + Duration::from_secs(30);
-        while answers < 25 && std::time::Instant::now() < deadline {
+        wait_for(Duration::from_secs(30), || {
             answers += std::iter::from_fn(|| pongs.try_recv().unwrap()).count();
-            std::thread::sleep(Duration::from_millis(5));
-        }
+            (answers >= 25).then_some(())
+        });
         stop.request();
         (ticker.join().unwrap(), echo.join().unwrap())
     });

@@ -4,35 +4,20 @@
 
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, ServiceState};
-use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{ConfigError, RunError, ServiceNode};
 
-use trackdrop_geolocation::{LocateConfig, LocateError, Locator};
+use trackdrop_geolocation::{LocateError, Locator};
 
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GeolocatorConfig {
-    #[serde(flatten)]
-    pub locate: LocateConfig,
-}
-
-impl ServiceConfig for GeolocatorConfig {
-    fn validate(&self) -> Result<(), String> {
-        self.locate.validate()
-    }
-
-    fn resolve(&mut self, base: &std::path::Path) {
-        self.locate.resolve(base);
-    }
-}
+/// The service's config is the locator's: nothing of its own beside it.
+pub use trackdrop_geolocation::LocateConfig as GeolocatorConfig;
 
 pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &GeolocatorConfig,
 ) -> Result<(), RunError> {
-    let mut locator = Locator::new(&config.locate).map_err(|e| {
+    let mut locator = Locator::new(config).map_err(|e| {
         RunError::Config(ConfigError::Invalid {
             path: None,
             message: e.to_string(),

@@ -406,7 +406,7 @@ impl Planner {
         let guidance = approach(c, &mut self.repositioning, &fit, uav);
         plan.state = PlannerState::Approaching;
         let problem = self.problem(&fit, uav, inputs.now_ns);
-        let Some(solution) = self.solve(&problem, &mut plan) else {
+        let Some(solution) = self.solution(&problem, &mut plan) else {
             return decision(plan, Some(guidance));
         };
         // Only close to the release is the envelope's verdict needed (and the dispersion's
@@ -444,7 +444,11 @@ impl Planner {
 
     /// Eq 3 for this pass, its answer in the plan; `None` when no release point is in reach
     /// (the plan then says how near the best one comes) or the problem has no answer.
-    fn solve(&self, problem: &ReleaseProblem, plan: &mut ReleasePlan) -> Option<ReleaseSolution> {
+    fn solution(
+        &self,
+        problem: &ReleaseProblem,
+        plan: &mut ReleasePlan,
+    ) -> Option<ReleaseSolution> {
         match solve(&self.environment(), problem) {
             Ok(solution) => {
                 plan.release_point_ned_m = solution.release_point_ned_m.into();

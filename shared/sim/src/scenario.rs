@@ -142,6 +142,15 @@ pub enum ScenarioError {
     Invalid { path: PathBuf, problem: String },
 }
 
+/// The scenario's range check for one value, in the words its errors use.
+pub(crate) fn require_positive(key: &str, value: f64) -> Result<(), String> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} must be a positive number, not {value}"))
+    }
+}
+
 impl Scenario {
     fn default_step() -> f64 {
         0.005
@@ -211,9 +220,7 @@ impl Scenario {
             ),
         ];
         for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(format!("{name} must be a positive number, not {value}"));
-            }
+            require_positive(name, value)?;
         }
         let gust = self.world.wind.gust_sigma_m_s;
         if !(gust.is_finite() && gust >= 0.0) {

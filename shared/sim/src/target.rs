@@ -4,6 +4,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::scenario::require_positive;
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "motion", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TargetMotion {
@@ -38,20 +40,13 @@ pub enum TargetMotion {
 impl TargetMotion {
     /// Says which value cannot describe a motion (the key, then why).
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("{key} must be a positive number, not {v}"))
-            }
-        };
         match *self {
             TargetMotion::Weaving {
                 amplitude_m,
                 period_s,
                 ..
             } => {
-                positive("period_s", period_s)?;
+                require_positive("period_s", period_s)?;
                 // Its sign says to which side the weave starts.
                 if !amplitude_m.is_finite() {
                     return Err(format!("amplitude_m must be a number, not {amplitude_m}"));
@@ -63,8 +58,8 @@ impl TargetMotion {
                 speed_m_s,
                 ..
             } => {
-                positive("radius_m", radius_m)?;
-                positive("speed_m_s", speed_m_s)
+                require_positive("radius_m", radius_m)?;
+                require_positive("speed_m_s", speed_m_s)
             }
             _ => Ok(()),
         }

@@ -13,7 +13,6 @@ use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::outbound;
 use trackdrop_mavlink::payload::PayloadTracker;
-use trackdrop_mavlink::profile::Overrides;
 use trackdrop_mavlink::state::heading_rad;
 use trackdrop_mavlink::streams::{StreamWatch, WatchConfig};
 use trackdrop_mavlink::{BridgeConfig, Target};
@@ -61,8 +60,6 @@ struct Pass<'a> {
     bridge: Bridge<'a>,
     receiver: Receiver,
     engagement: Engagement,
-    overrides: Overrides,
-    target: Target,
     uav: Option<UavState>,
     gimbal: Option<GimbalState>,
     tracks: Option<Tracks>,
@@ -133,7 +130,6 @@ impl<'a> Pass<'a> {
             time_requests: VecDeque::new(),
             last_heartbeat_ns: None,
         };
-        let overrides = config.overrides();
         let engagement = Engagement::new(
             EngagementConfig {
                 guided_on_guidance: config.guided_on_guidance,
@@ -145,10 +141,8 @@ impl<'a> Pass<'a> {
         );
         Ok(Self {
             bridge,
-            receiver: Receiver::new(target, overrides),
+            receiver: Receiver::new(target, config.overrides()),
             engagement,
-            overrides,
-            target,
             uav: None,
             gimbal: None,
             tracks: None,
@@ -262,7 +256,7 @@ impl<'a> Pass<'a> {
                 let now = node.now_ns() as i64;
                 self.bridge
                     .sender
-                    .send(&outbound::timesync(now, ts1, self.target));
+                    .send(&outbound::timesync(now, ts1, self.bridge.sender.target));
             }
             Inbound::TimeAnswer {
                 sent_ns,
@@ -320,7 +314,11 @@ impl<'a> Pass<'a> {
         now: u64,
         counters: &SharedCounters,
     ) -> Result<(), RunError> {
-        let mount = self.overrides.mount(self.receiver.autopilot());
+        let mount = self
+            .bridge
+            .config
+            .overrides()
+            .mount(self.receiver.autopilot());
         let (bridge, engagement) = (&mut self.bridge, &mut self.engagement);
         let (uav, gimbal, receiver) = (&self.uav, &self.gimbal, &self.receiver);
         node.drain(&mut ports.rate_commands, |c| {
@@ -375,7 +373,7 @@ impl<'a> Pass<'a> {
             if alive
                 && bridge
                     .sender
-                    .send(&outbound::timesync(0, now as i64, self.target))
+                    .send(&outbound::timesync(0, now as i64, bridge.sender.target))
             {
                 if bridge.time_requests.len() == 8 {
                     bridge.time_requests.pop_front();

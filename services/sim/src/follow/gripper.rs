@@ -8,7 +8,9 @@ use mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA;
 use serde::{Deserialize, Serialize};
 
 /// The gripper's output in deploy/ardupilot-sitl.parm (SERVO9, function 28), at ArduPilot's
-/// GRIP_GRAB and GRIP_RELEASE defaults; the simulator's vehicle half drives the same.
+/// GRIP_GRAB and GRIP_RELEASE defaults (`GRIPPER_GRAB_PWM_DEFAULT` 1900 and
+/// `GRIPPER_RELEASE_PWM_DEFAULT` 1100, `libraries/AP_Gripper/AP_Gripper.cpp`); the simulator's
+/// vehicle half drives the same.
 pub const SITL_GRIPPER_SERVO: u8 = 9;
 pub const GRIP_GRAB_PWM: u16 = 1900;
 pub const GRIP_RELEASE_PWM: u16 = 1100;

@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use opencv::core::Vector;
 use opencv::imgcodecs;
-use trackdrop_ballistics::dispersion::Dispersion;
+use trackdrop_ballistics::dispersion::Spread;
 use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::{run_scripted, run_scripted_with, Scenario};
 
@@ -179,16 +179,15 @@ fn fast(args: &SimArgs) -> anyhow::Result<()> {
 fn monte_carlo(scenario: &Scenario, runs: u64) -> anyhow::Result<()> {
     anyhow::ensure!(runs > 0, "--runs must be at least 1");
     let started = Instant::now();
-    let (mut misses, mut offset) = (Vec::new(), nalgebra::Vector3::zeros());
+    let mut impacts = Vec::new();
     for i in 0..runs {
         let seeded = Scenario {
             seed: scenario.seed + i,
             ..scenario.clone()
         };
         if let Some(impact) = run_scripted(&seeded, f64::INFINITY).impact {
-            misses.push(impact.miss_m);
             let d = impact.point_ned_m - impact.target_ned_m;
-            offset += nalgebra::Vector3::new(d.x, d.y, 0.0);
+            impacts.push((impact.miss_m, nalgebra::Vector3::new(d.x, d.y, 0.0)));
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
@@ -198,15 +197,12 @@ fn monte_carlo(scenario: &Scenario, runs: u64) -> anyhow::Result<()> {
     );
     println!(
         "impacts           {} ({} runs without one)",
-        misses.len(),
-        runs - misses.len() as u64
+        impacts.len(),
+        runs - impacts.len() as u64
     );
-    if misses.is_empty() {
-        return Ok(());
+    if let Some(spread) = Spread::of(&impacts) {
+        print!("{spread}");
     }
-    let max = misses.iter().copied().fold(0.0, f64::max);
-    let n = misses.len() as f64;
-    print_spread(&Dispersion::from_misses(misses, offset / n), max, false);
     println!("wall              {wall_s:.2} s");
     Ok(())
 }
@@ -215,24 +211,4 @@ fn save_png(path: &Path, image: &opencv::core::Mat) -> anyhow::Result<()> {
     let written = imgcodecs::imwrite(path, image, &Vector::new())?;
     anyhow::ensure!(written, "OpenCV could not write {}", path.display());
     Ok(())
-}
-
-/// The spread of a set of impacts, as `sim --runs` and `eval drops` print it.
-pub fn print_spread(
-    d: &trackdrop_ballistics::dispersion::Dispersion,
-    max_m: f64,
-    with_goals: bool,
-) {
-    let (cep_goal, r95_goal) = if with_goals {
-        ("   (goal <= 0.5 m)", "   (goal <= 1.0 m)")
-    } else {
-        ("", "")
-    };
-    println!("CEP50             {:.3} m{cep_goal}", d.cep50_m);
-    println!("R95               {:.3} m{r95_goal}", d.r95_m);
-    println!("max               {max_m:.3} m");
-    println!(
-        "mean offset       ({:.3}, {:.3}) m north, east",
-        d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
-    );
 }

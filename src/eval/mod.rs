@@ -1,14 +1,11 @@
-//! `trackdrop eval ...`: the evaluations whose figures docs/results.md reports.
-
-mod ballistics;
-mod drops;
-mod fusion;
-mod gimbal;
-mod plot;
-mod rendered;
-mod sensing;
+//! `trackdrop eval ...`: the evaluations of the lab (`trackdrop-lab`) whose figures
+//! docs/results.md reports, printed as tables or JSON.
 
 use std::path::PathBuf;
+
+use serde::Serialize;
+use trackdrop_lab::{ballistics, drops, fusion, gimbal};
+use trackdrop_sim::scenario::Scenario;
 
 #[derive(clap::Subcommand)]
 pub enum EvalCommand {
@@ -59,23 +56,41 @@ pub enum EvalCommand {
 }
 
 pub fn run(command: EvalCommand) -> anyhow::Result<()> {
-    if let EvalCommand::Drops {
-        scenario,
-        runs,
-        out,
-        json,
-    } = &command
-    {
-        return drops::run(scenario, *runs, out, *json);
-    }
     match command {
-        EvalCommand::Ballistics { json } => ballistics::run(json),
-        EvalCommand::Gimbal { out, json } => gimbal::run(&out, json),
+        EvalCommand::Ballistics { json } => print(&ballistics::evaluate()?, json),
+        EvalCommand::Gimbal { out, json } => print(&gimbal::evaluate(&out)?, json),
         EvalCommand::Fusion {
             out,
             rendered,
             json,
-        } => fusion::run(&out, rendered.as_deref(), json),
-        EvalCommand::Drops { .. } => unreachable!("handled above"),
+        } => {
+            // Loaded before any work starts, so that a missing or broken file is said at once.
+            let rendered = rendered
+                .as_deref()
+                .map(fusion::RenderedScenarios::load)
+                .transpose()?;
+            print(&fusion::evaluate(&out, rendered)?, json)
+        }
+        EvalCommand::Drops {
+            scenario,
+            runs,
+            out,
+            json,
+        } => {
+            let scenario = Scenario::load(&scenario)?;
+            let bar = indicatif::ProgressBar::new(runs);
+            let report = drops::evaluate(&scenario, runs, &out, &mut || bar.inc(1));
+            bar.finish_and_clear();
+            print(&report?, json)
+        }
     }
+}
+
+fn print(report: &(impl Serialize + std::fmt::Display), json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(())
 }

@@ -149,6 +149,48 @@ impl Dispersion {
     }
 }
 
+/// Impacts as `sim --runs` and `eval drops` report them: their dispersion and the worst miss.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    #[serde(flatten)]
+    pub dispersion: Dispersion,
+    pub max_m: f64,
+}
+
+impl Spread {
+    /// The spread of `(radial miss, offset from the target in NED)` impacts; `None` without any.
+    pub fn of(impacts: &[(f64, Vector3<f64>)]) -> Option<Self> {
+        if impacts.is_empty() {
+            return None;
+        }
+        let misses: Vec<f64> = impacts.iter().map(|(miss, _)| *miss).collect();
+        let max_m = misses.iter().copied().fold(0.0, f64::max);
+        let mean = impacts
+            .iter()
+            .map(|(_, offset)| offset)
+            .sum::<Vector3<f64>>()
+            / impacts.len() as f64;
+        Some(Self {
+            dispersion: Dispersion::from_misses(misses, mean),
+            max_m,
+        })
+    }
+}
+
+impl std::fmt::Display for Spread {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let d = &self.dispersion;
+        writeln!(f, "CEP50             {:.3} m", d.cep50_m)?;
+        writeln!(f, "R95               {:.3} m", d.r95_m)?;
+        writeln!(f, "max               {:.3} m", self.max_m)?;
+        writeln!(
+            f,
+            "mean offset       ({:.3}, {:.3}) m north, east",
+            d.mean_offset_ned_m.x, d.mean_offset_ned_m.y
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -247,5 +289,24 @@ mod tests {
             dispersion(&env, &problem(), 0.0, &uncertainty, 100, 0),
             Err(DispersionError::Covariance("target position"))
         );
+    }
+
+    #[test]
+    fn a_spread_has_the_worst_miss_and_the_mean_offset_of_its_impacts() {
+        assert_eq!(Spread::of(&[]), None);
+        let impacts = [
+            (0.3, Vector3::new(0.3, 0.0, 0.0)),
+            (0.5, Vector3::new(0.0, -0.5, 0.0)),
+            (0.1, Vector3::new(-0.1, 0.0, 0.0)),
+        ];
+        let spread = Spread::of(&impacts).unwrap();
+        assert_eq!(spread.max_m, 0.5);
+        assert_eq!(spread.dispersion.cep50_m, 0.3);
+        assert_eq!(spread.dispersion.samples, 3);
+        assert!(
+            (spread.dispersion.mean_offset_ned_m - Vector3::new(0.2, -0.5, 0.0) / 3.0).norm()
+                < 1e-12
+        );
+        assert!(spread.to_string().contains("max               0.500 m"));
     }
 }

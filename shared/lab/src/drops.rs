@@ -1,16 +1,16 @@
-//! `trackdrop eval drops`: Monte Carlo of whole engagements, in-process and as fast as the CPU
+//! `eval drops`: Monte Carlo of whole engagements, in-process and as fast as the CPU
 //! allows, with the library code the services run: the sensing half (`sensing.rs`: world,
 //! rendered camera, colour detector, geolocator), the fusion tracker, the gimbal's damped
 //! Jacobian and the planner with its envelope and authorization.
 
-use std::path::Path;
+use std::fmt;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use ed25519_dalek::SigningKey;
 use nalgebra::Vector3;
 use trackdrop_authorization::{sign_authorization, Authorizer, OperatorKey};
-use trackdrop_ballistics::dispersion::Dispersion;
+use trackdrop_ballistics::dispersion::Spread;
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::FilterSpec;
@@ -28,8 +28,9 @@ use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::World;
 
-use super::plot::{line_chart, Series};
-use super::sensing::{ns, Sensing};
+use crate::plot::{create_folder, line_chart, Series};
+use crate::sensing::{ns, Sensing};
+use crate::LabError;
 
 /// How one engagement ended.
 enum Ending {
@@ -79,7 +80,7 @@ impl Operator {
         &mut self,
         primary: Option<&Track>,
         authorizer: &mut Authorizer,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), LabError> {
         if let Some(p) = primary.filter(|p| p.status == TrackStatus::Confirmed) {
             if self.authorized != Some(p.id) {
                 self.nonce += 1;
@@ -117,7 +118,7 @@ fn fly(
     }
 }
 
-fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<Ending> {
+fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> Result<Ending, LabError> {
     let scenario = Scenario {
         seed,
         ..scenario.clone()
@@ -218,105 +219,209 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> anyhow::Result<En
     Ok(Ending::NoRelease(last_refusal))
 }
 
-pub fn run(scenario: &Path, runs: u64, out: &Path, json: bool) -> anyhow::Result<()> {
-    let scenario = Scenario::load(scenario)?;
-    anyhow::ensure!(runs > 0, "--runs must be at least 1");
+/// The report of `eval drops`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DropsReport {
+    pub scenario: String,
+    /// The seed of the first run; run `i` has `seed + i`.
+    pub seed: u64,
+    pub runs: u64,
+    pub released: usize,
+    /// Of the runs that released.
+    #[serde(flatten)]
+    pub spread: Option<Spread>,
+    /// The runs without a release, by the planner's last refusal.
+    pub refusals: Vec<(RefusalReason, usize)>,
+    pub wall_s: f64,
+    /// The scatter plot of the impacts, if there were any.
+    pub plot: Option<PathBuf>,
+}
+
+/// The campaign's goals (design brief): CEP50 and R95 of the impacts.
+pub const CEP50_GOAL_M: f64 = 0.5;
+pub const R95_GOAL_M: f64 = 1.0;
+
+/// `runs` engagements of `scenario`, seeds counting up from its own; calls `progress` after
+/// each, and draws the impacts into `out`.
+pub fn evaluate(
+    scenario: &Scenario,
+    runs: u64,
+    out: &Path,
+    progress: &mut dyn FnMut(),
+) -> Result<DropsReport, LabError> {
+    if runs == 0 {
+        return Err(LabError::NoRuns);
+    }
     let started = Instant::now();
-    let bar = indicatif::ProgressBar::new(runs);
-    let (mut misses, mut offsets, mut refusals) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..runs {
-        match engagement(&scenario, scenario.seed + i, scenario.duration_s.min(45.0))
-            .with_context(|| format!("run {i}"))?
-        {
-            Ending::Landed { miss_m, offset } => {
-                misses.push(miss_m);
-                offsets.push(offset);
+    let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
+    for run in 0..runs {
+        let limit_s = scenario.duration_s.min(45.0);
+        match engagement(scenario, scenario.seed + run, limit_s).map_err(|source| {
+            LabError::Run {
+                run,
+                source: Box::new(source),
             }
-            Ending::NoRelease(why) => refusals.push(why),
+        })? {
+            Ending::Landed { miss_m, offset } => impacts.push((miss_m, offset)),
+            Ending::NoRelease(why) => match refusals.iter_mut().find(|(r, _)| *r == why) {
+                Some((_, count)) => *count += 1,
+                None => refusals.push((why, 1)),
+            },
         }
-        bar.inc(1);
+        progress();
     }
-    bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
-    let max = misses.iter().copied().fold(0.0, f64::max);
-    let stats = (!misses.is_empty()).then(|| {
-        let mean = offsets.iter().sum::<Vector3<f64>>() / offsets.len() as f64;
-        Dispersion::from_misses(misses.clone(), mean)
-    });
-    let mut reasons: Vec<(String, usize)> = Vec::new();
-    for r in &refusals {
-        let name = format!("{r:?}");
-        match reasons.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, c)) => *c += 1,
-            None => reasons.push((name, 1)),
-        }
-    }
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "scenario": scenario.name, "runs": runs, "released": misses.len(),
-                "cep50_m": stats.map(|d| d.cep50_m), "r95_m": stats.map(|d| d.r95_m),
-                "max_m": max, "refusals": reasons, "wall_s": wall_s,
-            })
-        );
+    let plot = if impacts.is_empty() {
+        None
     } else {
-        println!(
-            "scenario          {} x {runs} seeds from {}",
-            scenario.name, scenario.seed
-        );
-        println!(
-            "released          {} ({} runs without a release)",
-            misses.len(),
-            refusals.len()
-        );
-        if let Some(d) = stats {
-            crate::sim::print_spread(&d, max, true);
-        }
-        for (name, count) in &reasons {
-            println!("no release        {count} x last refusal {name}");
-        }
-        println!(
-            "wall              {wall_s:.1} s ({:.2} s per engagement)",
-            wall_s / runs as f64
-        );
-    }
-    if !offsets.is_empty() {
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        let path = out.join(format!("drops-{}.svg", scenario.name));
-        let circle = |r: f64| Series {
-            name: if r == 0.5 { "0.5 m" } else { "1 m" },
-            points: (0..=64)
-                .map(|i| {
-                    let a = std::f64::consts::TAU * i as f64 / 64.0;
-                    (r * a.sin(), r * a.cos())
-                })
-                .collect(),
-            dots: false,
-        };
-        line_chart(
-            &path,
-            &format!(
-                "{}: impacts around the target ({} drops)",
-                scenario.name,
-                offsets.len()
-            ),
-            ("east of the target (m)", "north of the target (m)"),
-            &[
-                Series {
-                    name: "impact",
-                    points: offsets.iter().map(|o| (o.y, o.x)).collect(),
-                    dots: true,
-                },
-                circle(0.5),
-                circle(1.0),
-            ],
-            0,
-            true,
+        Some(scatter_plot(&scenario.name, &impacts, out)?)
+    };
+    Ok(DropsReport {
+        scenario: scenario.name.clone(),
+        seed: scenario.seed,
+        runs,
+        released: impacts.len(),
+        spread: Spread::of(&impacts),
+        refusals,
+        wall_s,
+        plot,
+    })
+}
+
+/// The impacts around the target with the 0.5 m and 1 m circles; returns the plot's path.
+fn scatter_plot(
+    name: &str,
+    impacts: &[(f64, Vector3<f64>)],
+    out: &Path,
+) -> Result<PathBuf, LabError> {
+    create_folder(out)?;
+    let path = out.join(format!("drops-{name}.svg"));
+    let circle = |r: f64| Series {
+        name: if r == CEP50_GOAL_M { "0.5 m" } else { "1 m" },
+        points: (0..=64)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / 64.0;
+                (r * a.sin(), r * a.cos())
+            })
+            .collect(),
+        dots: false,
+    };
+    line_chart(
+        &path,
+        &format!(
+            "{name}: impacts around the target ({} drops)",
+            impacts.len()
+        ),
+        ("east of the target (m)", "north of the target (m)"),
+        &[
+            Series {
+                name: "impact",
+                points: impacts.iter().map(|(_, o)| (o.y, o.x)).collect(),
+                dots: true,
+            },
+            circle(CEP50_GOAL_M),
+            circle(R95_GOAL_M),
+        ],
+        0,
+        true,
+    )?;
+    Ok(path)
+}
+
+impl fmt::Display for DropsReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "scenario          {} x {} seeds from {}",
+            self.scenario, self.runs, self.seed
         )?;
-        if !json {
-            println!("scatter plot      {}", path.display());
+        writeln!(
+            f,
+            "released          {} ({} runs without a release)",
+            self.released,
+            self.runs - self.released as u64
+        )?;
+        if let Some(spread) = &self.spread {
+            write!(f, "{spread}")?;
+            writeln!(
+                f,
+                "goals             CEP50 <= {CEP50_GOAL_M} m, R95 <= {R95_GOAL_M} m"
+            )?;
+        }
+        for (why, count) in &self.refusals {
+            writeln!(f, "no release        {count} x last refusal {why:?}")?;
+        }
+        writeln!(
+            f,
+            "wall              {:.1} s ({:.2} s per engagement)",
+            self.wall_s,
+            self.wall_s / self.runs as f64
+        )?;
+        if let Some(plot) = &self.plot {
+            writeln!(f, "scatter plot      {}", plot.display())?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use trackdrop_authorization::Authorizer;
+
+    use super::*;
+
+    fn operator_and_authorizer() -> (Operator, Authorizer) {
+        let key = SigningKey::from_bytes(&[5u8; 32]);
+        let authorizer = Authorizer::new(VEHICLE, &[OperatorKey::of(1, &key)]).unwrap();
+        let operator = Operator {
+            key,
+            authorized: None,
+            nonce: 0,
+        };
+        (operator, authorizer)
+    }
+
+    fn track(id: u32, status: TrackStatus) -> Track {
+        Track {
+            id,
+            status,
+            ..Default::default()
         }
     }
-    Ok(())
+
+    #[test]
+    fn the_operator_authorizes_a_confirmed_track_once_and_a_reacquired_one_anew() {
+        let (mut operator, mut authorizer) = operator_and_authorizer();
+        operator
+            .follow(Some(&track(3, TrackStatus::Tentative)), &mut authorizer)
+            .unwrap();
+        assert_eq!(
+            authorizer.check(3, UNIX_MS),
+            Err(RefusalReason::NotAuthorized)
+        );
+        for _ in 0..3 {
+            operator
+                .follow(Some(&track(3, TrackStatus::Confirmed)), &mut authorizer)
+                .unwrap();
+        }
+        assert!(authorizer.check(3, UNIX_MS).is_ok());
+        assert_eq!((authorizer.accepted(), operator.nonce), (1, 1));
+        operator
+            .follow(Some(&track(4, TrackStatus::Confirmed)), &mut authorizer)
+            .unwrap();
+        assert!(authorizer.check(4, UNIX_MS).is_ok());
+        assert_eq!((authorizer.accepted(), operator.nonce), (2, 2));
+    }
+
+    #[test]
+    fn a_campaign_of_no_runs_is_refused() {
+        let scenario = Scenario::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/drop-20m.toml"
+        )))
+        .unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let error = evaluate(&scenario, 0, out.path(), &mut || {}).unwrap_err();
+        assert!(matches!(error, LabError::NoRuns), "{error}");
+    }
 }

@@ -11,7 +11,8 @@ use trackdrop_sim::observations::{ObservationSim, Platform, Sensors, Simulated};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 
-use crate::eval::rendered;
+use crate::rendered;
+use crate::LabError;
 
 pub(super) const HEIGHT_M: f64 = 80.0;
 /// Gimbal scan amplitude; its frequency sets the gimbal rate.
@@ -56,7 +57,7 @@ pub(super) fn random_platform(rng: &mut ChaCha8Rng) -> (Platform, Vector3<f64>) 
 /// Where Tab. 3's observations come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub(super) enum Source {
+pub enum Source {
     /// The measurement-level simulator with the height from a barometer, a bias held over
     /// each run: the paper's setup.
     Barometer,
@@ -71,7 +72,7 @@ pub(super) enum Source {
 }
 
 impl Source {
-    pub(super) fn describe(self) -> &'static str {
+    pub fn describe(self) -> &'static str {
         match self {
             Self::Barometer => "height from the barometer (a bias held over each run), as the paper",
             Self::Rangefinder => {
@@ -87,7 +88,7 @@ impl Source {
     }
 
     /// The key of this source's table in the JSON output.
-    pub(super) fn key(self) -> &'static str {
+    pub fn key(self) -> &'static str {
         match self {
             Self::Barometer => "barometer",
             Self::Rangefinder => "rangefinder",
@@ -179,13 +180,13 @@ pub(super) fn measured_data(sensors: Sensors) -> Data {
 
 /// The rendering simulator's scenarios, loaded before any work starts so that a missing or
 /// broken file is said at once, not after minutes of rendering.
-pub(super) struct RenderedScenarios {
-    pub(super) static_targets: Scenario,
-    pub(super) tests: [Scenario; 3],
+pub struct RenderedScenarios {
+    pub static_targets: Scenario,
+    pub tests: [Scenario; 3],
 }
 
 impl RenderedScenarios {
-    pub(super) fn load(dir: &Path) -> anyhow::Result<Self> {
+    pub fn load(dir: &Path) -> Result<Self, LabError> {
         let load = |name: &str| rendered::load(&dir.join(format!("{name}.toml")));
         Ok(Self {
             static_targets: load("static-80m")?,
@@ -209,7 +210,7 @@ impl RenderedScenarios {
 
 /// The rendered protocol: the error model from the static scenario, the tuning on it and on
 /// each test scenario varied (`rendered::varied`), the table on the tests as they are.
-pub(super) fn rendered_data(scenarios: &RenderedScenarios) -> anyhow::Result<Data> {
+pub(super) fn rendered_data(scenarios: &RenderedScenarios) -> Result<Data, LabError> {
     let static_targets = &scenarios.static_targets;
     let static_run = rendered::observe(static_targets)?;
     let mut rng = ChaCha8Rng::seed_from_u64(9);

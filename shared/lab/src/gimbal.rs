@@ -1,3 +1,7 @@
+//! `eval gimbal`: the paper's 5.2 scenarios on the tracking plane for the damped Jacobian, the
+//! undamped pseudo-inverse and PD angle tracking, with plots of the paths and the yaw rates.
+
+use std::fmt;
 use std::path::Path;
 
 use nalgebra::Vector2;
@@ -9,7 +13,8 @@ use trackdrop_control::{
     ControllerKind, DampedJacobian, GimbalJoints, PdAngle, ServoModel, TrackingPlane,
 };
 
-use super::plot::{line_chart, Series};
+use crate::plot::{create_folder, line_chart, Series};
+use crate::LabError;
 
 /// The paper does not state L; 10 m keeps its 5.2 trajectories (a few metres) at tilts up to
 /// about 45 degrees.
@@ -79,16 +84,27 @@ fn servo() -> ServoModel {
     }
 }
 
-#[derive(Serialize)]
-struct Row {
-    scenario: &'static str,
-    controller: &'static str,
+/// One controller on one scenario.
+#[derive(Debug, Clone, Serialize)]
+pub struct GimbalRow {
+    pub scenario: &'static str,
+    pub controller: &'static str,
     #[serde(flatten)]
-    metrics: Metrics,
+    pub metrics: Metrics,
 }
 
-pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out)?;
+/// The report of `eval gimbal`: a row per scenario and controller, the plots in `plots`.
+#[derive(Debug, Clone, Serialize)]
+#[serde(transparent)]
+pub struct GimbalReport {
+    pub rows: Vec<GimbalRow>,
+    #[serde(skip)]
+    pub plots: std::path::PathBuf,
+}
+
+/// Runs every scenario with every controller and writes the plots into `out`.
+pub fn evaluate(out: &Path) -> Result<GimbalReport, LabError> {
+    create_folder(out)?;
     let settings = RunSettings {
         dt_s: DT_S,
         duration_s: DURATION_S,
@@ -107,7 +123,7 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
                 trajectory.as_ref(),
                 &settings,
             );
-            rows.push(Row {
+            rows.push(GimbalRow {
                 scenario,
                 controller: name,
                 metrics: metrics(&samples, DT_S, SETTLE_S),
@@ -161,31 +177,83 @@ pub fn run(out: &Path, json: bool) -> anyhow::Result<()> {
             false,
         )?;
     }
-    if json {
-        println!("{}", serde_json::to_string_pretty(&rows)?);
-        return Ok(());
+    Ok(GimbalReport {
+        rows,
+        plots: out.to_owned(),
+    })
+}
+
+impl fmt::Display for GimbalReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "Paper 5.2 on the tracking plane: L = {} m, dt = {DT_S} s, w_max = {MAX_RATE_RAD_S} rad/s, {DURATION_S} s,",
+            PLANE.distance_m
+        )?;
+        writeln!(
+            f,
+            "gimbal starting at nadir; errors after {SETTLE_S} s. Plots in {}.\n",
+            self.plots.display()
+        )?;
+        writeln!(
+            f,
+            "{:<20} {:<16} {:>9} {:>9} {:>13} {:>12} {:>13}",
+            "scenario", "controller", "rms m", "max m", "sign ch./s", "peak rad/s", "near nadir s"
+        )?;
+        for r in &self.rows {
+            let m = &r.metrics;
+            writeln!(
+                f,
+                "{:<20} {:<16} {:>9.3} {:>9.3} {:>13.2} {:>12.3} {:>13.2}",
+                r.scenario,
+                r.controller,
+                m.rms_error_m,
+                m.max_error_m,
+                m.sign_changes_per_s,
+                m.peak_rate_rad_s,
+                m.near_singularity_s
+            )?;
+        }
+        Ok(())
     }
-    println!("Paper 5.2 on the tracking plane: L = {} m, dt = {DT_S} s, w_max = {MAX_RATE_RAD_S} rad/s, {DURATION_S} s,", PLANE.distance_m);
-    println!(
-        "gimbal starting at nadir; errors after {SETTLE_S} s. Plots in {}.\n",
-        out.display()
-    );
-    println!(
-        "{:<20} {:<16} {:>9} {:>9} {:>13} {:>12} {:>13}",
-        "scenario", "controller", "rms m", "max m", "sign ch./s", "peak rad/s", "near nadir s"
-    );
-    for r in &rows {
-        let m = &r.metrics;
-        println!(
-            "{:<20} {:<16} {:>9.3} {:>9.3} {:>13.2} {:>12.3} {:>13.2}",
-            r.scenario,
-            r.controller,
-            m.rms_error_m,
-            m.max_error_m,
-            m.sign_changes_per_s,
-            m.peak_rate_rad_s,
-            m.near_singularity_s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_damped_jacobian_tracks_through_nadir_without_the_pseudo_inverses_chatter() {
+        let out = tempfile::tempdir().unwrap();
+        let report = evaluate(out.path()).unwrap();
+        assert_eq!(report.rows.len(), 9);
+        let row = |scenario, controller| {
+            &report
+                .rows
+                .iter()
+                .find(|r| r.scenario == scenario && r.controller == controller)
+                .unwrap()
+                .metrics
+        };
+        let (damped, undamped) = (
+            row("line-through-nadir", "damped-jacobian"),
+            row("line-through-nadir", "pseudo-inverse"),
         );
+        // Paper 5.2: through the singularity the damping keeps the error down and the rate
+        // commands from flipping sign.
+        assert!(
+            damped.rms_error_m < 0.5 * undamped.rms_error_m,
+            "{damped:?} {undamped:?}"
+        );
+        assert!(
+            damped.sign_changes_per_s < 0.5 * undamped.sign_changes_per_s,
+            "{damped:?} {undamped:?}"
+        );
+        for scenario in ["curve", "line-through-nadir", "line-offset"] {
+            for name in ["plane", "yaw-rate"] {
+                let plot = out.path().join(format!("gimbal-{scenario}-{name}.svg"));
+                assert!(std::fs::read_to_string(&plot).unwrap().contains("<svg"));
+            }
+        }
     }
-    Ok(())
 }

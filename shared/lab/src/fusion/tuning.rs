@@ -49,11 +49,11 @@ pub(super) fn tuned(candidates: impl Iterator<Item = FilterSpec>, sets: &RunSets
 /// Tuned on other runs no filter of these models does better, so where this misses a target,
 /// none of them can meet it there.
 #[derive(Debug, Clone, Copy, Serialize)]
-pub(super) struct Hindsight {
-    pub(super) mean_m: f64,
-    pub(super) mean_by: &'static str,
-    pub(super) max_m: f64,
-    pub(super) max_by: &'static str,
+pub struct Hindsight {
+    pub mean_m: f64,
+    pub mean_by: &'static str,
+    pub max_m: f64,
+    pub max_by: &'static str,
 }
 
 pub(super) fn hindsight(

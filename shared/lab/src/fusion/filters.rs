@@ -4,19 +4,19 @@
 use serde::Serialize;
 
 #[derive(Debug, Clone, Serialize)]
-pub(super) struct Filters<T> {
-    pub(super) kf: T,
-    pub(super) aukf: T,
-    pub(super) ekf: T,
-    pub(super) improved_kf: T,
-    pub(super) dac_kf: T,
-    pub(super) dac_cv: T,
-    pub(super) dac_imm: T,
+pub struct Filters<T> {
+    pub kf: T,
+    pub aukf: T,
+    pub ekf: T,
+    pub improved_kf: T,
+    pub dac_kf: T,
+    pub dac_cv: T,
+    pub dac_imm: T,
 }
 
 impl<T> Filters<T> {
     /// The paper's five.
-    pub(super) fn paper(&self) -> [&T; 5] {
+    pub fn paper(&self) -> [&T; 5] {
         [
             &self.kf,
             &self.aukf,
@@ -27,7 +27,7 @@ impl<T> Filters<T> {
     }
 
     /// All seven, in the table's order.
-    pub(super) fn all(&self) -> [&T; 7] {
+    pub fn all(&self) -> [&T; 7] {
         let [kf, aukf, ekf, improved_kf, dac_kf] = self.paper();
         [
             kf,
@@ -40,7 +40,7 @@ impl<T> Filters<T> {
         ]
     }
 
-    pub(super) fn map<U>(&self, mut f: impl FnMut(&T) -> U) -> Filters<U> {
+    pub fn map<U>(&self, mut f: impl FnMut(&T) -> U) -> Filters<U> {
         Filters {
             kf: f(&self.kf),
             aukf: f(&self.aukf),

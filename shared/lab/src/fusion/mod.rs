@@ -1,4 +1,4 @@
-//! `trackdrop eval fusion`: the paper's 5.1 protocol on simulated observations. Fit the
+//! `eval fusion`: the paper's 5.1 protocol on simulated observations. Fit the
 //! error model on static-target runs over the envelope of Tab. 2 (80 m, 0-5 m/s, gimbal
 //! 0-0.5 rad/s, 10-20 Hz), tune every filter's free constants on those and on moving-target
 //! runs, then run the five filters and our two variants (DAC-CV, DAC-IMM) on three
@@ -15,33 +15,67 @@ mod scoring;
 mod table;
 mod tuning;
 
+use std::fmt;
 use std::path::Path;
 
+use serde::ser::SerializeMap;
 use serde::Serialize;
 use trackdrop_fusion::error_model::{ErrorModel, FitQuality, ModelForm};
 use trackdrop_fusion::FilterSpec;
 use trackdrop_sim::observations::{Sensors, Simulated};
 
+use crate::plot::create_folder;
+use crate::LabError;
 use data::*;
-use filters::Filters;
 use plots::*;
 use scoring::*;
-use table::*;
 use tuning::*;
 
+pub use data::{RenderedScenarios, Source};
+pub use filters::Filters;
+pub use scoring::Stats;
+pub use table::{Floor, Row, Scored};
+pub use tuning::Hindsight;
+
 /// Tab. 3 and its figures from one source of observations.
-#[derive(Serialize)]
-struct Evaluation {
-    source: Source,
-    training: String,
-    error_model: ErrorModel,
-    quality: FitQuality,
-    decile_deviation: f64,
-    filters: Filters<FilterSpec>,
-    scenarios: Vec<Row>,
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    pub source: Source,
+    /// What the error model was fitted on, for the table's heading.
+    pub training: String,
+    pub error_model: ErrorModel,
+    pub quality: FitQuality,
+    /// The model's mean relative deviation per decile of its estimate.
+    pub decile_deviation: f64,
+    /// Each filter as tuned on the training runs.
+    pub filters: Filters<FilterSpec>,
+    pub scenarios: Vec<Row>,
 }
 
-fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluation> {
+/// The report of `eval fusion`: one evaluation per source, the paper's (barometer) first.
+#[derive(Debug, Clone)]
+pub struct FusionReport {
+    pub evaluations: Vec<Evaluation>,
+}
+
+/// As JSON, the evaluations by their source's key.
+impl Serialize for FusionReport {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(self.evaluations.len()))?;
+        for e in &self.evaluations {
+            map.serialize_entry(e.source.key(), e)?;
+        }
+        map.end()
+    }
+}
+
+impl fmt::Display for FusionReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.evaluations.iter().try_for_each(|e| write!(f, "{e}"))
+    }
+}
+
+fn evaluate_source(source: Source, data: &Data, out: &Path) -> Result<Evaluation, LabError> {
     let samples: Vec<_> = data
         .static_runs
         .iter()
@@ -98,25 +132,24 @@ fn evaluate(source: Source, data: &Data, out: &Path) -> anyhow::Result<Evaluatio
     })
 }
 
-/// The two measurement-level tables, and with `rendered_dir` (the folder of the scenario
-/// files) the two rendered ones.
-pub fn run(out: &Path, rendered_dir: Option<&Path>, json: bool) -> anyhow::Result<()> {
-    let rendered_scenarios = rendered_dir.map(RenderedScenarios::load).transpose()?;
-    std::fs::create_dir_all(out)?;
-    let measured = |source, sensors| evaluate(source, &measured_data(sensors), out);
+/// The two measurement-level tables, and with `rendered` the two rendered ones; the figures
+/// go into `out`.
+pub fn evaluate(out: &Path, rendered: Option<RenderedScenarios>) -> Result<FusionReport, LabError> {
+    create_folder(out)?;
+    let measured = |source, sensors| evaluate_source(source, &measured_data(sensors), out);
     // Independent evaluations on threads of their own: the rendering, where it is asked for,
     // is most of the work, and it spreads over however many cores there are.
     let evaluations = std::thread::scope(|scope| {
         let variant =
             scope.spawn(|| measured(Source::Rangefinder, Sensors::default().with_rangefinder()));
-        let rendered_handles = rendered_scenarios.map(|scenarios| {
+        let rendered_handles = rendered.map(|scenarios| {
             let precise = scenarios.with_rtk_and_rangefinder();
             [
                 (Source::Rendered, scenarios),
                 (Source::RenderedRtk, precise),
             ]
             .map(|(source, scenarios)| {
-                scope.spawn(move || evaluate(source, &rendered_data(&scenarios)?, out))
+                scope.spawn(move || evaluate_source(source, &rendered_data(&scenarios)?, out))
             })
         });
         let paper = measured(Source::Barometer, Sensors::default());
@@ -127,15 +160,7 @@ pub fn run(out: &Path, rendered_dir: Option<&Path>, json: bool) -> anyhow::Resul
         };
         let mut all = vec![paper, join(variant)];
         all.extend(rendered_handles.into_iter().flatten().map(join));
-        all.into_iter().collect::<anyhow::Result<Vec<_>>>()
+        all.into_iter().collect::<Result<Vec<_>, LabError>>()
     })?;
-    if json {
-        let by_source: serde_json::Map<String, serde_json::Value> = evaluations
-            .iter()
-            .map(|e| Ok((e.source.key().to_owned(), serde_json::to_value(e)?)))
-            .collect::<serde_json::Result<_>>()?;
-        println!("{}", serde_json::to_string_pretty(&by_source)?);
-        return Ok(());
-    }
-    evaluations.iter().try_for_each(print_evaluation)
+    Ok(FusionReport { evaluations })
 }

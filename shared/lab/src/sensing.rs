@@ -13,6 +13,8 @@ use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::world::World;
 
+use crate::LabError;
+
 /// Bus time of simulated time `t_s`: one second in, so that no stamp is zero.
 pub fn ns(t_s: f64) -> u64 {
     (t_s * 1e9) as u64 + 1_000_000_000
@@ -52,7 +54,7 @@ pub struct Sensing {
 }
 
 impl Sensing {
-    pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
+    pub fn new(scenario: &Scenario) -> Result<Self, LabError> {
         Ok(Self {
             camera: SimCamera::new(scenario)?,
             camera_latency_s: scenario.camera.latency_s,
@@ -70,7 +72,7 @@ impl Sensing {
     }
 
     /// Senses the world as it is now, once per physics step.
-    pub fn step(&mut self, world: &mut World) -> anyhow::Result<Sensed> {
+    pub fn step(&mut self, world: &mut World) -> Result<Sensed, LabError> {
         let t = world.time_s();
         let now = ns(t);
         if self.steps % self.state_every == 0 {

@@ -2,14 +2,23 @@
 
 use std::path::Path;
 
-use anyhow::anyhow;
 use plotters::prelude::*;
+
+use crate::LabError;
 
 pub struct Series<'a> {
     pub name: &'a str,
     pub points: Vec<(f64, f64)>,
     /// Draw the points as dots instead of joining them.
     pub dots: bool,
+}
+
+/// The folder the plots go to, made if it is not there.
+pub fn create_folder(path: &Path) -> Result<(), LabError> {
+    std::fs::create_dir_all(path).map_err(|source| LabError::Folder {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -30,8 +39,11 @@ pub fn line_chart(
     series: &[Series],
     first_colour: usize,
     equal_axes: bool,
-) -> anyhow::Result<()> {
-    let plot_error = |e: &dyn std::fmt::Display| anyhow!("cannot draw {}: {e}", path.display());
+) -> Result<(), LabError> {
+    let plot_error = |e: &dyn std::fmt::Display| LabError::Plot {
+        path: path.to_owned(),
+        message: e.to_string(),
+    };
     let (mut x0, mut x1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
     let (mut y0, mut y1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
     let size = if equal_axes { (700, 700) } else { (900, 450) };

@@ -7,7 +7,6 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use anyhow::Context;
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -17,15 +16,18 @@ use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 use trackdrop_sim::world::World;
 
-use super::sensing::Sensing;
+use crate::sensing::Sensing;
+use crate::LabError;
 
-pub fn load(path: &Path) -> anyhow::Result<Scenario> {
-    Scenario::load(path)
-        .with_context(|| format!("the rendered evaluation needs {}", path.display()))
+pub fn load(path: &Path) -> Result<Scenario, LabError> {
+    Scenario::load(path).map_err(|source| LabError::RenderedScenario {
+        path: path.to_owned(),
+        source: Box::new(source),
+    })
 }
 
 /// Every observation of one run of `scenario`, in the order the geolocator finished them.
-pub fn observe(scenario: &Scenario) -> anyhow::Result<Vec<Simulated>> {
+pub fn observe(scenario: &Scenario) -> Result<Vec<Simulated>, LabError> {
     let mut world = World::new(scenario.world.clone(), scenario.seed);
     let mut autopilot = Autopilot::new(scenario.airborne_at_start());
     let mut sensing = Sensing::new(scenario)?;
@@ -39,10 +41,9 @@ pub fn observe(scenario: &Scenario) -> anyhow::Result<Vec<Simulated>> {
         }
         for o in sensed.observations {
             // A frame can hold more than one detection; each is scored against that frame.
-            let &(truth_ned_m, truth_velocity_ned_m_s) =
-                truth_by_frame.get(&o.frame_seq).with_context(|| {
-                    format!("an observation of frame {}, never exposed", o.frame_seq)
-                })?;
+            let &(truth_ned_m, truth_velocity_ned_m_s) = truth_by_frame
+                .get(&o.frame_seq)
+                .ok_or(LabError::UnexposedFrame(o.frame_seq))?;
             let observation = trackdrop_fusion::messages::observation(&o);
             out.push(Simulated {
                 error_m: (observation.point_ned_m - truth_ned_m).xy().norm(),
@@ -103,7 +104,7 @@ mod tests {
     use super::*;
 
     fn test1(seconds: f64) -> Scenario {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/scenarios/test1.toml");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenarios/test1.toml");
         Scenario {
             duration_s: seconds,
             ..load(&path).expect("the shipped scenario loads")

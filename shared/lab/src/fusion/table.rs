@@ -1,5 +1,7 @@
 //! Tab. 3 as printed: each scenario's row, the targets, and the lines under the table.
 
+use std::fmt;
+
 use serde::Serialize;
 
 use super::filters::Filters;
@@ -8,36 +10,36 @@ use super::tuning::*;
 use super::*;
 
 /// A filter's name and its errors on one scenario.
-pub(super) type Scored = (&'static str, Stats);
+pub type Scored = (&'static str, Stats);
 
-#[derive(Serialize)]
-pub(super) struct Row {
-    pub(super) scenario: String,
-    pub(super) observations: usize,
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub scenario: String,
+    pub observations: usize,
     /// The raw observations' errors, the table's "Original".
-    pub(super) raw: Stats,
-    pub(super) filters: Filters<Scored>,
+    pub raw: Stats,
+    pub filters: Filters<Scored>,
     /// The raw error with only the per-run sensor errors: the floor for any filter.
-    pub(super) per_run_floor: Option<Floor>,
+    pub per_run_floor: Option<Floor>,
     /// The raw errors' mean (north, east), their rms scatter around it, and the part of the
     /// scatter that changes from one observation to the next (an estimate, which can come out
     /// a little above the scatter): what a filter can average away is at most that white part.
-    pub(super) raw_offset_ne_m: [f64; 2],
-    pub(super) raw_scatter_m: f64,
-    pub(super) raw_white_m: f64,
+    pub raw_offset_ne_m: [f64; 2],
+    pub raw_scatter_m: f64,
+    pub raw_white_m: f64,
     /// Every filter tuned on this scenario's own truth: the most these models do here,
     /// whatever the training.
-    pub(super) hindsight: Hindsight,
+    pub hindsight: Hindsight,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
-pub(super) struct Floor {
-    pub(super) errors: &'static str,
-    pub(super) stats: Stats,
+pub struct Floor {
+    pub errors: &'static str,
+    pub stats: Stats,
 }
 
-pub(super) const MEAN_TARGET: f64 = 0.40;
-pub(super) const MAX_TARGET: f64 = 0.45;
+pub const MEAN_TARGET: f64 = 0.40;
+pub const MAX_TARGET: f64 = 0.45;
 
 impl Row {
     /// A filter's mean and max error as fractions of the raw observations'.
@@ -46,7 +48,7 @@ impl Row {
     }
 
     /// The filters that meet both targets here.
-    fn meeting_targets(&self) -> Vec<&'static str> {
+    pub fn meeting_targets(&self) -> Vec<&'static str> {
         self.filters
             .all()
             .into_iter()
@@ -59,12 +61,18 @@ impl Row {
     }
 }
 
-pub(super) fn print_evaluation(e: &Evaluation) -> anyhow::Result<()> {
-    print_model(e);
-    print_table(&e.scenarios);
-    for row in &e.scenarios {
-        print_notes(row);
+impl fmt::Display for Evaluation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write_model(f, self)?;
+        write_table(f, &self.scenarios)?;
+        for row in &self.scenarios {
+            write_notes(f, row)?;
+        }
+        write_targets(f, self)
     }
+}
+
+fn write_targets(f: &mut fmt::Formatter<'_>, e: &Evaluation) -> fmt::Result {
     let met: Vec<String> = e
         .scenarios
         .iter()
@@ -78,38 +86,38 @@ pub(super) fn print_evaluation(e: &Evaluation) -> anyhow::Result<()> {
             format!("{} {names}", row.scenario)
         })
         .collect();
-    println!("Both targets met: {}", met.join("; "));
-    println!(
-        "Tuned constants: {}\n",
-        serde_json::to_string(&e.filters.all())?
-    );
-    Ok(())
+    writeln!(f, "Both targets met: {}", met.join("; "))?;
+    let tuned = serde_json::to_string(&e.filters.all()).map_err(|_| fmt::Error)?;
+    writeln!(f, "Tuned constants: {tuned}\n")
 }
 
-fn print_model(e: &Evaluation) {
+fn write_model(f: &mut fmt::Formatter<'_>, e: &Evaluation) -> fmt::Result {
     let [a1, a2, a4, a5] = e.error_model.coefficients;
-    println!("Tab. 3, {}.", e.source.describe());
-    println!(
+    writeln!(f, "Tab. 3, {}.", e.source.describe())?;
+    writeln!(
+        f,
         "Error model (eq 15 form) fitted on {} observations of {}:",
         e.quality.samples, e.training
-    );
-    println!(
+    )?;
+    writeln!(
+        f,
         "  A'1 = {a1:.4}, A'2 = {a2:.4}, A4 = {a4:.4}, A5 = {a5:.4}; R^2 = {:.3}",
         e.quality.r_squared
-    );
-    println!(
+    )?;
+    writeln!(
+        f,
         "  mean |E^ - E| / E: {:.1}% per observation, {:.1}% per decile of E^ (paper 9.47%, target <= 10%)\n",
         e.quality.mean_relative_deviation * 100.0,
         e.decile_deviation * 100.0
-    );
+    )
 }
 
-fn print_table(rows: &[Row]) {
-    print!("{:<9} {:<11} {:>11}", "Scenario", "Metrics", "Original");
+fn write_table(f: &mut fmt::Formatter<'_>, rows: &[Row]) -> fmt::Result {
+    write!(f, "{:<9} {:<11} {:>11}", "Scenario", "Metrics", "Original")?;
     for (name, _) in rows[0].filters.all() {
-        print!(" {name:>11}");
+        write!(f, " {name:>11}")?;
     }
-    println!();
+    writeln!(f)?;
     for row in rows {
         for (metric, get) in [
             ("Mean error", (|s: &Stats| s.mean_m) as fn(&Stats) -> f64),
@@ -121,19 +129,19 @@ fn print_table(rows: &[Row]) {
             } else {
                 ""
             };
-            print!("{scenario:<9} {metric:<11} {:>11.4}", get(&row.raw));
+            write!(f, "{scenario:<9} {metric:<11} {:>11.4}", get(&row.raw))?;
             for (_, s) in row.filters.all() {
-                print!(" {:>11.4}", get(s));
+                write!(f, " {:>11.4}", get(s))?;
             }
-            println!();
+            writeln!(f)?;
         }
     }
-    println!();
+    writeln!(f)
 }
 
 /// The lines under the table for one scenario: the variants against the raw errors, the
 /// floors and the hindsight bound.
-fn print_notes(row: &Row) {
+fn write_notes(f: &mut fmt::Formatter<'_>, row: &Row) -> fmt::Result {
     let raw = row.raw;
     let of_raw = |scored: &Scored| {
         let (mean, max) = row.of_raw(scored);
@@ -151,7 +159,8 @@ fn print_notes(row: &Row) {
             .map(|(n, _)| *n)
             .unwrap_or("-")
     };
-    println!(
+    writeln!(
+        f,
         "{} ({} observations), of raw (targets: mean <= {:.0}%, max <= {:.0}%): {}; {}; {}; lowest max error of the paper's five: {}, of all seven: {}",
         row.scenario,
         row.observations,
@@ -162,25 +171,28 @@ fn print_notes(row: &Row) {
         of_raw(&row.filters.dac_imm),
         best_max(&row.filters.paper()),
         best_max(&row.filters.all()),
-    );
+    )?;
     let [north, east] = row.raw_offset_ne_m;
-    println!(
+    writeln!(
+        f,
         "  raw observations: mean offset {:.4} m (north {north:.4}, east {east:.4}), rms scatter around it {:.4} m, of it white {:.4} m",
         north.hypot(east),
         row.raw_scatter_m,
         row.raw_white_m
-    );
+    )?;
     if let Some(Floor { errors, stats }) = row.per_run_floor {
-        println!(
+        writeln!(
+        f,
             "  per-run errors alone ({errors}): mean {:.4} m = {:.0}% of raw, max {:.4} m = {:.0}% of raw",
             stats.mean_m,
             100.0 * stats.mean_m / raw.mean_m,
             stats.max_m,
             100.0 * stats.max_m / raw.max_m
-        );
+        )?;
     }
     let h = row.hindsight;
-    println!(
+    writeln!(
+        f,
         "  every filter tuned on this scenario's own truth (hindsight): lowest mean {:.4} m = {:.0}% of raw ({}), lowest max {:.4} m = {:.0}% of raw ({})",
         h.mean_m,
         100.0 * h.mean_m / raw.mean_m,
@@ -188,5 +200,5 @@ fn print_notes(row: &Row) {
         h.max_m,
         100.0 * h.max_m / raw.max_m,
         h.max_by
-    );
+    )
 }

@@ -6,7 +6,8 @@ use nalgebra::Vector3;
 use trackdrop_fusion::error_model::{ErrorModel, Features};
 use trackdrop_sim::observations::Simulated;
 
-use crate::eval::plot::{line_chart, Series};
+use crate::plot::{line_chart, Series};
+use crate::LabError;
 
 use super::data::*;
 use super::filters::Filters;
@@ -19,7 +20,7 @@ pub(super) fn plot_error_model(
     source: Source,
     model: &ErrorModel,
     samples: &[(Features, f64)],
-) -> anyhow::Result<()> {
+) -> Result<(), LabError> {
     let shown = &samples[..samples.len().min(300)];
     let series = [
         Series {
@@ -56,7 +57,7 @@ pub(super) fn plot_tracks(
     scenario: &str,
     observations: &[Simulated],
     tracks: &Filters<(&'static str, FilteredTrack)>,
-) -> anyhow::Result<()> {
+) -> Result<(), LabError> {
     let ne = |p: &Vector3<f64>| (p.y, p.x);
     let mut series = vec![
         Series {
@@ -103,7 +104,7 @@ pub(super) fn plot_errors(
     observations: &[Simulated],
     per_run_only: Option<&PerRunOnly>,
     tracks: &Filters<(&'static str, FilteredTrack)>,
-) -> anyhow::Result<()> {
+) -> Result<(), LabError> {
     let raw = |set: &[Simulated]| -> Vec<(f64, f64)> {
         (0..)
             .zip(set)

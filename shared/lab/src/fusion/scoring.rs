@@ -9,10 +9,10 @@ use trackdrop_fusion::{FilterSpec, TargetFilter};
 use trackdrop_sim::observations::Simulated;
 
 #[derive(Debug, Clone, Copy, Serialize)]
-pub(super) struct Stats {
-    pub(super) mean_m: f64,
-    pub(super) max_m: f64,
-    pub(super) var_m2: f64,
+pub struct Stats {
+    pub mean_m: f64,
+    pub max_m: f64,
+    pub var_m2: f64,
 }
 
 pub(super) fn stats(errors: &[f64]) -> Stats {
@@ -132,6 +132,12 @@ mod tests {
                 error_m: error(k).abs(),
             })
             .collect()
+    }
+
+    #[test]
+    fn stats_are_the_mean_the_max_and_the_population_variance() {
+        let s = stats(&[1.0, 2.0, 3.0, 6.0]);
+        assert_eq!((s.mean_m, s.max_m, s.var_m2), (3.0, 6.0, 3.5));
     }
 
     #[test]

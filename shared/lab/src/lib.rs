@@ -1,0 +1,21 @@
+//! The lab: the evaluations whose figures docs/results.md reports, as a library. Each
+//! evaluation returns a typed report that serializes as JSON and displays as the tables the
+//! `trackdrop eval` commands print; the plots go to the folder it is given.
+//!
+//! - [`ballistics`]: time of fall, closed form vs RK4, the miss caused by each error source.
+//! - [`gimbal`]: the paper's 5.2 tracking-plane scenarios for three controllers.
+//! - [`fusion`]: the paper's 5.1 protocol (error model, Tab. 3) on simulated and rendered
+//!   observations.
+//! - [`drops`]: Monte Carlo of whole engagements in-process, with the library code the
+//!   services run.
+
+pub mod ballistics;
+pub mod drops;
+mod error;
+pub mod fusion;
+pub mod gimbal;
+mod plot;
+pub mod rendered;
+pub mod sensing;
+
+pub use error::LabError;

@@ -247,7 +247,7 @@ fn main() -> ExitCode {
         #[cfg(feature = "ground")]
         Command::Ground(args) => {
             trackdrop_runtime::init_logging(&cli.log_level, cli.log_json);
-            report(trackdrop_ground::run(&args))
+            report(trackdrop_ground::run(&args).map_err(anyhow::Error::from))
         }
         #[cfg(feature = "vehicle")]
         Command::Replay(args) => {

@@ -151,10 +151,21 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     rates
         .publish(MonotonicClock.now_ns(), command(0.0))
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let after = latest(&mut truth, Duration::from_secs(1), |_| true)
-        .unwrap()
-        .gimbal_tilt_rad;
+    // Held: the tilt stops changing (under 1 mrad in 100 ms) once the servo's lag and the
+    // bridge's latency are past.
+    let mut previous: Option<(Instant, f64)> = None;
+    let after = wait_for(Duration::from_secs(3), || {
+        let tilt = latest(&mut truth, Duration::from_secs(1), |_| true)?.gimbal_tilt_rad;
+        match previous {
+            Some((at, _)) if at.elapsed() < Duration::from_millis(100) => None,
+            Some((_, then)) if (tilt - then).abs() < 1e-3 => Some(tilt),
+            _ => {
+                previous = Some((Instant::now(), tilt));
+                None
+            }
+        }
+    })
+    .expect("the gimbal holds");
     assert!(
         ((after - before) - 0.2).abs() < 0.06,
         "tilted by {} rad",
@@ -441,10 +452,11 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
     let mut heartbeats = bus.subscriber(topics::HEARTBEAT).unwrap();
     let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
     let bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
-    // The connections whose state reached the bus, and the bridge's states.
+    // The connections whose state reached the bus (each script connection flies at its own
+    // north), and the bridge's states. `drain` says whether connection `number`'s has.
     let mut norths = std::collections::BTreeSet::new();
     let mut states = Vec::new();
-    let mut drain = |heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>| {
+    let mut drain = |heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>, number| {
         while let Some(s) = uav.try_recv().unwrap() {
             norths.insert(s.position_ned_m[0] as i64);
         }
@@ -453,18 +465,23 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
                 states.push(h.state);
             }
         }
+        norths.contains(&number)
     };
     let mut rejected_before_outage_release = 0;
     for number in 1..=cycles {
         next_line(&format!("up {number}"));
         if number == cycles {
-            // Up, with a heartbeat seen by now: this release goes out once.
-            std::thread::sleep(Duration::from_millis(200));
+            // Up, and the bridge hears it (this connection's state is on the bus): this
+            // release goes out once.
+            let heard = wait_for(Duration::from_secs(5), || {
+                drain(&mut heartbeats, i64::from(number)).then_some(())
+            });
+            assert!(heard.is_some(), "no state from connection {number}");
             let now = MonotonicClock.now_ns();
             release.publish(now, ReleaseCommand::default()).unwrap();
         }
         next_line(&format!("down {number}"));
-        drain(&mut heartbeats);
+        drain(&mut heartbeats, 0);
         if number == 2 {
             rejected_before_outage_release = last_counters(&mut heartbeats).rejected;
             let now = MonotonicClock.now_ns();
@@ -478,7 +495,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
             .map(|s| s.success()),
         Some(true)
     );
-    drain(&mut heartbeats);
+    drain(&mut heartbeats, 0);
 
     assert_eq!(
         norths,

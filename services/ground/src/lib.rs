@@ -5,6 +5,7 @@
 //! needed: the page and its script are embedded in the binary.
 
 pub mod certs;
+mod error;
 pub mod link;
 pub mod operator;
 pub mod snapshot;
@@ -17,13 +18,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{drain, ReceiveError, Subscriber, Transport};
 use trackdrop_messages::{topics, Message};
-use trackdrop_runtime::ServiceConfig;
+use trackdrop_runtime::{ConfigError, ServiceConfig};
 
+pub use error::GroundError;
 pub use link::{connect, connect_until, LinkArgs, VehicleLink};
 pub use operator::{read_key, Operator};
 pub use snapshot::{Link, Snapshot};
@@ -53,7 +54,7 @@ pub struct GroundArgs {
 
 impl GroundArgs {
     /// The station these arguments describe: the file's, or one vehicle from the flags.
-    pub fn station(&self) -> anyhow::Result<StationConfig> {
+    pub fn station(&self) -> Result<StationConfig, ConfigError> {
         let mut station = match &self.config {
             Some(path) => StationConfig::load(path)?,
             None => {
@@ -73,7 +74,10 @@ impl GroundArgs {
         };
         station.listen = self.listen.unwrap_or(station.listen);
         station.authorize_s = self.authorize_s.unwrap_or(station.authorize_s);
-        station.validate().map_err(anyhow::Error::msg)?;
+        station.validate().map_err(|message| ConfigError::Invalid {
+            path: self.config.clone(),
+            message,
+        })?;
         Ok(station)
     }
 }
@@ -93,7 +97,7 @@ fn fold<M: Message, S: Subscriber<M>>(
 }
 
 /// Folds every message the vehicle routes to the ground into its snapshot, until `stop`.
-fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> anyhow::Result<()> {
+fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> Result<(), GroundError> {
     let mut uav = bus.subscriber(topics::UAV_STATE)?;
     let mut gimbal = bus.subscriber(topics::GIMBAL_STATE)?;
     let mut tracks = bus.subscriber(topics::TRACKS)?;
@@ -168,7 +172,7 @@ fn serve_vehicle(
         let bus = match connect(link) {
             Ok(bus) => bus,
             Err(e) => {
-                let error = trackdrop_runtime::one_line(e.as_ref());
+                let error = trackdrop_runtime::one_line(&e);
                 if error != last_error {
                     tracing::warn!(vehicle = %link.vehicle, "{error} (trying again every {} s)", RETRY.as_secs());
                     last_error.clone_from(&error);
@@ -188,17 +192,16 @@ fn serve_vehicle(
         tracing::info!(vehicle = %link.vehicle, endpoints = %link.endpoints(), "connected");
         vehicle.set_link(Link::Connected);
         if let Err(e) = follow(&bus, vehicle, stop) {
-            tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {}", trackdrop_runtime::one_line(e.as_ref()));
-            vehicle.set_link(Link::Unreachable {
-                error: trackdrop_runtime::one_line(e.as_ref()),
-            });
+            let error = trackdrop_runtime::one_line(&e);
+            tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {error}");
+            vehicle.set_link(Link::Unreachable { error });
             *vehicle.operator.lock().unwrap_or_else(|e| e.into_inner()) = None;
             std::thread::sleep(RETRY);
         }
     }
 }
 
-pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
+pub fn run(args: &GroundArgs) -> Result<(), GroundError> {
     let station = args.station()?;
     // Every key is read before any thread starts: a bad key file stops the station at once.
     let keys = station
@@ -238,19 +241,21 @@ pub fn run(args: &GroundArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
-        .build()?;
+        .build()
+        .map_err(GroundError::Runtime)?;
     let listen = station.listen;
     let served = runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(listen)
             .await
-            .with_context(|| format!("cannot listen on {listen}"))?;
-        println!("dashboard: http://{}/", listener.local_addr()?);
+            .map_err(|source| GroundError::Listen { listen, source })?;
+        let address = listener.local_addr().map_err(GroundError::Serve)?;
+        println!("dashboard: http://{address}/");
         axum::serve(listener, web::router(app))
             .with_graceful_shutdown(async {
                 let _ = tokio::signal::ctrl_c().await;
             })
             .await
-            .context("the dashboard server failed")
+            .map_err(GroundError::Serve)
     });
     stop.store(true, Ordering::Relaxed);
     for follower in followers {

@@ -5,8 +5,9 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use trackdrop_bus::zenoh::{ZenohBus, ZenohSettings, ZenohTls};
+
+use crate::GroundError;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleLink {
@@ -62,19 +63,20 @@ impl LinkArgs {
     }
 }
 
-pub fn connect(link: &VehicleLink) -> anyhow::Result<ZenohBus> {
-    let session = link.settings().open().with_context(|| {
-        format!(
-            "cannot reach vehicle `{}` at {}: is `trackdrop run` up there?",
-            link.vehicle,
-            link.endpoints()
-        )
-    })?;
+pub fn connect(link: &VehicleLink) -> Result<ZenohBus, GroundError> {
+    let session = link
+        .settings()
+        .open()
+        .map_err(|source| GroundError::Unreachable {
+            vehicle: link.vehicle.clone(),
+            endpoints: link.endpoints(),
+            source,
+        })?;
     Ok(ZenohBus::new(session, &link.vehicle))
 }
 
 /// [`connect`], trying again until `deadline`: the vehicle may still be starting.
-pub fn connect_until(link: &VehicleLink, deadline: Instant) -> anyhow::Result<ZenohBus> {
+pub fn connect_until(link: &VehicleLink, deadline: Instant) -> Result<ZenohBus, GroundError> {
     loop {
         match connect(link) {
             Ok(bus) => return Ok(bus),

@@ -18,7 +18,7 @@ fn main() -> ExitCode {
     match trackdrop_ground::run(&cli.args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", trackdrop_runtime::one_line(e.as_ref()));
+            eprintln!("error: {}", trackdrop_runtime::one_line(&e));
             ExitCode::FAILURE
         }
     }

@@ -362,6 +362,40 @@ fn guidance(bench: &mut Bench, velocity: [f64; 3], duration: Duration) -> anyhow
     Ok(())
 }
 
+/// The bench releases a planner heartbeat says it refused, and the reason of the last kind;
+/// `(0, None)` for another service's heartbeat.
+fn bench_refusals(beat: &Heartbeat) -> (u64, Option<String>) {
+    if beat.header.source.as_str() != "planner" {
+        return (0, None);
+    }
+    beat.rejections
+        .iter()
+        .filter(|r| r.reason.as_str().starts_with("bench release refused"))
+        .fold((0, None), |(count, _), r| {
+            (count + r.count, Some(r.reason.as_str().to_owned()))
+        })
+}
+
+/// The planner's bench refusals so far, from its next heartbeat (which also says it is up).
+fn planner_refusals(
+    beats: &mut Latest<Heartbeat>,
+    timeout: Duration,
+) -> anyhow::Result<(u64, Option<String>)> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Some(beat) = beats
+            .poll()
+            .into_iter()
+            .rev()
+            .find(|b| b.header.source.as_str() == "planner")
+        {
+            return Ok(bench_refusals(&beat));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bail!("no heartbeat from the planner within {timeout:?}: is the stack running?")
+}
+
 fn release(
     bench: &mut Bench,
     key: &std::path::Path,
@@ -378,6 +412,9 @@ fn release(
     }
     let mut payloads = Latest::<PayloadStatus>::new(&bench.bus, topics::PAYLOAD)?;
     let mut beats = Latest::<Heartbeat>::new(&bench.bus, topics::HEARTBEAT)?;
+    // The planner's heartbeats count its refusals since it started: only a count above the one
+    // before this command is a refusal of it.
+    let refused_before = planner_refusals(&mut beats, timeout)?.0;
     let command = trackdrop_authorization::sign(
         &signing,
         key_id,
@@ -400,12 +437,10 @@ fn release(
         bench.poll();
         payloads.poll();
         for beat in beats.poll() {
-            if beat.header.source.as_str() == "planner" {
-                planner_refusal = beat
-                    .rejections
-                    .iter()
-                    .find(|r| r.reason.as_str().starts_with("bench release refused"))
-                    .map(|r| r.reason.as_str().to_owned());
+            if let (count, Some(why)) = bench_refusals(&beat) {
+                if count > refused_before {
+                    planner_refusal = Some(why);
+                }
             }
         }
         if let Some(p) = payloads.last.filter(|p| p.requested_ns >= sent) {

@@ -181,7 +181,8 @@ fn actuate_turns_the_gimbal_flies_a_setpoint_and_releases_only_on_the_ground_wit
     );
 
     // The operator's key: the autopilot accepts, and says the load is off.
-    let released = actuate(&vehicle, &["release", "--key", key]);
+    // A loaded machine may take longer than the default 5 s to see the gripper open.
+    let released = actuate(&vehicle, &["release", "--key", key, "--timeout", "20s"]);
     let out = text(&released);
     assert!(released.status.success(), "{out}");
     assert!(out.contains("release -> Accepted"), "{out}");

@@ -435,7 +435,6 @@ fn release(
     let mut planner_refusal = None;
     while start.elapsed() < timeout {
         bench.poll();
-        payloads.poll();
         for beat in beats.poll() {
             if let (count, Some(why)) = bench_refusals(&beat) {
                 if count > refused_before {
@@ -443,7 +442,13 @@ fn release(
                 }
             }
         }
-        if let Some(p) = payloads.last.filter(|p| p.requested_ns >= sent) {
+        // Every status since the last look, not only the newest: on a loaded machine the
+        // release's may be followed by another before this loop comes round.
+        for p in payloads
+            .poll()
+            .into_iter()
+            .filter(|p| p.requested_ns >= sent)
+        {
             if p.state == PayloadState::Released {
                 bench.print_acks(&["release"]);
                 println!(

@@ -87,9 +87,10 @@ pub fn run<T: Transport>(
         node.drain(&mut uav_in, |u| uav = Some(u))?;
         node.drain(&mut health_in, |h| health = Some(h))?;
         node.drain(&mut vehicle_in, |v| vehicle = Some(v))?;
-        let now = node.now_ns();
         let mut bench = None;
         node.drain(&mut bench_in, |command| bench = Some(command))?;
+        // After the drain: a release is never stamped before the request it answers.
+        let now = node.now_ns();
         if let Some(command) = bench {
             let checked = authorizer
                 .bench_release(&command, unix_ms())

@@ -75,6 +75,9 @@ mod defaults {
 pub struct SupervisorSettings {
     /// A service silent for this long is killed and restarted.
     pub heartbeat_timeout_ms: u64,
+    /// Until its first heartbeat, a starting service (a model to load, a camera to open, a
+    /// loaded machine) has this long instead.
+    pub startup_timeout_ms: u64,
     /// How often the health table is published.
     pub health_period_ms: u64,
     /// On stop, how long services get between SIGTERM and SIGKILL.
@@ -88,6 +91,7 @@ impl Default for SupervisorSettings {
     fn default() -> Self {
         Self {
             heartbeat_timeout_ms: 2_000,
+            startup_timeout_ms: 10_000,
             health_period_ms: 500,
             stop_grace_ms: 3_000,
             zenoh: None,
@@ -174,6 +178,11 @@ impl DeployFile {
         in_range(
             "supervisor.heartbeat_timeout_ms",
             supervisor.heartbeat_timeout_ms,
+            HEARTBEAT_TIMEOUT_MS,
+        )?;
+        in_range(
+            "supervisor.startup_timeout_ms",
+            supervisor.startup_timeout_ms,
             HEARTBEAT_TIMEOUT_MS,
         )?;
         in_range(

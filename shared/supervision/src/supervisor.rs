@@ -19,6 +19,7 @@ use trackdrop_runtime::{
 };
 
 use crate::child::{check_config, exit_of, resolve_binary, signal, spawn};
+use crate::liveness::silent_too_long;
 use crate::policy::{Decision, Exit, RestartTracker};
 use crate::{DeployFile, ServiceSpec};
 
@@ -50,6 +51,7 @@ struct Supervised {
     /// Last heartbeat from the running instance, and when it arrived.
     heartbeat: Option<(u64, Heartbeat)>,
     heartbeat_timeout_ns: u64,
+    startup_timeout_ns: u64,
 }
 
 impl Supervised {
@@ -138,6 +140,7 @@ impl<T: Transport> Supervisor<T> {
                         .heartbeat_timeout_ms
                         .unwrap_or(deploy.supervisor.heartbeat_timeout_ms)
                         * MS,
+                    startup_timeout_ns: deploy.supervisor.startup_timeout_ms * MS,
                     spec: spec.clone(),
                 })
             })
@@ -263,14 +266,18 @@ impl<T: Transport> Supervisor<T> {
         else {
             return;
         };
-        let last = service.heartbeat.map_or(*started_ns, |(at, _)| at);
-        if now.saturating_sub(last) <= service.heartbeat_timeout_ns {
+        let last_heartbeat_ns = service.heartbeat.map(|(at, _)| at);
+        let limits = (service.heartbeat_timeout_ns, service.startup_timeout_ns);
+        let Some(silent_ns) = silent_too_long(*started_ns, last_heartbeat_ns, now, limits) else {
             return;
-        }
+        };
         let pid = child.id();
         signal(pid, libc::SIGKILL);
         *hung = true;
-        let detail = format!("no heartbeat for {} ms", now.saturating_sub(last) / MS);
+        let detail = match last_heartbeat_ns {
+            Some(_) => format!("no heartbeat for {} ms", silent_ns / MS),
+            None => format!("no first heartbeat {} ms after its start", silent_ns / MS),
+        };
         tracing::warn!(service = %service.spec.name, pid, %detail, "killing a hung service");
         self.event(i, EventKind::HeartbeatMissed, pid, 0, &detail);
     }

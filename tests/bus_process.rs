@@ -9,13 +9,15 @@ use trackdrop_bus::{recv_timeout, Transport};
 use trackdrop_messages::{topics, Heartbeat, Name, Ping, ServiceState};
 use trackdrop_runtime::{Clock, MonotonicClock, Outbox, SharedCounters};
 
-/// Pings the echo process until an answer comes back.
+/// Pings the echo process until an answer to one of these pings comes back (on a loaded
+/// machine the answer to one may arrive after the next is sent).
 fn answered_within(
     bus: &IpcBus,
     pings: &mut Outbox<<IpcBus as Transport>::Publisher<Ping>, Ping>,
     pongs: &mut <IpcBus as Transport>::Subscriber<Ping>,
     timeout: Duration,
 ) -> bool {
+    let first_ns = MonotonicClock.now_ns();
     wait_for(timeout, || {
         let now = MonotonicClock.now_ns();
         pings
@@ -29,7 +31,7 @@ fn answered_within(
             .unwrap();
         recv_timeout(bus, pongs, Duration::from_millis(20))
             .unwrap()
-            .filter(|pong| pong.origin_ns == now)
+            .filter(|pong| pong.origin_ns >= first_ns)
     })
     .is_some()
 }

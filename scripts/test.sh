@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The test command: set up (idempotent), check formatting, build every target with clippy's lints
-# as errors, run every test, and build the ground station on its own.
+# as errors, run every test, and check that the ground station builds on its own.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Each stage's start, in seconds since the command began (docs/benchmarks.md reports them).

@@ -376,24 +376,26 @@ fn bench_refusals(beat: &Heartbeat) -> (u64, Option<String>) {
         })
 }
 
-/// The planner's bench refusals so far, from its next heartbeat (which also says it is up).
-fn planner_refusals(
+/// How many bench releases the planner has refused since it started, from its next heartbeat
+/// (which also says it is up).
+fn planner_refusals_so_far(
+    bench: &Bench,
     beats: &mut Latest<Heartbeat>,
     timeout: Duration,
-) -> anyhow::Result<(u64, Option<String>)> {
+) -> anyhow::Result<u64> {
     let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if let Some(beat) = beats
-            .poll()
-            .into_iter()
-            .rev()
-            .find(|b| b.header.source.as_str() == "planner")
-        {
-            return Ok(bench_refusals(&beat));
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match recv_timeout(&bench.bus, &mut beats.subscriber, left)? {
+            Some(beat) if beat.header.source.as_str() == "planner" => {
+                return Ok(bench_refusals(&beat).0)
+            }
+            Some(_) => {}
+            None => {
+                bail!("no heartbeat from the planner within {timeout:?}: is the stack running?")
+            }
         }
-        std::thread::sleep(Duration::from_millis(20));
     }
-    bail!("no heartbeat from the planner within {timeout:?}: is the stack running?")
 }
 
 fn release(
@@ -414,7 +416,7 @@ fn release(
     let mut beats = Latest::<Heartbeat>::new(&bench.bus, topics::HEARTBEAT)?;
     // The planner's heartbeats count its refusals since it started: only a count above the one
     // before this command is a refusal of it.
-    let refused_before = planner_refusals(&mut beats, timeout)?.0;
+    let refused_before = planner_refusals_so_far(bench, &mut beats, timeout)?;
     let command = trackdrop_authorization::sign(
         &signing,
         key_id,

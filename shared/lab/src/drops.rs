@@ -254,8 +254,8 @@ pub fn evaluate(
     }
     let started = Instant::now();
     let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
+    let limit_s = scenario.duration_s.min(45.0);
     for run in 0..runs {
-        let limit_s = scenario.duration_s.min(45.0);
         match engagement(scenario, scenario.seed + run, limit_s).map_err(|source| {
             LabError::Run {
                 run,

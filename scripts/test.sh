@@ -5,7 +5,22 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # Each stage's start, in seconds since the command began (docs/benchmarks.md reports them).
 stage() { echo "test.sh: $1 at ${SECONDS} s"; }
-bash scripts/setup.sh
+# The build needs the system packages; the Python peers only the tests, so they are fetched
+# while the workspace compiles.
+bash scripts/setup.sh system
+logs="$(mktemp -d)"
+bash scripts/setup.sh python >"$logs/python" 2>&1 &
+python=$!
+trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$logs"' EXIT
+# A background stage's exit status, its log printed when it failed.
+finished() {
+  if ! wait "$1"; then
+    cat "$logs/$2" >&2
+    echo "test.sh: $3 failed" >&2
+    exit 1
+  fi
+}
+
 stage "format check"
 cargo fmt --all -- --check
 
@@ -19,24 +34,33 @@ export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
 stage "build with lints"
 cargo build --workspace --all-targets --quiet
-# The ground station and operator CLI build on their own, with neither OpenCV nor iceoryx2: their
-# own feature set, so their own target folder, checked while the tests run (they wait on
-# processes and sockets more than they compute, and must pass on a loaded machine anyway).
 if cargo tree -p trackdrop --no-default-features --features ground -e normal | grep -E ' (opencv|iceoryx2) v'; then
   echo "the ground build pulls in OpenCV or iceoryx2" >&2
   exit 1
 fi
-ground_log="$(mktemp)"
-CARGO_TARGET_DIR=target/ground cargo check -p trackdrop --no-default-features --features ground \
-  --quiet >"$ground_log" 2>&1 &
-ground=$!
-trap 'kill "$ground" 2>/dev/null || true; rm -f "$ground_log"' EXIT
-stage "tests, and the ground build's check beside them"
-cargo test --workspace
+finished "$python" python "setup.sh python (the tests' Python peers)"
 
-if ! wait "$ground"; then
-  cat "$ground_log" >&2
-  echo "the ground build (-p trackdrop --no-default-features --features ground) failed" >&2
-  exit 1
-fi
+# Three stages at once, as their loads differ: the integration tests wait on processes, sockets
+# and the simulator's real time (about a third of one core), while the unit tests and the check
+# of the ground build (the ground station and operator CLI on their own, with neither OpenCV nor
+# iceoryx2: their own feature set, so their own target folder) compute. The integration binary
+# is run directly, as `cargo test` would run it, so that cargo's lock does not serialise them.
+stage "tests (unit, integration) and the ground build's check, side by side"
+integration="$(cargo test -p trackdrop-tests --no-run --message-format=json 2>/dev/null |
+  sed -n 's/.*"executable":"\([^"]*\)".*/\1/p')"
+[ -x "$integration" ] || { echo "test.sh: no integration test binary" >&2; exit 1; }
+(cd tests && "$integration") >"$logs/integration" 2>&1 &
+integration_tests=$!
+CARGO_TARGET_DIR=target/ground cargo check -p trackdrop --no-default-features --features ground \
+  --quiet >"$logs/ground" 2>&1 &
+ground=$!
+# A unit test's failure waits for the integration tests: their guards stop the processes they
+# started only when the tests end.
+unit=0
+cargo test --workspace --exclude trackdrop-tests || unit=$?
+stage "unit and doc tests done"
+finished "$integration_tests" integration "the integration tests (trackdrop-tests)"
+cat "$logs/integration"
+[ "$unit" -eq 0 ] || { echo "test.sh: the unit or doc tests failed" >&2; exit 1; }
+finished "$ground" ground "the ground build (-p trackdrop --no-default-features --features ground)"
 stage "done"

@@ -86,8 +86,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         .context("cannot write the simulator's config")?;
     std::fs::write(file.path(), toml::to_string(&config)?)
         .context("cannot write the simulator's config")?;
-    let binary = trackdrop_supervision::child::resolve_binary(Path::new("trackdrop-sim"))
-        .map_err(anyhow::Error::msg)?;
+    let binary = trackdrop_supervision::child::resolve_binary(Path::new("trackdrop-sim"))?;
     // Signals reach the whole foreground process group, so the simulator stops with us.
     let status = std::process::Command::new(binary)
         .arg("--config")

@@ -11,7 +11,7 @@ use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_messages::{topics, FrameHeader, Header, PixelEncoding, ServiceState};
-use trackdrop_runtime::{require_positive, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{require, require_positive, Invalid, RunError, ServiceConfig, ServiceNode};
 
 use crate::freeze::FreezeWatch;
 
@@ -66,16 +66,21 @@ impl ServiceConfig for CameraConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
-        self.source.validate()?;
+    fn validate(&self) -> Result<(), Invalid> {
+        self.source.validate().map_err(|e| e.within("source"))?;
         require_positive(&[("retry_s", self.retry_s)])?;
-        if !(self.latency_s.is_finite() && (0.0..1.0).contains(&self.latency_s)) {
-            return Err(format!("latency_s = {} is outside 0..1 s", self.latency_s));
-        }
-        if self.stamp == Stamping::Driver && !matches!(self.source, Source::V4l2 { .. }) {
-            return Err("stamp = \"driver\" needs a V4L2 source".into());
-        }
-        Ok(())
+        require(
+            (0.0..1.0).contains(&self.latency_s),
+            "latency_s",
+            self.latency_s,
+            "is outside [0, 1) s",
+        )?;
+        require(
+            self.stamp != Stamping::Driver || matches!(self.source, Source::V4l2 { .. }),
+            "stamp",
+            self.stamp,
+            "needs a V4L2 source",
+        )
     }
 }
 
@@ -289,14 +294,22 @@ mod tests {
             },
             ..Default::default()
         };
-        assert!(config.validate().unwrap_err().contains("V4L2"));
+        assert!(config.validate().unwrap_err().to_string().contains("V4L2"));
         config.stamp = Stamping::Arrival;
         config.retry_s = 0.0;
-        assert!(config.validate().unwrap_err().contains("retry_s"));
+        assert!(config
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("retry_s"));
         let parsed: CameraConfig = toml::from_str(
             "source = { kind = \"file\", path = \"/nonexistent.mp4\", loop = false, pace = \"max\" }",
         )
         .unwrap();
-        assert!(parsed.validate().unwrap_err().contains("does not exist"));
+        assert!(parsed
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("does not exist"));
     }
 }

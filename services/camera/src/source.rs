@@ -8,6 +8,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use serde::{Deserialize, Serialize};
+use trackdrop_runtime::{require, Invalid};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -88,18 +89,21 @@ impl Source {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         match self {
-            Source::V4l2 { fps, .. } if !(fps.is_finite() && *fps >= 0.0) => {
-                Err(format!("fps = {fps} must be 0 (the driver's) or positive"))
-            }
-            Source::Gstreamer { pipeline } if !pipeline.contains("appsink") => Err(format!(
-                "the GStreamer pipeline must end in appsink for OpenCV to read it: `{pipeline}`"
-            )),
-            Source::File { path, .. } if !path.is_file() => {
-                Err(format!("video file {} does not exist", path.display()))
-            }
-            _ => Ok(()),
+            Source::V4l2 { fps, .. } => require(
+                fps.is_finite() && *fps >= 0.0,
+                "fps",
+                fps,
+                "must be 0 (the driver's) or positive",
+            ),
+            Source::Gstreamer { pipeline } => require(
+                pipeline.contains("appsink"),
+                "pipeline",
+                pipeline,
+                "must end in appsink for OpenCV to read it",
+            ),
+            Source::File { path, .. } => require(path.is_file(), "path", path, "does not exist"),
         }
     }
 
@@ -290,10 +294,18 @@ mod tests {
             repeat: true,
             pace: Pace::Recorded,
         };
-        assert!(file.validate().unwrap_err().contains("does not exist"));
+        assert!(file
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("does not exist"));
         let pipeline = Source::Gstreamer {
             pipeline: "videotestsrc ! autovideosink".into(),
         };
-        assert!(pipeline.validate().unwrap_err().contains("appsink"));
+        assert!(pipeline
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("appsink"));
     }
 }

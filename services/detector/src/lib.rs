@@ -10,7 +10,7 @@ use trackdrop_bus::{FrameSubscriber, Transport};
 use trackdrop_messages::{topics, ServiceState};
 use trackdrop_perception::frame::detect_frame;
 use trackdrop_perception::{ColourDetector, Detector, YoloConfig, YoloDetector};
-use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{require, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -48,18 +48,17 @@ impl ServiceConfig for DetectorConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         match self.kind {
-            DetectorKind::Colour => self.colour.validate().map_err(|e| format!("colour: {e}"))?,
-            DetectorKind::Yolo => self.yolo.validate().map_err(|e| format!("yolo: {e}"))?,
+            DetectorKind::Colour => self.colour.validate().map_err(|e| e.within("colour"))?,
+            DetectorKind::Yolo => self.yolo.validate().map_err(|e| e.within("yolo"))?,
         }
-        if !(0.0..=1.0).contains(&self.min_confidence) {
-            return Err(format!(
-                "min_confidence = {} is outside 0..1",
-                self.min_confidence
-            ));
-        }
-        Ok(())
+        require(
+            (0.0..=1.0).contains(&self.min_confidence),
+            "min_confidence",
+            self.min_confidence,
+            "is outside 0..1",
+        )
     }
 }
 
@@ -68,14 +67,9 @@ impl DetectorConfig {
     pub fn detector(&self) -> Result<Detector, ConfigError> {
         Ok(match self.kind {
             DetectorKind::Colour => Detector::Colour(self.colour.clone()),
-            DetectorKind::Yolo => {
-                Detector::Yolo(Box::new(YoloDetector::load(&self.yolo).map_err(|e| {
-                    ConfigError::Invalid {
-                        path: None,
-                        message: e.to_string(),
-                    }
-                })?))
-            }
+            DetectorKind::Yolo => Detector::Yolo(Box::new(
+                YoloDetector::load(&self.yolo).map_err(|e| ConfigError::unusable(None, e))?,
+            )),
         })
     }
 }

@@ -14,12 +14,9 @@ use trackdrop_runtime::{ConfigError, RunError, ServiceNode};
 pub use trackdrop_fusion::FusionConfig;
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Result<(), RunError> {
-    let spec = config.spec().map_err(|e| {
-        RunError::Config(ConfigError::Invalid {
-            path: config.error_model_file.clone(),
-            message: e.to_string(),
-        })
-    })?;
+    let spec = config
+        .spec()
+        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
     tracing::info!(filter = spec.name(), "fusing");
     let mut tracker = Tracker::new(config.tracker, spec);
     let mut observations = node.subscriber(topics::OBSERVATIONS)?;

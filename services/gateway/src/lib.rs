@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::ZenohSettings;
 use trackdrop_bus::{drain, OpenError, Publisher, Subscriber, Transport};
 use trackdrop_messages::{visit_topic, Message, Topic, TopicVisitor, MESSAGE_TOPIC_NAMES};
-use trackdrop_runtime::{RunError, ServiceConfig, SharedCounters, StopFlag};
+use trackdrop_runtime::{Invalid, RunError, ServiceConfig, SharedCounters, StopFlag};
 
 mod service;
 mod thumbnail;
@@ -79,34 +79,43 @@ impl ServiceConfig for GatewayConfig {
         self.zenoh.resolve(base);
     }
 
-    fn validate(&self) -> Result<(), String> {
-        self.zenoh.validate()?;
+    fn validate(&self) -> Result<(), Invalid> {
+        self.zenoh.validate().map_err(|e| e.within("zenoh"))?;
         if let Some(t) = &self.thumbnails {
-            t.validate()?;
+            t.validate().map_err(|e| e.within("thumbnails"))?;
         }
         let mut seen = std::collections::HashMap::new();
         for route in &self.routes {
             if route.direction == Direction::FromGround
                 && !FROM_GROUND_TOPICS.contains(&route.topic.as_str())
             {
-                return Err(format!(
-                    "routes: `{}` may not come from the ground; allowed from_ground: {}",
-                    route.topic,
-                    FROM_GROUND_TOPICS.join(", ")
+                return Err(Invalid::new(
+                    "routes",
+                    format!(
+                        "`{}` may not come from the ground; allowed from_ground: {}",
+                        route.topic,
+                        FROM_GROUND_TOPICS.join(", ")
+                    ),
                 ));
             }
             if !MESSAGE_TOPIC_NAMES.contains(&route.topic.as_str()) {
-                return Err(format!(
-                    "routes: unknown topic `{}` (frames are never routed); known topics: {}",
-                    route.topic,
-                    MESSAGE_TOPIC_NAMES.join(", ")
+                return Err(Invalid::new(
+                    "routes",
+                    format!(
+                        "unknown topic `{}` (frames are never routed); known topics: {}",
+                        route.topic,
+                        MESSAGE_TOPIC_NAMES.join(", ")
+                    ),
                 ));
             }
             // Zenoh hands a session its own puts, so a topic routed both ways would loop.
             if let Some(previous) = seen.insert(route.topic.as_str(), route.direction) {
-                return Err(format!(
-                    "routes: `{}` is routed twice ({previous:?} and {:?}); a topic goes one way only",
-                    route.topic, route.direction
+                return Err(Invalid::new(
+                    "routes",
+                    format!(
+                        "`{}` is routed twice ({previous:?} and {:?}); a topic goes one way only",
+                        route.topic, route.direction
+                    ),
                 ));
             }
         }
@@ -248,7 +257,8 @@ mod tests {
     fn a_release_command_from_the_ground_is_refused() {
         let err = config(&[("planner/release_command", Direction::FromGround)])
             .validate()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("may not come from the ground"), "{err}");
     }
 
@@ -259,7 +269,8 @@ mod tests {
             ("diagnostics/ping", Direction::FromGround),
         ])
         .validate()
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("routed twice"), "{err}");
     }
 
@@ -267,7 +278,8 @@ mod tests {
     fn frames_are_never_routed() {
         let err = config(&[("camera/frame", Direction::ToGround)])
             .validate()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("unknown topic"), "{err}");
     }
 }

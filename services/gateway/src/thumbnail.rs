@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{FrameSubscriber, Publisher, Transport};
-use trackdrop_messages::{topics, CameraThumbnail, FrameHeader, MAX_THUMBNAIL_BYTES};
+use trackdrop_messages::{topics, BoundedVec, CameraThumbnail, FrameHeader, MAX_THUMBNAIL_BYTES};
 use trackdrop_record::frame_jpeg;
-use trackdrop_runtime::{RunError, SharedCounters, StopFlag};
+use trackdrop_runtime::{require, Invalid, RunError, SharedCounters, StopFlag};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -32,15 +32,33 @@ impl Default for ThumbnailConfig {
 }
 
 impl ThumbnailConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.every == 0 || !(16..=1280).contains(&self.width_px) {
-            return Err("thumbnails: every must be at least 1 and width_px within 16..1280".into());
-        }
-        if !(1..=100).contains(&self.jpeg_quality) {
-            return Err("thumbnails: jpeg_quality must be within 1..100".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        require(self.every >= 1, "every", self.every, "must be at least 1")?;
+        require(
+            (16..=1280).contains(&self.width_px),
+            "width_px",
+            self.width_px,
+            "is outside 16..1280",
+        )?;
+        require(
+            (1..=100).contains(&self.jpeg_quality),
+            "jpeg_quality",
+            self.jpeg_quality,
+            "is outside 1..100",
+        )
     }
+}
+
+/// Why a frame has no thumbnail (counted as a rejection).
+#[derive(Debug, thiserror::Error)]
+enum NoThumbnail {
+    #[error("the frame does not encode as JPEG: {0}")]
+    Encode(#[from] opencv::Error),
+    #[error(
+        "a {0} byte JPEG is over the {MAX_THUMBNAIL_BYTES} bytes a thumbnail holds: lower \
+         width_px or jpeg_quality"
+    )]
+    TooLarge(usize),
 }
 
 /// A thumbnail of one frame, or why there is none.
@@ -48,14 +66,11 @@ fn thumbnail(
     config: &ThumbnailConfig,
     header: &FrameHeader,
     pixels: &[u8],
-) -> Result<CameraThumbnail, String> {
-    let jpeg = frame_jpeg(header, pixels, config.jpeg_quality, Some(config.width_px))
-        .map_err(|e| e.to_string())?;
-    if jpeg.bytes.len() > MAX_THUMBNAIL_BYTES {
-        return Err(format!(
-            "a {} byte JPEG is over the {MAX_THUMBNAIL_BYTES} bytes a thumbnail holds: lower width_px or jpeg_quality",
-            jpeg.bytes.len()
-        ));
+) -> Result<CameraThumbnail, NoThumbnail> {
+    let jpeg = frame_jpeg(header, pixels, config.jpeg_quality, Some(config.width_px))?;
+    let size = jpeg.bytes.len();
+    if size > MAX_THUMBNAIL_BYTES {
+        return Err(NoThumbnail::TooLarge(size));
     }
     let mut out = CameraThumbnail {
         header: header.header,
@@ -63,9 +78,8 @@ fn thumbnail(
         height_px: jpeg.height_px,
         ..Default::default()
     };
-    for byte in jpeg.bytes {
-        out.jpeg.push(byte).map_err(|e| e.to_string())?;
-    }
+    // Within the bound just checked, so nothing is dropped.
+    (out.jpeg, _) = BoundedVec::from_iter_truncating(jpeg.bytes);
     Ok(out)
 }
 

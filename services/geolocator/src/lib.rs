@@ -17,12 +17,8 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &GeolocatorConfig,
 ) -> Result<(), RunError> {
-    let mut locator = Locator::new(config).map_err(|e| {
-        RunError::Config(ConfigError::Invalid {
-            path: None,
-            message: e.to_string(),
-        })
-    })?;
+    let mut locator =
+        Locator::new(config).map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
     let mut detections = node.subscriber(topics::DETECTIONS)?;
     let mut uav = node.subscriber(topics::UAV_STATE)?;
     let mut gimbal = node.subscriber(topics::GIMBAL_STATE)?;

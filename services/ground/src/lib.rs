@@ -74,9 +74,9 @@ impl GroundArgs {
         };
         station.listen = self.listen.unwrap_or(station.listen);
         station.authorize_s = self.authorize_s.unwrap_or(station.authorize_s);
-        station.validate().map_err(|message| ConfigError::Invalid {
+        station.validate().map_err(|source| ConfigError::Invalid {
             path: self.config.clone(),
-            message,
+            source,
         })?;
         Ok(station)
     }

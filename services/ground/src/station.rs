@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::ZenohTls;
 use trackdrop_messages::Name;
-use trackdrop_runtime::{load_config, ConfigError, ServiceConfig};
+use trackdrop_runtime::{load_config, require, ConfigError, Invalid, ServiceConfig};
 
 use crate::link::VehicleLink;
 
@@ -94,31 +94,33 @@ impl ServiceConfig for StationConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         if self.vehicles.is_empty() {
-            return Err("no [[vehicle]] entries".into());
+            return Err(Invalid::new("vehicle", "no [[vehicle]] entries"));
         }
-        if !(self.authorize_s > 0.0 && self.authorize_s <= MAX_AUTHORIZE_S) {
-            return Err(format!(
-                "authorize_s = {} is outside (0, {MAX_AUTHORIZE_S}]",
-                self.authorize_s
-            ));
-        }
+        require(
+            self.authorize_s > 0.0 && self.authorize_s <= MAX_AUTHORIZE_S,
+            "authorize_s",
+            self.authorize_s,
+            &format!("is outside (0, {MAX_AUTHORIZE_S}]"),
+        )?;
         let mut names = HashSet::new();
         for vehicle in &self.vehicles {
             let name = &vehicle.name;
-            Name::identifier(name).map_err(|e| format!("vehicle name {e}"))?;
-            if !names.insert(name) {
-                return Err(format!("vehicle `{name}` is listed twice"));
-            }
-            if vehicle.connect.is_empty() {
-                return Err(format!("vehicle `{name}`: connect lists no endpoint"));
-            }
+            let key = |field: &str| format!("vehicle `{name}` {field}");
+            Name::identifier(name).map_err(|e| Invalid::new(key("name"), e.to_string()))?;
+            require(names.insert(name), &key("name"), name, "is listed twice")?;
+            require(
+                !vehicle.connect.is_empty(),
+                &key("connect"),
+                &vehicle.connect,
+                "lists no endpoint",
+            )?;
             vehicle
                 .link()
                 .settings()
                 .validate()
-                .map_err(|e| format!("vehicle `{name}`: {e}"))?;
+                .map_err(|e| e.within(&key("link")))?;
         }
         Ok(())
     }
@@ -193,11 +195,11 @@ mod tests {
             ("vehicle = []\n", "no [[vehicle]] entries"),
             (
                 "[[vehicle]]\nname = \"a\"\nconnect = [\"tcp/x:1\"]\n[[vehicle]]\nname = \"a\"\nconnect = [\"tcp/x:2\"]\n",
-                "vehicle `a` is listed twice",
+                "vehicle `a` name: \"a\" is listed twice",
             ),
             (
                 "[[vehicle]]\nname = \"a\"\nconnect = [\"tls/x:1\"]\n",
-                "vehicle `a`: a tls/ endpoint needs tls settings",
+                "vehicle `a` link.tls: a tls/ endpoint needs tls settings",
             ),
             (
                 "[[vehicle]]\nname = \"a\"\nconnect = [\"tls/x:1\"]\ntls = { root_ca_certificate = \"ca.pem\" }\n",
@@ -205,7 +207,7 @@ mod tests {
             ),
             (
                 "[[vehicle]]\nname = \"a\"\nconnect = []\n",
-                "connect lists no endpoint",
+                "connect: [] lists no endpoint",
             ),
         ];
         for (text, expected) in cases {

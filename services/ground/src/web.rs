@@ -283,11 +283,11 @@ async fn authorize(State(app): State<App>, Json(request): Json<AuthorizeRequest>
 }
 
 /// An empty body (whatever its content type) is the default request: `curl -X POST` aborts.
-pub fn abort_request(body: &[u8]) -> Result<AbortRequest, String> {
+pub fn abort_request(body: &[u8]) -> Result<AbortRequest, serde_json::Error> {
     if body.iter().all(u8::is_ascii_whitespace) {
         return Ok(AbortRequest::default());
     }
-    serde_json::from_slice(body).map_err(|e| format!("not an abort request: {e}"))
+    serde_json::from_slice(body)
 }
 
 /// An empty body aborts the first vehicle, as the one-vehicle page always did; a body that is
@@ -295,7 +295,10 @@ pub fn abort_request(body: &[u8]) -> Result<AbortRequest, String> {
 async fn abort(State(app): State<App>, body: axum::body::Bytes) -> Response {
     let request = match abort_request(&body) {
         Ok(request) => request,
-        Err(refused) => return reply(StatusCode::BAD_REQUEST, false, refused),
+        Err(e) => {
+            let refused = format!("not an abort request: {e}");
+            return reply(StatusCode::BAD_REQUEST, false, refused);
+        }
     };
     if !request.all {
         return match app.vehicle(&Pick {
@@ -348,6 +351,6 @@ mod tests {
         let one = abort_request(br#"{"vehicle": "uav2"}"#).unwrap();
         assert_eq!(one.vehicle.as_deref(), Some("uav2"));
         let bad = abort_request(b"abort!").unwrap_err();
-        assert!(bad.starts_with("not an abort request"), "{bad}");
+        assert!(bad.is_syntax(), "{bad}");
     }
 }

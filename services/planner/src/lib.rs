@@ -8,7 +8,9 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, PlannerState, ServiceState};
-use trackdrop_runtime::{unix_ms, ConfigError, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{
+    require, unix_ms, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode,
+};
 
 use trackdrop_authorization::{Authorizer, OperatorKey};
 use trackdrop_planning::bench;
@@ -35,10 +37,14 @@ impl Default for PlannerServiceConfig {
 }
 
 impl ServiceConfig for PlannerServiceConfig {
-    fn validate(&self) -> Result<(), String> {
-        if !(self.rate_hz >= 5.0 && self.rate_hz <= 200.0) {
-            return Err(format!("rate_hz = {} is outside [5, 200]", self.rate_hz));
-        }
+    fn validate(&self) -> Result<(), Invalid> {
+        let rate = self.rate_hz;
+        require(
+            (5.0..=200.0).contains(&rate),
+            "rate_hz",
+            rate,
+            "is outside [5, 200]",
+        )?;
         self.planner.validate()
     }
 }
@@ -50,12 +56,8 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &PlannerServiceConfig,
 ) -> Result<(), RunError> {
-    let mut authorizer = Authorizer::new(node.vehicle(), &config.operators).map_err(|e| {
-        RunError::Config(ConfigError::Invalid {
-            path: None,
-            message: e.to_string(),
-        })
-    })?;
+    let mut authorizer = Authorizer::new(node.vehicle(), &config.operators)
+        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
     if config.operators.is_empty() {
         tracing::warn!("no operator keys configured: this planner will never release");
     }

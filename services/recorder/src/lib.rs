@@ -16,7 +16,8 @@ use trackdrop_messages::{
 };
 use trackdrop_record::{frame_jpeg, LogWriter, RecordError};
 use trackdrop_runtime::{
-    require_positive, unix_ns, RunError, ServiceConfig, ServiceNode, SharedCounters,
+    require, require_non_negative, require_positive, unix_ns, Invalid, RunError, ServiceConfig,
+    ServiceNode, SharedCounters,
 };
 
 pub use file_name::log_name;
@@ -62,33 +63,28 @@ impl ServiceConfig for RecorderConfig {
         self.dir = base.join(&self.dir);
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         require_positive(&[
             ("flush_s", self.flush_s),
             ("poll_hz", self.poll_hz),
             ("chunk_kib", self.chunk_kib as f64),
         ])?;
-        if !(self.rotate_s.is_finite() && self.rotate_s >= 0.0) {
-            return Err(format!(
-                "rotate_s = {} must be 0 (never) or positive",
-                self.rotate_s
-            ));
-        }
-        if !(1..=100).contains(&self.jpeg_quality) {
-            return Err(format!(
-                "jpeg_quality = {} is outside 1..100",
-                self.jpeg_quality
-            ));
-        }
-        for name in &self.topics {
-            if !MESSAGE_TOPIC_NAMES.contains(&name.as_str()) {
-                return Err(format!(
-                    "topics: unknown topic `{name}`; known: {}",
-                    MESSAGE_TOPIC_NAMES.join(", ")
-                ));
-            }
-        }
-        Ok(())
+        // 0: never rotate.
+        require_non_negative(&[("rotate_s", self.rotate_s)])?;
+        require(
+            (1..=100).contains(&self.jpeg_quality),
+            "jpeg_quality",
+            self.jpeg_quality,
+            "is outside 1..100",
+        )?;
+        self.topics.iter().try_for_each(|name| {
+            require(
+                MESSAGE_TOPIC_NAMES.contains(&name.as_str()),
+                "topics",
+                name,
+                &format!("is not a topic; known: {}", MESSAGE_TOPIC_NAMES.join(", ")),
+            )
+        })
     }
 }
 

@@ -9,7 +9,7 @@ use mavlink::MavHeader;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::Transport;
 use trackdrop_messages::{topics, ServiceState};
-use trackdrop_runtime::{ConfigError, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{require, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode};
 use trackdrop_sim::autopilot::Autopilot;
 use trackdrop_sim::scenario::{AutopilotSpec, Scenario};
 use trackdrop_sim::world::World;
@@ -70,20 +70,23 @@ impl Default for SimConfig {
 }
 
 impl ServiceConfig for SimConfig {
-    fn validate(&self) -> Result<(), String> {
-        if !(self.truth_rate_hz > 0.0 && self.truth_rate_hz <= 1000.0) {
-            return Err(format!(
-                "truth_rate_hz = {} is outside (0, 1000]",
-                self.truth_rate_hz
-            ));
-        }
+    fn validate(&self) -> Result<(), Invalid> {
+        let rate = self.truth_rate_hz;
+        require(
+            rate > 0.0 && rate <= 1000.0,
+            "truth_rate_hz",
+            rate,
+            "is outside (0, 1000]",
+        )?;
         if self.role == Role::World {
-            self.external.validate()?;
+            self.external.validate().map_err(|e| e.within("external"))?;
         }
-        if !self.serial_ports.is_empty() && self.role != Role::Vehicle {
-            return Err("serial_ports serve the vehicle half only: set role = \"vehicle\"".into());
-        }
-        Ok(())
+        require(
+            self.serial_ports.is_empty() || self.role == Role::Vehicle,
+            "serial_ports",
+            &self.serial_ports,
+            "serve the vehicle half only: set role = \"vehicle\"",
+        )
     }
 
     fn resolve(&mut self, base: &Path) {
@@ -172,12 +175,8 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &SimConfig,
 ) -> Result<SimSummary, RunError> {
-    let scenario = Scenario::load(&config.scenario).map_err(|e| {
-        RunError::Config(ConfigError::Invalid {
-            path: Some(config.scenario.clone()),
-            message: e.to_string(),
-        })
-    })?;
+    let scenario = Scenario::load(&config.scenario)
+        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
     if config.role == Role::World {
         return crate::external::run(node, config, &scenario);
     }

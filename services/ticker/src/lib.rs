@@ -7,7 +7,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, Ping, ServiceState};
-use trackdrop_runtime::{RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{require, require_positive, Invalid, RunError, ServiceConfig, ServiceNode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -27,17 +27,15 @@ impl Default for TickerConfig {
 }
 
 impl ServiceConfig for TickerConfig {
-    fn validate(&self) -> Result<(), String> {
-        if !(self.rate_hz > 0.0 && self.rate_hz <= 10_000.0) {
-            return Err(format!("rate_hz = {} is outside (0, 10000]", self.rate_hz));
-        }
-        if !(self.answer_timeout_s > 0.0 && self.answer_timeout_s.is_finite()) {
-            return Err(format!(
-                "answer_timeout_s = {} must be a positive number of seconds",
-                self.answer_timeout_s
-            ));
-        }
-        Ok(())
+    fn validate(&self) -> Result<(), Invalid> {
+        let rate = self.rate_hz;
+        require(
+            rate > 0.0 && rate <= 10_000.0,
+            "rate_hz",
+            rate,
+            "is outside (0, 10000]",
+        )?;
+        require_positive(&[("answer_timeout_s", self.answer_timeout_s)])
     }
 }
 

@@ -2,7 +2,10 @@
 //! default)]`, units in the field names, paths relative to the file that names them, and a
 //! range check naming the key. The core crates implement `ServiceConfig` for their own configs;
 //! the services, the supervisor's `--check` and the fuzzers read them all through `parse_config`.
+//! Ranges are stated one way, with [`require`] and its shorthands, as [`Invalid`]: the key and
+//! what is wrong with its value.
 
+use std::fmt::Debug;
 use std::path::{Path, PathBuf};
 
 use serde::{de::DeserializeOwned, Serialize};
@@ -19,18 +22,83 @@ pub enum ConfigError {
     #[error("invalid config file {path}: {message}")]
     Parse { path: PathBuf, message: String },
     /// Well-formed, but a value is out of its range or inconsistent with another.
-    #[error("invalid config{}: {message}", path.as_ref().map(|p| format!(" file {}", p.display())).unwrap_or_default())]
+    #[error("invalid config{}: {source}", in_file(path))]
     Invalid {
         path: Option<PathBuf>,
-        message: String,
+        #[source]
+        source: Invalid,
     },
+    /// In range, but what it names cannot be used: a model that does not load, a key that is
+    /// not one, an autopilot set up so that it cannot be followed.
+    #[error("unusable config{}: {source}", in_file(path))]
+    Unusable {
+        path: Option<PathBuf>,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+fn in_file(path: &Option<PathBuf>) -> String {
+    path.as_ref()
+        .map(|p| format!(" file {}", p.display()))
+        .unwrap_or_default()
+}
+
+impl ConfigError {
+    /// A config (of the file at `path`, when there is one) that cannot be used, and why.
+    pub fn unusable(
+        path: Option<&Path>,
+        source: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        ConfigError::Unusable {
+            path: path.map(Path::to_owned),
+            source: source.into(),
+        }
+    }
+}
+
+/// A value out of its range, or inconsistent with another: its key, dotted as the file spells
+/// it (`controller.kp_per_s`), and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {problem}")]
+pub struct Invalid {
+    pub key: String,
+    pub problem: String,
+}
+
+impl Invalid {
+    pub fn new(key: impl Into<String>, problem: impl Into<String>) -> Self {
+        Invalid {
+            key: key.into(),
+            problem: problem.into(),
+        }
+    }
+
+    /// The same problem, its key inside `table` (`kp_per_s` of `controller` is
+    /// `controller.kp_per_s`).
+    pub fn within(self, table: &str) -> Self {
+        Invalid {
+            key: format!("{table}.{}", self.key),
+            problem: self.problem,
+        }
+    }
+}
+
+/// The one way configs and scenarios state a range: `Ok` when `ok`, else `key`, its `value` and
+/// the `rule` it breaks (`rate_hz: 600.0 is outside (0, 500]`).
+pub fn require(ok: bool, key: &str, value: impl Debug, rule: &str) -> Result<(), Invalid> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, format!("{value:?} {rule}")))
+    }
 }
 
 /// A service's config: one typed struct, `#[serde(deny_unknown_fields, default)]`, units in the
 /// field names, and a check of the ranges that serde cannot express.
 pub trait ServiceConfig: DeserializeOwned + Serialize + Default {
     /// Says what is wrong, naming the key and its allowed range.
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         Ok(())
     }
 
@@ -39,11 +107,33 @@ pub trait ServiceConfig: DeserializeOwned + Serialize + Default {
 }
 
 /// The range check most config values need: each `(key, value)` finite and above zero.
-pub fn require_positive(values: &[(&str, f64)]) -> Result<(), String> {
-    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-        Some((name, v)) => Err(format!("{name} = {v} must be a positive number")),
-        None => Ok(()),
-    }
+pub fn require_positive(values: &[(&str, f64)]) -> Result<(), Invalid> {
+    values.iter().try_for_each(|&(key, v)| {
+        require(
+            v.is_finite() && v > 0.0,
+            key,
+            v,
+            "must be a positive number",
+        )
+    })
+}
+
+/// Each `(key, value)` finite and 0 or more.
+pub fn require_non_negative(values: &[(&str, f64)]) -> Result<(), Invalid> {
+    values
+        .iter()
+        .try_for_each(|&(key, v)| require(v.is_finite() && v >= 0.0, key, v, "must be 0 or more"))
+}
+
+/// `[low, high]`, both finite, low below high.
+pub fn require_ordered(key: &str, window: [f64; 2]) -> Result<(), Invalid> {
+    let [low, high] = window;
+    require(
+        low.is_finite() && high.is_finite() && low < high,
+        key,
+        window,
+        "must be [low, high] with low < high",
+    )
 }
 
 /// Reads and validates a TOML config; without a path, the defaults. Config structs use
@@ -70,9 +160,9 @@ pub fn parse_config<C: ServiceConfig>(text: &str, path: &Path) -> Result<C, Conf
 }
 
 fn checked<C: ServiceConfig>(config: C, path: Option<&Path>) -> Result<C, ConfigError> {
-    config.validate().map_err(|message| ConfigError::Invalid {
+    config.validate().map_err(|source| ConfigError::Invalid {
         path: path.map(Path::to_owned),
-        message,
+        source,
     })?;
     Ok(config)
 }
@@ -88,11 +178,8 @@ mod tests {
     }
 
     impl ServiceConfig for Example {
-        fn validate(&self) -> Result<(), String> {
-            if self.rate_hz < 0.0 {
-                return Err(format!("rate_hz = {} must not be negative", self.rate_hz));
-            }
-            Ok(())
+        fn validate(&self) -> Result<(), Invalid> {
+            require_non_negative(&[("rate_hz", self.rate_hz)])
         }
     }
 
@@ -127,8 +214,30 @@ mod tests {
     fn an_out_of_range_value_is_an_error_that_names_it() {
         let file = file_with("rate_hz = -1.0\n");
         let err = load_config::<Example>(Some(file.path())).unwrap_err();
-        assert!(matches!(err, ConfigError::Invalid { .. }));
-        assert!(err.to_string().contains("rate_hz = -1"), "{err}");
+        let ConfigError::Invalid { source, .. } = &err else {
+            panic!("{err:?}");
+        };
+        assert_eq!(source, &Invalid::new("rate_hz", "-1.0 must be 0 or more"));
+        assert!(
+            err.to_string().contains("rate_hz: -1.0 must be 0 or more"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn each_check_names_the_first_key_that_breaks_it() {
+        let positive = require_positive(&[("a", 1.0), ("b", f64::NAN), ("c", -1.0)]);
+        assert_eq!(
+            positive,
+            Err(Invalid::new("b", "NaN must be a positive number"))
+        );
+        assert_eq!(require_positive(&[("a", 1e-9)]), Ok(()));
+        assert_eq!(require_non_negative(&[("a", 0.0)]), Ok(()));
+        assert_eq!(
+            require_ordered("w", [2.0, 1.0]).map_err(|e| e.within("t").to_string()),
+            Err("t.w: [2.0, 1.0] must be [low, high] with low < high".into())
+        );
+        assert_eq!(require_ordered("w", [1.0, 2.0]), Ok(()));
     }
 
     #[test]

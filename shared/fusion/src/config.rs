@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use trackdrop_config::ServiceConfig;
+use trackdrop_config::{require, Invalid, ServiceConfig};
 
 use crate::error_model::{ErrorModel, ModelFileError};
 use crate::filter::AdaptiveNoise;
@@ -36,15 +36,16 @@ impl Default for FusionConfig {
 }
 
 impl ServiceConfig for FusionConfig {
-    fn validate(&self) -> Result<(), String> {
-        if !(self.publish_rate_hz > 0.0 && self.publish_rate_hz <= 1000.0) {
-            return Err(format!(
-                "publish_rate_hz = {} is outside (0, 1000]",
-                self.publish_rate_hz
-            ));
-        }
-        self.filter.validate()?;
-        self.tracker.validate()
+    fn validate(&self) -> Result<(), Invalid> {
+        let rate = self.publish_rate_hz;
+        require(
+            rate > 0.0 && rate <= 1000.0,
+            "publish_rate_hz",
+            rate,
+            "is outside (0, 1000]",
+        )?;
+        self.filter.validate().map_err(|e| e.within("filter"))?;
+        self.tracker.validate().map_err(|e| e.within("tracker"))
     }
 
     fn resolve(&mut self, base: &Path) {

@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, require_non_negative, require_positive as positive, Invalid};
 
 use crate::baselines::{Aukf, AukfConfig, CvTrack, Ekf, EkfConfig};
 use crate::dac_cv::{DacCv, DacCvConfig};
@@ -47,36 +48,24 @@ pub enum FilterSpec {
     DacImm(DacImmConfig),
 }
 
-/// Each `(key, value)` finite and above zero, or the first that is not, named.
-fn positive(values: &[(&str, f64)]) -> Result<(), String> {
-    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-        Some((key, v)) => Err(format!("filter: {key} = {v} must be a positive number")),
-        None => Ok(()),
-    }
+fn probability(key: &str, p: f64) -> Result<(), Invalid> {
+    require(p > 0.0 && p < 1.0, key, p, "must be between 0 and 1")
 }
 
-fn probability(key: &str, p: f64) -> Result<(), String> {
-    if p > 0.0 && p < 1.0 {
-        Ok(())
-    } else {
-        Err(format!("filter: {key} = {p} must be between 0 and 1"))
-    }
-}
-
-fn model(model: &ErrorModel) -> Result<(), String> {
-    if !model.coefficients.iter().all(|c| c.is_finite()) {
-        return Err(format!(
-            "filter: model coefficients {:?} must be finite",
-            model.coefficients
-        ));
-    }
+fn model(model: &ErrorModel) -> Result<(), Invalid> {
+    require(
+        model.coefficients.iter().all(|c| c.is_finite()),
+        "model.coefficients",
+        model.coefficients,
+        "must be finite",
+    )?;
     positive(&[("model.floor_m", model.floor_m)])
 }
 
 impl FilterSpec {
     /// Says which setting makes no sense (a negative noise, a probability above 1...), before
     /// the filter would refuse every observation as not finite.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let robust = |t: Option<f64>| t.map_or(Ok(()), |t| positive(&[("robust_nis", t)]));
         match self {
             FilterSpec::DacKf {
@@ -90,19 +79,12 @@ impl FilterSpec {
                     ("adaptation.epsilon1_m2", a.epsilon1_m2),
                     ("adaptation.epsilon2_m", a.epsilon2_m),
                 ])?;
-                let non_negative = [
+                require_non_negative(&[
                     ("adaptation.lambda1_m2", a.lambda1_m2),
                     ("adaptation.lambda2_m", a.lambda2_m),
                     ("adaptation.lambda3_m3", a.lambda3_m3),
                     ("adaptation.lambda4_m_half", a.lambda4_m_half),
-                ];
-                match non_negative
-                    .iter()
-                    .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
-                {
-                    Some((key, v)) => Err(format!("filter: {key} = {v} must be 0 or more")),
-                    None => Ok(()),
-                }
+                ])
             }
             FilterSpec::Kf {
                 measurement_m2,
@@ -296,32 +278,32 @@ mod tests {
                     measurement_m2: -1.0,
                     process_m2: 0.1,
                 },
-                "measurement_m2 = -1",
+                "measurement_m2: -1.0 must be a positive number",
             ),
             (
                 FilterSpec::DacImm(DacImmConfig {
                     stay_probability: 1.5,
                     ..Default::default()
                 }),
-                "stay_probability = 1.5",
+                "stay_probability: 1.5 must be between 0 and 1",
             ),
             (
                 FilterSpec::DacCv(DacCvConfig {
                     robust_nis: Some(0.0),
                     ..Default::default()
                 }),
-                "robust_nis = 0",
+                "robust_nis: 0.0 must be a positive number",
             ),
             (
                 FilterSpec::Aukf(AukfConfig {
                     acceleration_psd: f64::NAN,
                     ..Default::default()
                 }),
-                "acceleration_psd = NaN",
+                "acceleration_psd: NaN must be a positive number",
             ),
         ];
         for (spec, expected) in cases {
-            let error = spec.validate().unwrap_err();
+            let error = spec.validate().unwrap_err().to_string();
             assert!(error.contains(expected), "{error}");
         }
         for good in [

@@ -5,6 +5,7 @@
 //! observation it does not fuse.
 
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, require_positive, Invalid};
 
 use crate::filter::StepError;
 use crate::Observation;
@@ -41,14 +42,23 @@ impl Default for TrackerConfig {
 
 impl TrackerConfig {
     /// Says which value is out of its range.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(self.association_distance_m > 0.0
-            && self.delete_after_s > self.coast_after_s
-            && self.max_tracks > 0)
-        {
-            return Err("tracker: need association_distance_m > 0, delete_after_s > coast_after_s, max_tracks > 0".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        require_positive(&[
+            ("association_distance_m", self.association_distance_m),
+            ("coast_after_s", self.coast_after_s),
+        ])?;
+        require(
+            self.delete_after_s > self.coast_after_s,
+            "delete_after_s",
+            self.delete_after_s,
+            "must be above coast_after_s",
+        )?;
+        require(
+            self.max_tracks > 0,
+            "max_tracks",
+            self.max_tracks,
+            "must be at least 1",
+        )
     }
 }
 

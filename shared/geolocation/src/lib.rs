@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
-use trackdrop_config::ServiceConfig;
+use trackdrop_config::{require, Invalid, ServiceConfig};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::ground::Ground;
 use trackdrop_geometry::history::{History, HistoryError, Interpolate};
@@ -60,22 +60,19 @@ impl ServiceConfig for LocateConfig {
         self.camera.calibration = self.camera.calibration.as_ref().map(|c| base.join(c));
     }
 
-    fn validate(&self) -> Result<(), String> {
-        for (name, v) in [
+    fn validate(&self) -> Result<(), Invalid> {
+        for (key, v) in [
             ("history_s", self.history_s),
             ("max_wait_s", self.max_wait_s),
         ] {
-            if !(v.is_finite() && v > 0.0 && v <= 60.0) {
-                return Err(format!("{name} = {v} is outside (0, 60] s"));
-            }
+            require(v > 0.0 && v <= 60.0, key, v, "is outside (0, 60] s")?;
         }
-        if !(0.0..45.0).contains(&self.horizon_margin_deg) {
-            return Err(format!(
-                "horizon_margin_deg = {} is outside [0, 45)",
-                self.horizon_margin_deg
-            ));
-        }
-        Ok(())
+        require(
+            (0.0..45.0).contains(&self.horizon_margin_deg),
+            "horizon_margin_deg",
+            self.horizon_margin_deg,
+            "is outside [0, 45)",
+        )
     }
 }
 

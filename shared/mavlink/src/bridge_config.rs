@@ -7,7 +7,7 @@ use mavlink::dialects::ardupilotmega::{
     SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use serde::{Deserialize, Serialize};
-use trackdrop_config::{require_positive, ServiceConfig};
+use trackdrop_config::{require, require_positive, Invalid, ServiceConfig};
 
 use crate::engagement::EngagementConfig;
 use crate::link_budget::{ardupilot_own_flows, Direction, Flow, LinkBudget};
@@ -154,16 +154,16 @@ impl BridgeConfig {
     }
 
     /// The baud rate of a `serial:DEVICE:BAUD` connection; `None` for a network link.
-    fn serial_baud(&self) -> Result<Option<u32>, String> {
+    fn serial_baud(&self) -> Result<Option<u32>, Invalid> {
         let Some(serial) = self.connection.strip_prefix("serial:") else {
             return Ok(None);
         };
         let baud = serial.rsplit_once(':').map(|(_, b)| b).unwrap_or_default();
         match baud.parse::<u32>() {
             Ok(b) if b > 0 => Ok(Some(b)),
-            _ => Err(format!(
-                "connection = {:?}: a serial link is serial:DEVICE:BAUD",
-                self.connection
+            _ => Err(Invalid::new(
+                "connection",
+                format!("{:?}: a serial link is serial:DEVICE:BAUD", self.connection),
             )),
         }
     }
@@ -178,7 +178,7 @@ impl BridgeConfig {
 }
 
 impl ServiceConfig for BridgeConfig {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         let prefixes = [
             "tcpout:",
             "tcpin:",
@@ -187,14 +187,13 @@ impl ServiceConfig for BridgeConfig {
             "udpbcast:",
             "serial:",
         ];
-        if !prefixes.iter().any(|p| self.connection.starts_with(p)) {
-            return Err(format!(
-                "connection = {:?} must start with one of {}",
-                self.connection,
-                prefixes.join(", ")
-            ));
-        }
-        self.streams.validate()?;
+        require(
+            prefixes.iter().any(|p| self.connection.starts_with(p)),
+            "connection",
+            &self.connection,
+            &format!("must start with one of {}", prefixes.join(", ")),
+        )?;
+        self.streams.validate().map_err(|e| e.within("streams"))?;
         let link = [
             ("link.gimbal_command_hz", self.link.gimbal_command_hz),
             ("link.guidance_hz", self.link.guidance_hz),
@@ -214,13 +213,11 @@ impl ServiceConfig for BridgeConfig {
             ("guidance_gap_s", self.guidance_gap_s),
         ];
         require_positive(&positive)?;
-        if !(self.geo_status_rate_hz.is_finite() && (0.0..=50.0).contains(&self.geo_status_rate_hz))
-        {
-            return Err(format!(
-                "geo_status_rate_hz = {} is outside 0..50",
-                self.geo_status_rate_hz
-            ));
-        }
-        Ok(())
+        require(
+            (0.0..=50.0).contains(&self.geo_status_rate_hz),
+            "geo_status_rate_hz",
+            self.geo_status_rate_hz,
+            "is outside 0..50",
+        )
     }
 }

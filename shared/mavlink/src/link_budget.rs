@@ -1,6 +1,8 @@
 //! What the link carries each way against what a serial port can carry: MAVLink has no flow
 //! control, so a UART past its rate drops whole frames, in bursts, silently.
 
+use trackdrop_config::Invalid;
+
 use crate::streams::MessageKind;
 
 /// MAVLink 2's frame around the payload: 10 header bytes and the 2-byte checksum (unsigned).
@@ -52,7 +54,7 @@ impl LinkBudget {
     }
 
     /// Refuses a load above `max_load` of `baud`, saying what takes the most.
-    pub fn check(&self, baud: u32, max_load: f64) -> Result<(), String> {
+    pub fn check(&self, baud: u32, max_load: f64) -> Result<(), Invalid> {
         let load = self.load(baud);
         if load <= max_load {
             return Ok(());
@@ -75,13 +77,16 @@ impl LinkBudget {
                 )
             })
             .collect();
-        Err(format!(
-            "the link would carry {:.1} kbit/s {name}, {:.0}% of {baud} baud (at most {:.0}%): \
-             lower the stream rates or raise the baud rate; largest: {}",
-            direction.bit_s() * 1e-3,
-            load * 100.0,
-            max_load * 100.0,
-            largest.join(", ")
+        Err(Invalid::new(
+            "streams",
+            format!(
+                "the link would carry {:.1} kbit/s {name}, {:.0}% of {baud} baud (at most \
+                 {:.0}%): lower the stream rates or raise the baud rate; largest: {}",
+                direction.bit_s() * 1e-3,
+                load * 100.0,
+                max_load * 100.0,
+                largest.join(", ")
+            ),
         ))
     }
 }
@@ -126,7 +131,7 @@ mod tests {
         assert_eq!(budget.to_companion.bit_s(), 20_000.0);
         assert!((budget.load(57_600) - 20_000.0 / 57_600.0).abs() < 1e-12);
         assert!(budget.check(57_600, 0.8).is_ok());
-        let error = budget.check(19_200, 0.8).unwrap_err();
+        let error = budget.check(19_200, 0.8).unwrap_err().to_string();
         assert!(error.contains("104% of 19200 baud"), "{error}");
         assert!(error.contains("ATTITUDE at 50 Hz 20.0 kbit/s"), "{error}");
     }

@@ -15,6 +15,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::MessageData;
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, Invalid};
 use trackdrop_messages::CommandOutcome;
 
 use crate::commands::CommandRequest;
@@ -91,22 +92,21 @@ impl StreamRates {
     }
 
     /// Every rate finite, non-negative and at most 400 Hz, and the pipeline's four asked for.
-    pub fn validate(&self) -> Result<(), String> {
-        for s in self.table() {
-            if !(s.rate_hz.is_finite() && (0.0..=400.0).contains(&s.rate_hz)) {
-                return Err(format!(
-                    "the {} stream's rate {} Hz is outside 0..400",
-                    s.kind.name, s.rate_hz
-                ));
-            }
-            if s.required && s.rate_hz == 0.0 {
-                return Err(format!(
-                    "the {} stream is needed by the pipeline: its rate cannot be 0",
-                    s.kind.name
-                ));
-            }
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.table().iter().try_for_each(|s| {
+            require(
+                (0.0..=400.0).contains(&s.rate_hz),
+                s.kind.name,
+                s.rate_hz,
+                "Hz is outside 0..400",
+            )?;
+            require(
+                !(s.required && s.rate_hz == 0.0),
+                s.kind.name,
+                s.rate_hz,
+                "Hz: the pipeline needs this stream",
+            )
+        })
     }
 
     /// Every stream, those at 0 Hz included.
@@ -504,7 +504,8 @@ mod tests {
         assert!(none
             .validate()
             .unwrap_err()
-            .contains("needed by the pipeline"));
+            .to_string()
+            .contains("the pipeline needs this stream"));
         let quiet = StreamRates {
             battery_hz: 0.0,
             ..Default::default()

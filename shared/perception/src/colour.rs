@@ -6,6 +6,7 @@ use opencv::core::{self, Mat, Point, Scalar, Size, CV_32S, CV_8UC3};
 use opencv::imgproc;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, require_non_negative, Invalid};
 
 use crate::{Blob, DetectError};
 
@@ -56,22 +57,34 @@ fn scalar(v: [u8; 3]) -> Scalar {
 }
 
 impl ColourDetector {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.ranges.is_empty() {
-            return Err("ranges must not be empty".into());
-        }
+    pub fn validate(&self) -> Result<(), Invalid> {
+        require(
+            !self.ranges.is_empty(),
+            "ranges",
+            &self.ranges,
+            "must not be empty",
+        )?;
         for r in &self.ranges {
-            if (0..3).any(|i| r.low[i] > r.high[i]) || r.high[0] > 180 {
-                return Err(format!("range {r:?} is empty or its hue is above 180"));
-            }
+            require(
+                (0..3).all(|i| r.low[i] <= r.high[i]) && r.high[0] <= 180,
+                "ranges",
+                r,
+                "is empty or its hue is above 180",
+            )?;
         }
-        if self.open_px > 1 && self.open_px % 2 == 0 {
-            return Err(format!("open_px = {} must be odd", self.open_px));
-        }
-        if !(self.min_area_px >= 0.0 && self.max_area_px > self.min_area_px) {
-            return Err("need 0 <= min_area_px < max_area_px".into());
-        }
-        Ok(())
+        require(
+            self.open_px <= 1 || self.open_px % 2 == 1,
+            "open_px",
+            self.open_px,
+            "must be odd",
+        )?;
+        require_non_negative(&[("min_area_px", f64::from(self.min_area_px))])?;
+        require(
+            self.max_area_px > self.min_area_px,
+            "max_area_px",
+            self.max_area_px,
+            "must be above min_area_px",
+        )
     }
 
     /// The blobs of `bgr`, largest first.

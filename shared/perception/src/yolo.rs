@@ -11,6 +11,7 @@ use opencv::dnn;
 use opencv::imgproc;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, Invalid};
 
 use crate::{Blob, DetectError};
 
@@ -55,26 +56,21 @@ impl Default for YoloConfig {
 }
 
 impl YoloConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.model.as_os_str().is_empty() {
-            return Err("model: the ONNX file is not set".into());
-        }
-        if !self.model.is_file() {
-            return Err(format!("model {} does not exist", self.model.display()));
-        }
-        if !(32..=4096).contains(&self.input_px) || self.input_px % 32 != 0 {
-            return Err(format!(
-                "input_px = {} is not a multiple of 32 in 32..4096",
-                self.input_px
-            ));
-        }
-        for (name, v) in [
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let model = &self.model;
+        require(!model.as_os_str().is_empty(), "model", model, "is not set")?;
+        require(model.is_file(), "model", model, "does not exist")?;
+        require(
+            (32..=4096).contains(&self.input_px) && self.input_px % 32 == 0,
+            "input_px",
+            self.input_px,
+            "is not a multiple of 32 in 32..4096",
+        )?;
+        for (key, v) in [
             ("score_threshold", self.score_threshold),
             ("nms_iou", self.nms_iou),
         ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(format!("{name} = {v} is outside 0..1"));
-            }
+            require((0.0..=1.0).contains(&v), key, v, "is outside 0..1")?;
         }
         Ok(())
     }

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::dispersion::{dispersion, Uncertainty};
 use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
 use trackdrop_ballistics::{Drag, Environment};
-use trackdrop_config::ServiceConfig;
+use trackdrop_config::{require, require_ordered, require_positive, Invalid, ServiceConfig};
 use trackdrop_messages::{
     GuidanceSetpoint, Health, PlannerState, RefusalReason, ReleaseCommand, ReleasePlan,
     ServiceState, SetpointKind, SupervisedState, Track, TrackStatus, UavState, VehicleStatus,
@@ -101,21 +101,15 @@ impl Default for PlannerConfig {
 }
 
 impl ServiceConfig for PlannerConfig {
-    fn validate(&self) -> Result<(), String> {
-        let ordered = |name: &str, w: [f64; 2]| {
-            if w[0].is_finite() && w[1].is_finite() && w[0] < w[1] {
-                Ok(())
-            } else {
-                Err(format!(
-                    "{name} = {w:?} must be [low, high] with low < high"
-                ))
-            }
-        };
-        ordered("height_window_m", self.height_window_m)?;
-        ordered("speed_window_m_s", self.speed_window_m_s)?;
-        if self.geofence_ned_m.len() < 3 {
-            return Err("geofence_ned_m needs at least three corners".into());
-        }
+    fn validate(&self) -> Result<(), Invalid> {
+        require_ordered("height_window_m", self.height_window_m)?;
+        require_ordered("speed_window_m_s", self.speed_window_m_s)?;
+        require(
+            self.geofence_ned_m.len() >= 3,
+            "geofence_ned_m",
+            &self.geofence_ned_m,
+            "needs at least three corners",
+        )?;
         let positive = [
             ("release_height_m", self.release_height_m),
             ("hit_radius_m", self.hit_radius_m),
@@ -124,11 +118,13 @@ impl ServiceConfig for PlannerConfig {
             ("max_track_age_s", self.max_track_age_s),
             ("max_state_age_s", self.max_state_age_s),
         ];
-        trackdrop_config::require_positive(&positive)?;
-        if self.dispersion_samples < 10 {
-            return Err("dispersion_samples must be at least 10".into());
-        }
-        Ok(())
+        require_positive(&positive)?;
+        require(
+            self.dispersion_samples >= 10,
+            "dispersion_samples",
+            self.dispersion_samples,
+            "must be at least 10",
+        )
     }
 }
 

@@ -5,7 +5,7 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
-use trackdrop_config::ServiceConfig;
+use trackdrop_config::{require_non_negative, require_positive, Invalid, ServiceConfig};
 use trackdrop_control::projection::{project, BasePose, ProjectionError};
 use trackdrop_control::{Controller, DampedJacobian, Rates, TrackingInput, TrackingPlane};
 use trackdrop_geometry::frames::wrap_pi;
@@ -58,7 +58,7 @@ impl Default for PointingConfig {
 }
 
 impl ServiceConfig for PointingConfig {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         let c = &self.controller;
         let positive = [
             ("controller.kp_per_s", c.kp_per_s),
@@ -67,11 +67,8 @@ impl ServiceConfig for PointingConfig {
             ("plane_distance_m", self.plane_distance_m),
             ("max_age_s", self.max_age_s),
         ];
-        trackdrop_config::require_positive(&positive)?;
-        if !(c.damping_m.is_finite() && c.damping_m >= 0.0) {
-            return Err("controller.damping_m must not be negative".into());
-        }
-        Ok(())
+        require_positive(&positive)?;
+        require_non_negative(&[("controller.damping_m", c.damping_m)])
     }
 }
 

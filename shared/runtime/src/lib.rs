@@ -26,5 +26,6 @@ pub use one_line::one_line;
 pub use outbox::Outbox;
 pub use stop::StopFlag;
 pub use trackdrop_config::{
-    load_config, parse_config, require_positive, ConfigError, ServiceConfig,
+    load_config, parse_config, require, require_non_negative, require_ordered, require_positive,
+    ConfigError, Invalid, ServiceConfig,
 };

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::release::{solve, ReleaseProblem, Target as LinearTarget};
 use trackdrop_ballistics::Environment;
+use trackdrop_config::{require, require_non_negative, require_positive, Invalid};
 use trackdrop_geometry::geodesy::Wgs84;
 
 use crate::autopilot::Autopilot;
@@ -138,17 +139,12 @@ pub enum ScenarioError {
         path: PathBuf,
         source: toml::de::Error,
     },
-    #[error("scenario {path}: {problem}")]
-    Invalid { path: PathBuf, problem: String },
-}
-
-/// The scenario's range check for one value, in the words its errors use.
-pub(crate) fn require_positive(key: &str, value: f64) -> Result<(), String> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key} must be a positive number, not {value}"))
-    }
+    #[error("scenario {path}: {source}")]
+    Invalid {
+        path: PathBuf,
+        #[source]
+        source: Invalid,
+    },
 }
 
 impl Scenario {
@@ -161,8 +157,14 @@ impl Scenario {
             path: path.into(),
             source,
         })?;
+        Self::parse(&text, path)
+    }
+
+    /// The scenario in `text`, the TOML of the file at `path`: the file's errors name it, and
+    /// the calibration it names is relative to its folder.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
         let mut scenario: Scenario =
-            toml::from_str(&text).map_err(|source| ScenarioError::Parse {
+            toml::from_str(text).map_err(|source| ScenarioError::Parse {
                 path: path.into(),
                 source,
             })?;
@@ -171,15 +173,15 @@ impl Scenario {
         }
         scenario
             .validate()
-            .map_err(|problem| ScenarioError::Invalid {
+            .map_err(|source| ScenarioError::Invalid {
                 path: path.into(),
-                problem,
+                source,
             })?;
         Ok(scenario)
     }
 
     /// The checks that keep a run physical; each failure names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let positive = [
             ("duration_s", self.duration_s),
             ("step_s", self.step_s),
@@ -219,34 +221,36 @@ impl Scenario {
                 self.world.vehicle.max_acceleration_m_s2,
             ),
         ];
-        for (name, value) in positive {
-            require_positive(name, value)?;
-        }
-        let gust = self.world.wind.gust_sigma_m_s;
-        if !(gust.is_finite() && gust >= 0.0) {
-            return Err(format!(
-                "world.wind.gust_sigma_m_s must be 0 or positive, not {gust}"
-            ));
-        }
+        require_positive(&positive)?;
+        require_non_negative(&[("world.wind.gust_sigma_m_s", self.world.wind.gust_sigma_m_s)])?;
         self.world
             .target
             .motion
             .validate()
-            .map_err(|e| format!("world.target.motion.{e}"))?;
-        if self.step_s > 0.05 {
-            return Err(format!(
-                "step_s {} is too coarse for the dynamics (at most 0.05)",
-                self.step_s
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.autopilot.gripper_delay_s) {
-            return Err("autopilot.gripper_delay_s must be within 0..1 s".into());
-        }
-        if !(0.0..=1.0).contains(&self.camera.drop_probability) {
-            return Err("camera.drop_probability must be within 0..1".into());
-        }
-        if self.camera.width_px == 0 || self.camera.height_px == 0 {
-            return Err("camera size must not be zero".into());
+            .map_err(|e| e.within("world.target.motion"))?;
+        require(
+            self.step_s <= 0.05,
+            "step_s",
+            self.step_s,
+            "is too coarse for the dynamics (at most 0.05)",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.autopilot.gripper_delay_s),
+            "autopilot.gripper_delay_s",
+            self.autopilot.gripper_delay_s,
+            "is outside 0..1 s",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.camera.drop_probability),
+            "camera.drop_probability",
+            self.camera.drop_probability,
+            "is outside 0..1",
+        )?;
+        for (key, px) in [
+            ("camera.width_px", self.camera.width_px),
+            ("camera.height_px", self.camera.height_px),
+        ] {
+            require(px > 0, key, px, "must be at least 1")?;
         }
         Ok(())
     }

@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::require_positive;
+use trackdrop_config::{require, require_positive, Invalid};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "motion", rename_all = "snake_case", deny_unknown_fields)]
@@ -39,28 +39,27 @@ pub enum TargetMotion {
 
 impl TargetMotion {
     /// Says which value cannot describe a motion (the key, then why).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         match *self {
             TargetMotion::Weaving {
                 amplitude_m,
                 period_s,
                 ..
             } => {
-                require_positive("period_s", period_s)?;
+                require_positive(&[("period_s", period_s)])?;
                 // Its sign says to which side the weave starts.
-                if !amplitude_m.is_finite() {
-                    return Err(format!("amplitude_m must be a number, not {amplitude_m}"));
-                }
-                Ok(())
+                require(
+                    amplitude_m.is_finite(),
+                    "amplitude_m",
+                    amplitude_m,
+                    "must be a number",
+                )
             }
             TargetMotion::Turning {
                 radius_m,
                 speed_m_s,
                 ..
-            } => {
-                require_positive("radius_m", radius_m)?;
-                require_positive("speed_m_s", speed_m_s)
-            }
+            } => require_positive(&[("radius_m", radius_m), ("speed_m_s", speed_m_s)]),
             _ => Ok(()),
         }
     }

@@ -85,7 +85,7 @@ fn a_bad_scenario_says_what_is_wrong() {
     .unwrap();
     let error = Scenario::load(&path).unwrap_err().to_string();
     assert!(
-        error.contains("duration_s must be a positive number"),
+        error.contains("duration_s: -1.0 must be a positive number"),
         "{error}"
     );
     std::fs::write(&path, base.replace("seed = 101", "seed = 101\nsped = 3")).unwrap();
@@ -118,22 +118,22 @@ fn every_unphysical_value_is_refused_with_its_key() {
                 "radius_m = 15.0, speed_m_s = 2.0",
                 "radius_m = 15.0, speed_m_s = -2.0",
             ),
-            "world.target.motion.speed_m_s must be a positive number",
+            "world.target.motion.speed_m_s: -2.0 must be a positive number",
         ),
         (
             read("test2").replace("period_s = 8.0", "period_s = -8.0"),
-            "world.target.motion.period_s must be a positive number",
+            "world.target.motion.period_s: -8.0 must be a positive number",
         ),
         (
             read("test3").replace("gust_sigma_m_s = 1.0", "gust_sigma_m_s = -1.0"),
-            "world.wind.gust_sigma_m_s must be 0 or positive",
+            "world.wind.gust_sigma_m_s: -1.0 must be 0 or more",
         ),
         (
             read("test1").replace(
                 "[world]\n",
                 "[world]\nvehicle = { max_vertical_speed_m_s = -2.0 }\n",
             ),
-            "world.vehicle.max_vertical_speed_m_s must be a positive number",
+            "world.vehicle.max_vertical_speed_m_s: -2.0 must be a positive number",
         ),
     ];
     for (k, (text, expected)) in cases.iter().enumerate() {

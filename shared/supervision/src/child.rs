@@ -8,14 +8,38 @@ use std::process::{Command, ExitStatus, Stdio};
 use crate::policy::Exit;
 use crate::ServiceSpec;
 
+/// Why a service's program cannot be found, run, or accept its config.
+#[derive(Debug, thiserror::Error)]
+pub enum ChildError {
+    #[error("binary {0} does not exist")]
+    Missing(PathBuf),
+    #[error(
+        "binary `{binary}` is neither beside {beside} nor on PATH (build it with `cargo build \
+         --workspace`)"
+    )]
+    NotFound { binary: PathBuf, beside: String },
+    #[error("cannot run {binary}: {source}")]
+    Run {
+        binary: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    /// The service's own `--check` refused its config: its last words and its exit.
+    #[error("{last_words} ({status})")]
+    Refused {
+        last_words: String,
+        status: ExitStatus,
+    },
+}
+
 /// Finds a service's program: a path is taken as it is; a bare name is looked up beside the
 /// running executable (where cargo puts every binary of the workspace), then on PATH.
-pub fn resolve_binary(binary: &Path) -> Result<PathBuf, String> {
+pub fn resolve_binary(binary: &Path) -> Result<PathBuf, ChildError> {
     if binary.components().count() > 1 {
         return if binary.is_file() {
             Ok(binary.to_owned())
         } else {
-            Err(format!("binary {} does not exist", binary.display()))
+            Err(ChildError::Missing(binary.to_owned()))
         };
     }
     let beside_us = std::env::current_exe()
@@ -32,18 +56,17 @@ pub fn resolve_binary(binary: &Path) -> Result<PathBuf, String> {
         .into_iter()
         .chain(on_path)
         .find(|candidate| candidate.is_file())
-        .ok_or_else(|| {
-            format!(
-                "binary `{}` is neither beside {} nor on PATH (build it with `cargo build --workspace`)",
-                binary.display(),
-                std::env::current_exe().map(|e| e.display().to_string()).unwrap_or_default()
-            )
+        .ok_or_else(|| ChildError::NotFound {
+            binary: binary.to_owned(),
+            beside: std::env::current_exe()
+                .map(|e| e.display().to_string())
+                .unwrap_or_default(),
         })
 }
 
 /// Runs a service's own config check (`--check`), so that a deploy file is validated with every
 /// service config it names before anything starts. The error holds the service's last words.
-pub fn check_config(spec: &ServiceSpec, vehicle: &str) -> Result<(), String> {
+pub fn check_config(spec: &ServiceSpec, vehicle: &str) -> Result<(), ChildError> {
     let binary = resolve_binary(&spec.binary)?;
     let mut command = Command::new(binary);
     command.args(["--vehicle", vehicle, "--name", &spec.name, "--check"]);
@@ -53,7 +76,10 @@ pub fn check_config(spec: &ServiceSpec, vehicle: &str) -> Result<(), String> {
     let output = command
         .stdin(Stdio::null())
         .output()
-        .map_err(|e| format!("cannot run {}: {e}", spec.binary.display()))?;
+        .map_err(|source| ChildError::Run {
+            binary: spec.binary.clone(),
+            source,
+        })?;
     if output.status.success() {
         return Ok(());
     }
@@ -63,7 +89,10 @@ pub fn check_config(spec: &ServiceSpec, vehicle: &str) -> Result<(), String> {
         .rev()
         .find(|l| !l.trim().is_empty())
         .unwrap_or("");
-    Err(format!("{} ({})", last.trim(), output.status))
+    Err(ChildError::Refused {
+        last_words: last.trim().to_owned(),
+        status: output.status,
+    })
 }
 
 /// Starts one service. The child dies with the supervisor, even when the supervisor is

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::zenoh::ZenohSettings;
 use trackdrop_messages::{Name, MAX_SUPERVISED_SERVICES};
-use trackdrop_runtime::ConfigError;
+use trackdrop_runtime::{require, ConfigError, Invalid};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -114,16 +114,13 @@ pub struct DeployFile {
 /// killed; more than an hour is no watch at all.
 const HEARTBEAT_TIMEOUT_MS: std::ops::RangeInclusive<u64> = 400..=3_600_000;
 
-fn in_range(key: &str, value: u64, range: std::ops::RangeInclusive<u64>) -> Result<(), String> {
-    if range.contains(&value) {
-        Ok(())
-    } else {
-        Err(format!(
-            "{key} = {value} is outside [{}, {}]",
-            range.start(),
-            range.end()
-        ))
-    }
+fn in_range(key: &str, value: u64, range: std::ops::RangeInclusive<u64>) -> Result<(), Invalid> {
+    require(
+        range.contains(&value),
+        key,
+        value,
+        &format!("is outside [{}, {}]", range.start(), range.end()),
+    )
 }
 
 impl DeployFile {
@@ -142,9 +139,9 @@ impl DeployFile {
             path: path.to_owned(),
             message: e.to_string(),
         })?;
-        deploy.validate().map_err(|message| ConfigError::Invalid {
+        deploy.validate().map_err(|source| ConfigError::Invalid {
             path: Some(path.to_owned()),
-            message,
+            source,
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
         if let Some(zenoh) = &mut deploy.supervisor.zenoh {
@@ -158,46 +155,44 @@ impl DeployFile {
         Ok(deploy)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        if self.services.is_empty() {
-            return Err("no [[service]] entries".into());
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let count = self.services.len();
+        if count == 0 {
+            return Err(Invalid::new("service", "no [[service]] entries"));
         }
-        if self.services.len() > MAX_SUPERVISED_SERVICES {
-            return Err(format!(
-                "{} services, at most {MAX_SUPERVISED_SERVICES} fit in the health table",
-                self.services.len()
+        if count > MAX_SUPERVISED_SERVICES {
+            return Err(Invalid::new(
+                "service",
+                format!(
+                    "{count} entries, at most {MAX_SUPERVISED_SERVICES} fit in the health table"
+                ),
             ));
         }
-        Name::identifier(&self.vehicle).map_err(|e| format!("vehicle {e}"))?;
+        Name::identifier(&self.vehicle).map_err(|e| Invalid::new("vehicle", e.to_string()))?;
         let supervisor = &self.supervisor;
         if let Some(zenoh) = &supervisor.zenoh {
-            zenoh
-                .validate()
-                .map_err(|e| format!("supervisor.zenoh: {e}"))?;
+            zenoh.validate().map_err(|e| e.within("supervisor.zenoh"))?;
         }
-        in_range(
-            "supervisor.heartbeat_timeout_ms",
-            supervisor.heartbeat_timeout_ms,
-            HEARTBEAT_TIMEOUT_MS,
-        )?;
-        in_range(
-            "supervisor.startup_timeout_ms",
-            supervisor.startup_timeout_ms,
-            HEARTBEAT_TIMEOUT_MS,
-        )?;
-        in_range(
-            "supervisor.health_period_ms",
-            supervisor.health_period_ms,
-            10..=60_000,
-        )?;
-        in_range(
-            "supervisor.stop_grace_ms",
-            supervisor.stop_grace_ms,
-            0..=600_000,
-        )?;
+        for (key, value, range) in [
+            (
+                "heartbeat_timeout_ms",
+                supervisor.heartbeat_timeout_ms,
+                HEARTBEAT_TIMEOUT_MS,
+            ),
+            (
+                "startup_timeout_ms",
+                supervisor.startup_timeout_ms,
+                HEARTBEAT_TIMEOUT_MS,
+            ),
+            ("health_period_ms", supervisor.health_period_ms, 10..=60_000),
+            ("stop_grace_ms", supervisor.stop_grace_ms, 0..=600_000),
+        ] {
+            in_range(key, value, range).map_err(|e| e.within("supervisor"))?;
+        }
         let mut names = HashSet::new();
         for service in &self.services {
-            let key = |field: &str| format!("service `{}`: {field}", service.name);
+            let name = &service.name;
+            let key = |field: &str| format!("service `{name}` {field}");
             if let Some(timeout) = service.heartbeat_timeout_ms {
                 in_range(&key("heartbeat_timeout_ms"), timeout, HEARTBEAT_TIMEOUT_MS)?;
             }
@@ -206,42 +201,50 @@ impl DeployFile {
                 service.backoff_max_ms,
                 1..=3_600_000,
             )?;
-            let name = &service.name;
-            Name::identifier(name).map_err(|e| format!("service name {e}"))?;
-            if !names.insert(name.as_str()) {
-                return Err(format!("service `{name}` is listed twice"));
-            }
-            if service.binary.as_os_str().is_empty() {
-                return Err(format!("service `{name}`: binary is empty"));
-            }
-            if service.backoff_initial_ms == 0
-                || service.backoff_initial_ms > service.backoff_max_ms
-            {
-                return Err(format!(
-                    "service `{name}`: need 0 < backoff_initial_ms ({}) <= backoff_max_ms ({})",
-                    service.backoff_initial_ms, service.backoff_max_ms
-                ));
-            }
-            if !(service.restart_window_s > 0.0 && service.restart_window_s <= 86_400.0) {
-                return Err(format!(
-                    "service `{name}`: restart_window_s must be positive"
-                ));
-            }
+            Name::identifier(name).map_err(|e| Invalid::new(key("name"), e.to_string()))?;
+            require(
+                names.insert(name.as_str()),
+                &key("name"),
+                name,
+                "is listed twice",
+            )?;
+            require(
+                !service.binary.as_os_str().is_empty(),
+                &key("binary"),
+                &service.binary,
+                "is empty",
+            )?;
+            require(
+                service.backoff_initial_ms > 0
+                    && service.backoff_initial_ms <= service.backoff_max_ms,
+                &key("backoff_initial_ms"),
+                service.backoff_initial_ms,
+                &format!(
+                    "must be above 0 and at most backoff_max_ms ({})",
+                    service.backoff_max_ms
+                ),
+            )?;
+            require(
+                service.restart_window_s > 0.0 && service.restart_window_s <= 86_400.0,
+                &key("restart_window_s"),
+                service.restart_window_s,
+                "is outside (0, 86400]",
+            )?;
         }
         for service in &self.services {
             for dependency in &service.after {
-                if !names.contains(dependency.as_str()) || dependency == &service.name {
-                    return Err(format!(
-                        "service `{}`: after = `{dependency}` names no other service",
-                        service.name
-                    ));
-                }
+                require(
+                    names.contains(dependency.as_str()) && dependency != &service.name,
+                    &format!("service `{}` after", service.name),
+                    dependency,
+                    "names no other service",
+                )?;
             }
         }
         self.check_no_cycles()
     }
 
-    fn check_no_cycles(&self) -> Result<(), String> {
+    fn check_no_cycles(&self) -> Result<(), Invalid> {
         let index = |name: &str| self.services.iter().position(|s| s.name == name);
         // 0 = unvisited, 1 = on the current path, 2 = done.
         fn visit(
@@ -249,12 +252,12 @@ impl DeployFile {
             i: usize,
             marks: &mut [u8],
             index: &dyn Fn(&str) -> Option<usize>,
-        ) -> Result<(), String> {
+        ) -> Result<(), Invalid> {
             match marks[i] {
                 1 => {
-                    return Err(format!(
-                        "services depend on each other in a cycle through `{}`",
-                        deploy.services[i].name
+                    return Err(Invalid::new(
+                        format!("service `{}` after", deploy.services[i].name),
+                        "makes the services depend on each other in a cycle",
                     ))
                 }
                 2 => return Ok(()),
@@ -283,7 +286,7 @@ mod tests {
 
     fn parse(text: &str) -> Result<DeployFile, String> {
         let deploy: DeployFile = toml::from_str(text).map_err(|e| e.to_string())?;
-        deploy.validate()?;
+        deploy.validate().map_err(|e| e.to_string())?;
         Ok(deploy)
     }
 
@@ -325,7 +328,7 @@ mod tests {
         ))
         .unwrap_err();
         assert!(
-            err.contains("heartbeat_timeout_ms = 100 is outside"),
+            err.contains("supervisor.heartbeat_timeout_ms: 100 is outside"),
             "{err}"
         );
     }
@@ -333,7 +336,7 @@ mod tests {
     #[test]
     fn a_vehicle_id_that_would_be_a_key_expression_wildcard_is_refused() {
         let err = parse(&TWO.replace("\"uav7\"", "\"uav*\"")).unwrap_err();
-        assert!(err.contains("vehicle `uav*`: use letters"), "{err}");
+        assert!(err.contains("vehicle: `uav*`: use letters"), "{err}");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! wait for the truth, which air the payload falls through, when the scene starts, the gripper.
 
 use serde::{Deserialize, Serialize};
+use trackdrop_runtime::{require, require_positive, Invalid};
 
 use super::gripper::GripperOutput;
 
@@ -50,24 +51,19 @@ impl Default for ExternalConfig {
 }
 
 impl ExternalConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        self.gripper.validate()?;
-        if !(self.rate_hz.is_finite() && (50.0..=400.0).contains(&self.rate_hz)) {
-            return Err(format!(
-                "external.rate_hz {} is outside 50..400 (the gripper's instant and the pose between \
-                 frames are only as good as it)",
-                self.rate_hz
-            ));
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.gripper.validate().map_err(|e| e.within("gripper"))?;
+        require(
+            (50.0..=400.0).contains(&self.rate_hz),
+            "rate_hz",
+            self.rate_hz,
+            "is outside 50..400 (the gripper's instant and the pose between frames are only as \
+             good as it)",
+        )?;
+        require_positive(&[("truth_wait_s", self.truth_wait_s)])?;
+        match self.scene_starts_at_height_m {
+            Some(h) => require_positive(&[("scene_starts_at_height_m", h)]),
+            None => Ok(()),
         }
-        if !(self.truth_wait_s.is_finite() && self.truth_wait_s > 0.0) {
-            return Err("external.truth_wait_s must be a positive number of seconds".into());
-        }
-        if self
-            .scene_starts_at_height_m
-            .is_some_and(|h| !(h.is_finite() && h > 0.0))
-        {
-            return Err("external.scene_starts_at_height_m must be a positive height".into());
-        }
-        Ok(())
     }
 }

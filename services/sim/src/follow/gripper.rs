@@ -6,6 +6,7 @@
 
 use mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA;
 use serde::{Deserialize, Serialize};
+use trackdrop_runtime::{require, Invalid};
 
 /// The gripper's output in deploy/ardupilot-sitl.parm (SERVO9, function 28), at ArduPilot's
 /// GRIP_GRAB and GRIP_RELEASE defaults (`GRIPPER_GRAB_PWM_DEFAULT` 1900 and
@@ -37,17 +38,19 @@ impl Default for GripperOutput {
 }
 
 impl GripperOutput {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=16).contains(&self.channel) {
-            return Err(format!(
-                "external.gripper.channel {} is not a servo output (1..16)",
-                self.channel
-            ));
-        }
-        if self.grab_pwm == self.release_pwm {
-            return Err("external.gripper: grab_pwm and release_pwm are the same".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        require(
+            (1..=16).contains(&self.channel),
+            "channel",
+            self.channel,
+            "is not a servo output (1..16)",
+        )?;
+        require(
+            self.grab_pwm != self.release_pwm,
+            "release_pwm",
+            self.release_pwm,
+            "is grab_pwm too",
+        )
     }
 
     /// The configured channel's pulse width in `report`; 0 is an output nobody drives.

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use trackdrop_config::{require, Invalid};
 use zenoh::Wait;
 
 use crate::OpenError;
@@ -81,33 +82,39 @@ impl ZenohSettings {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        if !MODES.contains(&self.mode.as_str()) {
-            return Err(format!(
-                "zenoh mode `{}`: use one of {}",
-                self.mode,
-                MODES.join(", ")
-            ));
-        }
+    pub fn validate(&self) -> Result<(), Invalid> {
+        require(
+            MODES.contains(&self.mode.as_str()),
+            "mode",
+            &self.mode,
+            &format!("is none of {}", MODES.join(", ")),
+        )?;
         let listens_tls = self.listen.iter().any(|e| is_tls(e));
         let connects_tls = self.connect.iter().any(|e| is_tls(e));
         match &self.tls {
-            None if listens_tls || connects_tls => {
-                Err("a tls/ endpoint needs tls settings (root_ca_certificate, certificate, private_key)".into())
-            }
+            None if listens_tls || connects_tls => Err(Invalid::new(
+                "tls",
+                "a tls/ endpoint needs tls settings (root_ca_certificate, certificate, private_key)",
+            )),
             None => Ok(()),
             Some(tls) => {
                 let has_identity = tls.certificate.is_some() && tls.private_key.is_some();
                 if tls.certificate.is_some() != tls.private_key.is_some() {
-                    Err("zenoh.tls: certificate and private_key go together".into())
+                    Err(Invalid::new(
+                        "tls",
+                        "certificate and private_key go together",
+                    ))
                 } else if (listens_tls || tls.mutual) && !has_identity {
-                    Err(format!(
-                        "zenoh.tls: {} needs this side's certificate and private_key",
-                        if listens_tls {
-                            "listening on tls/"
-                        } else {
-                            "mutual TLS"
-                        }
+                    Err(Invalid::new(
+                        "tls",
+                        format!(
+                            "{} needs this side's certificate and private_key",
+                            if listens_tls {
+                                "listening on tls/"
+                            } else {
+                                "mutual TLS"
+                            }
+                        ),
                     ))
                 } else {
                     Ok(())
@@ -118,7 +125,7 @@ impl ZenohSettings {
 
     pub fn to_config(&self) -> Result<zenoh::Config, OpenError> {
         let invalid = |reason: String| OpenError::Connect { reason };
-        self.validate().map_err(invalid)?;
+        self.validate().map_err(|e| invalid(e.to_string()))?;
         let mut settings = vec![
             ("mode", serde_json::json!(self.mode)),
             ("listen/endpoints", serde_json::json!(self.listen)),
@@ -229,18 +236,26 @@ mod tests {
         for (settings, expected) in cases {
             match (settings.validate(), expected) {
                 (Ok(()), None) => {}
-                (Err(e), Some(part)) => assert!(e.contains(part), "{e}"),
+                (Err(e), Some(part)) => assert!(e.to_string().contains(part), "{e}"),
                 (got, _) => panic!("{settings:?}: {got:?}, expected {expected:?}"),
             }
         }
         let mut half = dial(tls(true, true));
         half.tls.as_mut().unwrap().private_key = None;
-        assert!(half.validate().unwrap_err().contains("go together"));
+        assert!(half
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("go together"));
         let odd = ZenohSettings {
             mode: "server".into(),
             ..Default::default()
         };
-        assert!(odd.validate().unwrap_err().contains("zenoh mode `server`"));
+        assert!(odd
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("mode: \"server\" is none of"));
     }
 
     #[test]

@@ -215,5 +215,6 @@ fn a_missing_or_broken_model_is_a_clear_error_at_load() {
     assert!(YoloConfig::default()
         .validate()
         .unwrap_err()
+        .to_string()
         .contains("not set"));
 }

@@ -5,8 +5,6 @@ mod run;
 
 pub use run::run;
 
-use std::collections::VecDeque;
-
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult};
 use mavlink::MavHeader;
 use nalgebra::Vector3;
@@ -17,6 +15,7 @@ use trackdrop_mavlink::inbound::Receiver;
 use trackdrop_mavlink::outbound::{self};
 use trackdrop_mavlink::payload::PayloadTracker;
 use trackdrop_mavlink::profile::Autopilot;
+use trackdrop_mavlink::schedule::{LinkWatch, TimeRequests};
 use trackdrop_mavlink::state::ned_from_body;
 use trackdrop_mavlink::streams::{Stream, StreamWatch};
 use trackdrop_mavlink::{BridgeConfig, Target};
@@ -63,13 +62,9 @@ struct Bridge<'a> {
     payload: PayloadTracker,
     /// Command outcomes to publish.
     acks: Vec<CommandAck>,
-    /// Our last TIMESYNC requests' times, to know an answer for ours.
-    time_requests: VecDeque<u64>,
-    last_heartbeat_ns: Option<u64>,
+    time_requests: TimeRequests,
+    link: LinkWatch,
 }
-
-/// How often the link's and the streams' health is judged.
-const HEALTH_PERIOD_NS: u64 = 50_000_000;
 
 /// What the release command is called in the log, the queue and the acknowledgements.
 const RELEASE: &str = "release";
@@ -190,12 +185,6 @@ impl Bridge<'_> {
         }
     }
 
-    fn link_alive(&self, now: u64) -> bool {
-        let timeout = (self.config.link_timeout_s * 1e9) as u64;
-        self.last_heartbeat_ns
-            .is_some_and(|t| now.saturating_sub(t) <= timeout)
-    }
-
     /// Asks for the next stream, one at a time (see `streams`).
     fn request_streams(&mut self, now: u64, counters: &SharedCounters) {
         if let Some(request) = self.streams.next_request(now) {
@@ -224,16 +213,9 @@ impl Bridge<'_> {
 
     /// Why the bridge cannot serve the pipeline, if it cannot.
     fn degraded_because(&mut self, now: u64) -> Option<String> {
-        if !self.link_alive(now) {
-            return Some(match self.last_heartbeat_ns {
-                None => "no heartbeat from the autopilot yet".to_owned(),
-                Some(_) => format!(
-                    "no heartbeat from the autopilot for over {} s",
-                    self.config.link_timeout_s
-                ),
-            });
-        }
-        self.streams.verdict(now)
+        self.link
+            .down_because(now)
+            .or_else(|| self.streams.verdict(now))
     }
 }
 

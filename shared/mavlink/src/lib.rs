@@ -3,7 +3,8 @@
 //! and its modes and mount conventions (`profile`), the boot-time clock (`boot_clock`), and
 //! the bridge's pure steps: messages in to bus state (`inbound`, `state`, `gimbal`) and the
 //! pipeline's commands out as messages (`outbound`, `gimbal::mount_rates`, `engagement`),
-//! and the commands that wait for their ACK (`commands`). Nothing here does I/O (sending is a
+//! the commands that wait for their ACK (`commands`), and what is due by the clock
+//! (`schedule`). Nothing here does I/O (sending is a
 //! closure the caller passes); time comes in as an argument.
 
 pub mod boot_clock;
@@ -16,6 +17,7 @@ pub mod link_budget;
 pub mod outbound;
 pub mod payload;
 pub mod profile;
+pub mod schedule;
 pub mod state;
 pub mod streams;
 pub mod tlog;

@@ -2,7 +2,6 @@
 //! link's and the streams' health, the pipeline's commands onto the link, then what is due by
 //! the clock (TIMESYNC, our heartbeat, the payload's status, the GCS's geo status).
 
-use std::collections::VecDeque;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -13,6 +12,7 @@ use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
 use trackdrop_mavlink::inbound::{Inbound, Receiver};
 use trackdrop_mavlink::outbound;
 use trackdrop_mavlink::payload::PayloadTracker;
+use trackdrop_mavlink::schedule::{LinkWatch, Schedule, TimeRequests};
 use trackdrop_mavlink::state::heading_rad;
 use trackdrop_mavlink::streams::{StreamWatch, WatchConfig};
 use trackdrop_mavlink::{BridgeConfig, Target};
@@ -23,7 +23,7 @@ use trackdrop_messages::{
 };
 use trackdrop_runtime::{Outbox, RunError, ServiceNode, SharedCounters};
 
-use super::{mode_name, mount_pose, vehicle_status, Bridge, Sender, HEALTH_PERIOD_NS};
+use super::{mode_name, mount_pose, vehicle_status, Bridge, Sender};
 
 /// The bus side of the bridge.
 struct Ports<T: Transport> {
@@ -64,10 +64,7 @@ struct Pass<'a> {
     gimbal: Option<GimbalState>,
     tracks: Option<Tracks>,
     unknown_logged: bool,
-    next_heartbeat_ns: u64,
-    next_health_ns: u64,
-    next_geo_status_ns: u64,
-    next_payload_ns: u64,
+    schedule: Schedule,
 }
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &BridgeConfig) -> Result<(), RunError> {
@@ -127,8 +124,8 @@ impl<'a> Pass<'a> {
             streams: StreamWatch::new(config.streams.streams(), WatchConfig::default()),
             payload: PayloadTracker::new(config.release),
             acks: Vec::new(),
-            time_requests: VecDeque::new(),
-            last_heartbeat_ns: None,
+            time_requests: TimeRequests::default(),
+            link: LinkWatch::new(config.link_timeout_s),
         };
         let engagement = Engagement::new(
             EngagementConfig {
@@ -147,10 +144,7 @@ impl<'a> Pass<'a> {
             gimbal: None,
             tracks: None,
             unknown_logged: false,
-            next_heartbeat_ns: 0,
-            next_health_ns: 0,
-            next_geo_status_ns: 0,
-            next_payload_ns: 0,
+            schedule: Schedule::new(config.geo_status_rate_hz),
         })
     }
 
@@ -214,7 +208,7 @@ impl<'a> Pass<'a> {
                 armed,
                 autopilot,
             } => {
-                self.bridge.last_heartbeat_ns = Some(arrival_ns);
+                self.bridge.link.heartbeat(arrival_ns);
                 if let Err(e) = autopilot {
                     if !std::mem::replace(&mut self.unknown_logged, true) {
                         tracing::error!("{e}; not guiding, gimbal state only as configured");
@@ -261,7 +255,7 @@ impl<'a> Pass<'a> {
             Inbound::TimeAnswer {
                 sent_ns,
                 autopilot_ns,
-            } if self.bridge.time_requests.contains(&sent_ns) => {
+            } if self.bridge.time_requests.ours(sent_ns) => {
                 let before = self.receiver.time_source();
                 match self.receiver.round_trip(sent_ns, autopilot_ns, arrival_ns) {
                     Ok(()) if before != self.receiver.time_source() => tracing::info!(
@@ -281,25 +275,24 @@ impl<'a> Pass<'a> {
     }
 
     /// Whether the link is alive; asks for the streams while it is, and says how healthy it
-    /// and the streams are a few times a heartbeat period (judging them formats a reason).
+    /// and the streams are when the schedule says so.
     fn judge_link<T: Transport>(
         &mut self,
         node: &ServiceNode<T>,
         now: u64,
         counters: &SharedCounters,
     ) -> Result<bool, RunError> {
-        let alive = self.bridge.link_alive(now);
+        let alive = self.bridge.link.alive(now);
         if alive {
             self.bridge.request_streams(now, counters);
         } else {
             self.bridge.streams.reset();
         }
-        if now >= self.next_health_ns {
+        if self.schedule.health(now) {
             match self.bridge.degraded_because(now) {
                 Some(why) => node.degrade(&why)?,
                 None => node.set_state(ServiceState::Running)?,
             }
-            self.next_health_ns = now + HEALTH_PERIOD_NS;
         }
         Ok(alive)
     }
@@ -358,30 +351,21 @@ impl<'a> Pass<'a> {
         now: u64,
     ) -> Result<(), RunError> {
         let bridge = &mut self.bridge;
-        if bridge.payload.take_changed() || now >= self.next_payload_ns {
+        let due = self
+            .schedule
+            .sends(now, bridge.payload.take_changed(), alive);
+        if due.payload {
             ports.payloads.publish(now, bridge.payload.status())?;
-            self.next_payload_ns = now + 1_000_000_000;
         }
-        let geo_rate_hz = bridge.config.geo_status_rate_hz;
-        if geo_rate_hz > 0.0 && alive && now >= self.next_geo_status_ns {
-            if let (Some(t), Some(u)) = (&self.tracks, &self.uav) {
-                bridge.sender.send(&outbound::geo_status(t, u));
-            }
-            self.next_geo_status_ns = now + (1e9 / geo_rate_hz) as u64;
+        if let (true, Some(t), Some(u)) = (due.geo_status, &self.tracks, &self.uav) {
+            bridge.sender.send(&outbound::geo_status(t, u));
         }
-        if now >= self.next_heartbeat_ns {
-            if alive
-                && bridge
-                    .sender
-                    .send(&outbound::timesync(0, now as i64, bridge.sender.target))
-            {
-                if bridge.time_requests.len() == 8 {
-                    bridge.time_requests.pop_front();
-                }
-                bridge.time_requests.push_back(now);
+        if due.heartbeat {
+            let request = outbound::timesync(0, now as i64, bridge.sender.target);
+            if alive && bridge.sender.send(&request) {
+                bridge.time_requests.sent(now);
             }
             bridge.sender.send(&outbound::companion_heartbeat());
-            self.next_heartbeat_ns = now + 1_000_000_000;
         }
         Ok(())
     }

@@ -15,6 +15,7 @@ use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_mavlink_link::Link;
 use trackdrop_messages::{topics, ServiceState, SimTruth};
 use trackdrop_runtime::{ConfigError, Outbox, RunError, ServiceNode};
+use trackdrop_sim::pace::Cadence;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::scene::Scene;
 use trackdrop_sim::track::{TrueState, MAX_EXTRAPOLATION_NS};
@@ -37,8 +38,7 @@ struct World<'a, T: Transport> {
     rng: ChaCha8Rng,
     camera: CameraOut<T>,
     truth: Outbox<T::Publisher<SimTruth>, SimTruth>,
-    truth_period_s: f64,
-    next_truth_s: f64,
+    truth_cadence: Cadence,
     exposure: Option<Exposure>,
     release: Option<TrueState>,
     unrendered: u64,
@@ -136,8 +136,7 @@ impl<'a, T: Transport> World<'a, T> {
             rng,
             camera: CameraOut::new(node, scenario)?,
             truth: node.outbox(topics::SIM_TRUTH)?,
-            truth_period_s: 1.0 / config.truth_rate_hz,
-            next_truth_s: 0.0,
+            truth_cadence: Cadence::new(config.truth_rate_hz),
             exposure: None,
             release: None,
             unrendered: 0,
@@ -199,8 +198,7 @@ impl<'a, T: Transport> World<'a, T> {
             publish_truth(
                 &self.scene,
                 follower,
-                &mut self.next_truth_s,
-                self.truth_period_s,
+                &mut self.truth_cadence,
                 &stamp,
                 &mut self.truth,
             )?;
@@ -337,17 +335,14 @@ fn unfollowable(why: String) -> RunError {
 fn publish_truth<P: Publisher<SimTruth>>(
     scene: &Scene,
     follower: &Follower,
-    next_truth_s: &mut f64,
-    period_s: f64,
+    cadence: &mut Cadence,
     stamp: &impl Fn(f64) -> u64,
     outbox: &mut Outbox<P, SimTruth>,
 ) -> Result<(), RunError> {
     let t = scene.time_s();
-    if t + 1e-9 < *next_truth_s {
+    if !cadence.due(t) {
         return Ok(());
     }
-    // After a jump, one period on from now: never twice for one instant.
-    *next_truth_s = (*next_truth_s + period_s).max(t + period_s);
     let at = stamp(t);
     let track = follower.track();
     if let (Some(state), Some((gimbal, roll))) = (track.state_at(at), track.gimbal_at(at)) {

@@ -11,6 +11,7 @@ use trackdrop_bus::Transport;
 use trackdrop_messages::{topics, ServiceState};
 use trackdrop_runtime::{require, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode};
 use trackdrop_sim::autopilot::Autopilot;
+use trackdrop_sim::pace::{Cadence, RealTime};
 use trackdrop_sim::scenario::{AutopilotSpec, Scenario};
 use trackdrop_sim::world::World;
 
@@ -197,8 +198,11 @@ pub fn run<T: Transport>(
         .with_mount(scenario.autopilot.mount);
     let start_ns = node.now_ns();
     let stamp = |t_s: f64| start_ns + (t_s * 1e9) as u64;
-    let truth_period = 1.0 / config.truth_rate_hz;
-    let mut next_truth_s = 0.0;
+    let mut truth_cadence = Cadence::new(config.truth_rate_hz);
+    let pace = RealTime {
+        step_s: scenario.step_s,
+        end_s: scenario.duration_s,
+    };
     node.set_state(ServiceState::Running)?;
     tracing::info!(
         scenario = %scenario.name,
@@ -208,7 +212,6 @@ pub fn run<T: Transport>(
 
     while !node.should_stop() {
         let wall_s = node.now_ns().saturating_sub(start_ns) as f64 * 1e-9;
-        let end = scenario.duration_s;
         for incoming in sender.links.receive() {
             let replies = sender.face.handle(
                 incoming.header,
@@ -219,7 +222,7 @@ pub fn run<T: Transport>(
             );
             sender.queue(world.time_s(), replies);
         }
-        while world.time_s() + scenario.step_s <= wall_s.min(end) {
+        while pace.step_due(world.time_s(), wall_s) {
             let commands = autopilot.commands(&world, &scenario.mission, &scenario.gimbal_script);
             world.step(scenario.step_s, &commands);
             autopilot.actuate(&mut world);
@@ -231,9 +234,8 @@ pub fn run<T: Transport>(
                     camera.take(exposure, world.scene(), &world.true_pose())?;
                 }
             }
-            if let Some(truth) = truth.as_mut().filter(|_| t + 1e-9 >= next_truth_s) {
+            if let Some(truth) = truth.as_mut().filter(|_| truth_cadence.due(t)) {
                 truth.publish(stamp(t), truth_message(&world.truth(), &stamp))?;
-                next_truth_s += truth_period;
             }
         }
         let t = world.time_s();
@@ -242,15 +244,14 @@ pub fn run<T: Transport>(
             camera.publish_due(t, node, stamp)?;
         }
         node.keep_alive()?;
-        if t + scenario.step_s > end {
+        if pace.ended(t) {
             if config.stop_at_end {
                 break;
             }
             node.degrade(&"the scenario has ended")?;
         }
-        let next_step = Duration::from_secs_f64((t + scenario.step_s - wall_s).max(0.0));
         std::thread::sleep(
-            next_step
+            pace.until_next_step(t, wall_s)
                 .min(node.until_next_beat())
                 .min(Duration::from_millis(5)),
         );

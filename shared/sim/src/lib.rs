@@ -9,6 +9,7 @@ pub mod autopilot;
 pub mod battery;
 pub mod mount;
 pub mod observations;
+pub mod pace;
 pub mod payload;
 pub mod scenario;
 pub mod scene;

@@ -143,15 +143,15 @@ pub fn fuse(
 ) -> anyhow::Result<()> {
     let spec = match (filter, model) {
         (FilterKind::DacKf, Some(path)) => FilterSpec::DacKf {
-            model: ErrorModel::load(&path)?,
+            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
             adaptation: AdaptiveNoise::default(),
         },
         (FilterKind::DacCv, Some(path)) => FilterSpec::DacCv(DacCvConfig {
-            model: ErrorModel::load(&path)?,
+            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
             ..DacCvConfig::default()
         }),
         (FilterKind::DacImm, Some(path)) => FilterSpec::DacImm(DacImmConfig {
-            model: ErrorModel::load(&path)?,
+            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
             ..DacImmConfig::default()
         }),
         (FilterKind::DacKf | FilterKind::DacCv | FilterKind::DacImm, None) => {

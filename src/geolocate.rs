@@ -2,14 +2,17 @@
 //! or an error object), for users' own logs. Schema: docs/geolocate.md.
 
 use std::io::{BufRead, BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use serde_json::{json, Value};
 use trackdrop_geometry::request::{Cameras, Located, Request};
 
 /// One output line: the ground point and the features the error model needs.
-fn located(request: &Request, cameras: &mut Cameras) -> anyhow::Result<Value> {
+fn located<R: FnMut(&Path) -> std::io::Result<String>>(
+    request: &Request,
+    cameras: &mut Cameras<R>,
+) -> anyhow::Result<Value> {
     let Located { fix, wgs84 } = request.locate(cameras)?;
     let p = fix.point_ned_m;
     let mut out = json!({
@@ -37,7 +40,7 @@ pub fn run(input: Option<PathBuf>) -> anyhow::Result<()> {
         None => Box::new(std::io::stdin().lock()),
     };
     let mut out = BufWriter::new(std::io::stdout().lock());
-    let mut cameras = Cameras::default();
+    let mut cameras = Cameras::new(|path| std::fs::read_to_string(path));
     for (index, line) in reader.lines().enumerate() {
         let line = line.context("cannot read the input")?;
         if line.trim().is_empty() {

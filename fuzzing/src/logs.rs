@@ -88,16 +88,15 @@ pub fn fuse_records(data: &[u8]) {
 }
 
 /// JSON lines as `geolocate` reads them: a point it returns is finite and on the ground.
-/// Requests naming a calibration file are skipped: the target reads no files.
+/// A request naming a calibration file is an error: the target reads no files.
 pub fn geolocate_requests(data: &[u8]) {
-    let mut cameras = Cameras::default();
+    let mut cameras = Cameras::new(|_: &std::path::Path| {
+        Err(std::io::Error::other("the fuzz target reads no files"))
+    });
     for line in data.split(|b| *b == b'\n') {
         let Ok(request) = serde_json::from_slice::<Request>(line) else {
             continue;
         };
-        if request.calibration.is_some() {
-            continue;
-        }
         let Ok(located) = request.locate(&mut cameras) else {
             continue;
         };

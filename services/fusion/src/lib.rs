@@ -15,7 +15,7 @@ pub use trackdrop_fusion::FusionConfig;
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Result<(), RunError> {
     let spec = config
-        .spec()
+        .spec(|path| std::fs::read_to_string(path))
         .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
     tracing::info!(filter = spec.name(), "fusing");
     let mut tracker = Tracker::new(config.tracker, spec);

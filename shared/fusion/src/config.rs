@@ -54,11 +54,15 @@ impl ServiceConfig for FusionConfig {
 }
 
 impl FusionConfig {
-    /// The filter to run: DAC-KF with the model file's fit when the config names one.
-    pub fn spec(&self) -> Result<FilterSpec, ModelFileError> {
+    /// The filter to run: DAC-KF with the model file's fit when the config names one, the
+    /// file's text got from `read`.
+    pub fn spec(
+        &self,
+        read: impl FnOnce(&Path) -> std::io::Result<String>,
+    ) -> Result<FilterSpec, ModelFileError> {
         match &self.error_model_file {
             Some(path) => Ok(FilterSpec::DacKf {
-                model: ErrorModel::load(path)?,
+                model: ErrorModel::from_file(path, read)?,
                 adaptation: AdaptiveNoise::default(),
             }),
             None => Ok(self.filter),

@@ -87,9 +87,13 @@ pub enum ModelFileError {
 }
 
 impl ErrorModel {
-    /// Reads a model written by `trackdrop fit-error-model`.
-    pub fn load(path: &std::path::Path) -> Result<Self, ModelFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Read {
+    /// The model file at `path` that `trackdrop fit-error-model` wrote, its text got from
+    /// `read` (the caller's file system, or a test's).
+    pub fn from_file(
+        path: &std::path::Path,
+        read: impl FnOnce(&std::path::Path) -> std::io::Result<String>,
+    ) -> Result<Self, ModelFileError> {
+        let text = read(path).map_err(|source| ModelFileError::Read {
             path: path.into(),
             source,
         })?;

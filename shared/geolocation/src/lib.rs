@@ -4,7 +4,7 @@
 //! waits for the states to catch up, for at most `max_wait_ns`.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -179,10 +179,15 @@ pub struct Locator {
 }
 
 impl Locator {
-    pub fn new(config: &LocateConfig) -> Result<Self, LocateError> {
+    /// The locator `config` describes, the text of the calibration file it names (if any) got
+    /// from `read`.
+    pub fn new(
+        config: &LocateConfig,
+        read: impl FnOnce(&Path) -> std::io::Result<String>,
+    ) -> Result<Self, LocateError> {
         let c = &config.camera;
         let camera = match &c.calibration {
-            Some(path) => calibration::load(path, Some((c.width_px, c.height_px)))
+            Some(path) => calibration::from_file(path, Some((c.width_px, c.height_px)), read)
                 .map_err(|e| LocateError::Camera(e.to_string()))?,
             None => CameraModel::ideal(c.focal_px, c.width_px, c.height_px)
                 .map_err(|e| LocateError::Camera(e.to_string()))?,

@@ -36,10 +36,15 @@ const DISTORTION_KEYS: [&str; 5] = [
     "D",
 ];
 
-/// Reads a calibration file. `image_size` overrides (or supplies, when the file has none) the
-/// image size the calibration was made at.
-pub fn load(path: &Path, image_size: Option<(u32, u32)>) -> Result<CameraModel, CalibrationError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Read {
+/// The calibration file at `path`, its text got from `read` (the caller's file system, or a
+/// test's). `image_size` overrides (or supplies, when the file has none) the image size the
+/// calibration was made at.
+pub fn from_file(
+    path: &Path,
+    image_size: Option<(u32, u32)>,
+    read: impl FnOnce(&Path) -> std::io::Result<String>,
+) -> Result<CameraModel, CalibrationError> {
+    let text = read(path).map_err(|source| CalibrationError::Read {
         path: path.to_owned(),
         source,
     })?;
@@ -271,7 +276,10 @@ avg_reprojection_error: 0.21
 
     #[test]
     fn a_missing_file_names_its_path() {
-        let err = load(Path::new("/nonexistent/cam.yaml"), None).unwrap_err();
+        let err = from_file(Path::new("/nonexistent/cam.yaml"), None, |path| {
+            std::fs::read_to_string(path)
+        })
+        .unwrap_err();
         assert!(err.to_string().contains("/nonexistent/cam.yaml"));
     }
 }

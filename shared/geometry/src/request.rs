@@ -3,7 +3,7 @@
 //! WGS84 position, the paper's eq 4 camera or an OpenCV calibration file).
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
 use serde::Deserialize;
@@ -93,21 +93,31 @@ pub struct Located {
     pub wgs84: Option<Wgs84>,
 }
 
-/// Calibration files, read once per path and image size.
-#[derive(Default)]
-pub struct Cameras(HashMap<(PathBuf, Option<[u32; 2]>), CameraModel>);
+/// Calibration files, each read once per path and image size by `read` (the caller's file
+/// system, or a test's).
+pub struct Cameras<R> {
+    read: R,
+    models: HashMap<(PathBuf, Option<[u32; 2]>), CameraModel>,
+}
 
-impl Cameras {
+impl<R: FnMut(&Path) -> std::io::Result<String>> Cameras<R> {
+    pub fn new(read: R) -> Self {
+        Self {
+            read,
+            models: HashMap::new(),
+        }
+    }
+
     fn get(&mut self, request: &Request) -> Result<CameraModel, RequestError> {
         match (&request.calibration, request.focal_px) {
             (Some(path), None) => {
                 let key = (path.clone(), request.image_size);
-                if let Some(camera) = self.0.get(&key) {
+                if let Some(camera) = self.models.get(&key) {
                     return Ok(*camera);
                 }
                 let size = request.image_size.map(|[w, h]| (w, h));
-                let camera = calibration::load(path, size)?;
-                self.0.insert(key, camera);
+                let camera = calibration::from_file(path, size, &mut self.read)?;
+                self.models.insert(key, camera);
                 Ok(camera)
             }
             (None, Some(f)) => {
@@ -122,7 +132,10 @@ impl Cameras {
 }
 
 impl Request {
-    pub fn locate(&self, cameras: &mut Cameras) -> Result<Located, RequestError> {
+    pub fn locate<R: FnMut(&Path) -> std::io::Result<String>>(
+        &self,
+        cameras: &mut Cameras<R>,
+    ) -> Result<Located, RequestError> {
         let home = self.home.map(Home);
         let position = match (self.position_ned_m, &self.position_wgs84) {
             (Some(p), None) => Vector3::from(p),

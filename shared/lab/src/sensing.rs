@@ -59,7 +59,9 @@ impl Sensing {
             camera: SimCamera::new(scenario)?,
             camera_latency_s: scenario.camera.latency_s,
             detector: ColourDetector::default(),
-            locator: Locator::new(&LocateConfig::default())?,
+            locator: Locator::new(&LocateConfig::default(), |path| {
+                std::fs::read_to_string(path)
+            })?,
             // The autopilot bridge's 50 Hz.
             state_every: ((0.02 / scenario.step_s).round() as u64).max(1),
             steps: 0,

@@ -31,7 +31,10 @@ impl SimCamera {
         let spec = &scenario.camera;
         let size = (spec.width_px, spec.height_px);
         let camera = match &spec.calibration {
-            Some(path) => calibration::load(path, Some(size))?,
+            // The world reads its own files, as it reads the scenario that names this one.
+            Some(path) => {
+                calibration::from_file(path, Some(size), |path| std::fs::read_to_string(path))?
+            }
             None => CameraModel::ideal(spec.focal_px, size.0, size.1)?,
         };
         let renderer = Renderer::new(

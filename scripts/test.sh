@@ -57,7 +57,7 @@ ground=$!
 # A unit test's failure waits for the integration tests: their guards stop the processes they
 # started only when the tests end.
 unit=0
-cargo test --workspace --exclude trackdrop-tests || unit=$?
+cargo test --workspace --exclude trackdrop-tests --no-fail-fast || unit=$?
 stage "unit and doc tests done"
 finished "$integration_tests" integration "the integration tests (trackdrop-tests)"
 cat "$logs/integration"

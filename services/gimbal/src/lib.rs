@@ -8,7 +8,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, GimbalMode, GimbalRateCommand, ServiceState, Tracks};
-use trackdrop_runtime::{require, Invalid, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{require_rate, Invalid, RunError, ServiceConfig, ServiceNode};
 
 use trackdrop_messages::BENCH_GIMBAL;
 use trackdrop_pointing::{Pointing, PointingConfig};
@@ -33,13 +33,7 @@ impl Default for GimbalConfig {
 
 impl ServiceConfig for GimbalConfig {
     fn validate(&self) -> Result<(), Invalid> {
-        let rate = self.rate_hz;
-        require(
-            rate > 0.0 && rate <= 500.0,
-            "rate_hz",
-            rate,
-            "is outside (0, 500]",
-        )?;
+        require_rate("rate_hz", self.rate_hz, 500.0)?;
         self.pointing.validate()
     }
 }

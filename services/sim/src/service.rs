@@ -9,7 +9,9 @@ use mavlink::MavHeader;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::Transport;
 use trackdrop_messages::{topics, ServiceState};
-use trackdrop_runtime::{require, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{
+    require, require_rate, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode,
+};
 use trackdrop_sim::autopilot::Autopilot;
 use trackdrop_sim::pace::{Cadence, RealTime};
 use trackdrop_sim::scenario::{AutopilotSpec, Scenario};
@@ -72,13 +74,7 @@ impl Default for SimConfig {
 
 impl ServiceConfig for SimConfig {
     fn validate(&self) -> Result<(), Invalid> {
-        let rate = self.truth_rate_hz;
-        require(
-            rate > 0.0 && rate <= 1000.0,
-            "truth_rate_hz",
-            rate,
-            "is outside (0, 1000]",
-        )?;
+        require_rate("truth_rate_hz", self.truth_rate_hz, 1000.0)?;
         if self.role == Role::World {
             self.external.validate().map_err(|e| e.within("external"))?;
         }

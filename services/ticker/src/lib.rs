@@ -7,7 +7,9 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, Ping, ServiceState};
-use trackdrop_runtime::{require, require_positive, Invalid, RunError, ServiceConfig, ServiceNode};
+use trackdrop_runtime::{
+    require_positive, require_rate, Invalid, RunError, ServiceConfig, ServiceNode,
+};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -28,13 +30,7 @@ impl Default for TickerConfig {
 
 impl ServiceConfig for TickerConfig {
     fn validate(&self) -> Result<(), Invalid> {
-        let rate = self.rate_hz;
-        require(
-            rate > 0.0 && rate <= 10_000.0,
-            "rate_hz",
-            rate,
-            "is outside (0, 10000]",
-        )?;
+        require_rate("rate_hz", self.rate_hz, 10_000.0)?;
         require_positive(&[("answer_timeout_s", self.answer_timeout_s)])
     }
 }

@@ -78,8 +78,13 @@ fn ping(seq: u64) -> Ping {
     }
 }
 
-/// Sends probes until the subscriber has seen one, then drains: Zenoh drops messages sent
-/// before the peer's subscription has propagated.
+/// The handshake's probes, and the marker that ends it.
+const PROBE: u64 = 999_999;
+const MARKER: u64 = 999_998;
+
+/// Sends probes until the subscriber has seen one (Zenoh drops messages sent before the peer's
+/// subscription has propagated), then a marker, and receives up to it: a publisher's messages
+/// arrive in order on every transport, so no probe is left in flight after it.
 fn connect<T: Transport>(
     bus: &T,
     publisher: &mut T::Publisher<Ping>,
@@ -87,7 +92,7 @@ fn connect<T: Transport>(
 ) {
     let start = Instant::now();
     loop {
-        publisher.send(&ping(999_999)).unwrap();
+        publisher.send(&ping(PROBE)).unwrap();
         if recv_timeout(bus, subscriber, Duration::from_millis(50))
             .unwrap()
             .is_some()
@@ -96,8 +101,13 @@ fn connect<T: Transport>(
         }
         assert!(start.elapsed() < PATIENCE, "subscriber never connected");
     }
-    std::thread::sleep(Duration::from_millis(100));
-    while subscriber.try_recv().unwrap().is_some() {}
+    publisher.send(&ping(MARKER)).unwrap();
+    while recv_timeout(bus, subscriber, PATIENCE)
+        .unwrap()
+        .expect("the handshake's marker")
+        .origin_seq
+        != MARKER
+    {}
 }
 
 fn messages_arrive_in_order_and_unchanged<T: Transport>((a, b): (T, T)) {
@@ -152,7 +162,10 @@ fn waiting_with_data_pending_returns_at_once<T: Transport>((a, b): (T, T)) {
     let wake = b.wait_any(&[subscriber.waker()], PATIENCE).unwrap();
     assert_eq!(wake, Wake::Data);
     assert!(start.elapsed() < PATIENCE / 2);
-    assert_eq!(subscriber.try_recv().unwrap(), Some(ping(1)));
+    // A wake may come from a delivery counted before this wait (the queue transports count
+    // deliveries, not what is left), so the ping may still be on its way.
+    let received = recv_timeout(&b, &mut subscriber, PATIENCE / 2).unwrap();
+    assert_eq!(received, Some(ping(1)));
 }
 
 fn a_frame_arrives_with_its_pixels<T: Transport>((a, b): (T, T)) {

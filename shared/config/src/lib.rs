@@ -125,6 +125,16 @@ pub fn require_non_negative(values: &[(&str, f64)]) -> Result<(), Invalid> {
         .try_for_each(|&(key, v)| require(v.is_finite() && v >= 0.0, key, v, "must be 0 or more"))
 }
 
+/// A loop's rate: above zero, at most `max_hz` (what the loop can keep up with).
+pub fn require_rate(key: &str, hz: f64, max_hz: f64) -> Result<(), Invalid> {
+    require(
+        hz > 0.0 && hz <= max_hz,
+        key,
+        hz,
+        &format!("Hz is outside (0, {max_hz}]"),
+    )
+}
+
 /// `[low, high]`, both finite, low below high.
 pub fn require_ordered(key: &str, window: [f64; 2]) -> Result<(), Invalid> {
     let [low, high] = window;
@@ -238,6 +248,12 @@ mod tests {
             Err("t.w: [2.0, 1.0] must be [low, high] with low < high".into())
         );
         assert_eq!(require_ordered("w", [1.0, 2.0]), Ok(()));
+        assert_eq!(
+            require_rate("rate_hz", 600.0, 500.0).map_err(|e| e.to_string()),
+            Err("rate_hz: 600.0 Hz is outside (0, 500]".into())
+        );
+        assert!(require_rate("rate_hz", f64::NAN, 500.0).is_err());
+        assert_eq!(require_rate("rate_hz", 500.0, 500.0), Ok(()));
     }
 
     #[test]

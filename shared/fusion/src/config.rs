@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use trackdrop_config::{require, Invalid, ServiceConfig};
+use trackdrop_config::{require_rate, Invalid, ServiceConfig};
 
 use crate::error_model::{ErrorModel, ModelFileError};
 use crate::filter::AdaptiveNoise;
@@ -37,13 +37,7 @@ impl Default for FusionConfig {
 
 impl ServiceConfig for FusionConfig {
     fn validate(&self) -> Result<(), Invalid> {
-        let rate = self.publish_rate_hz;
-        require(
-            rate > 0.0 && rate <= 1000.0,
-            "publish_rate_hz",
-            rate,
-            "is outside (0, 1000]",
-        )?;
+        require_rate("publish_rate_hz", self.publish_rate_hz, 1000.0)?;
         self.filter.validate().map_err(|e| e.within("filter"))?;
         self.tracker.validate().map_err(|e| e.within("tracker"))
     }

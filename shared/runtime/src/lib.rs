@@ -27,5 +27,5 @@ pub use outbox::Outbox;
 pub use stop::StopFlag;
 pub use trackdrop_config::{
     load_config, parse_config, require, require_non_negative, require_ordered, require_positive,
-    ConfigError, Invalid, ServiceConfig,
+    require_rate, ConfigError, Invalid, ServiceConfig,
 };

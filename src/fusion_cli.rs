@@ -141,17 +141,19 @@ pub fn fuse(
     measurement_m2: f64,
     process_m2: f64,
 ) -> anyhow::Result<()> {
+    let read_model =
+        |path: &std::path::Path| ErrorModel::from_file(path, trackdrop_runtime::read_text);
     let spec = match (filter, model) {
         (FilterKind::DacKf, Some(path)) => FilterSpec::DacKf {
-            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
+            model: read_model(&path)?,
             adaptation: AdaptiveNoise::default(),
         },
         (FilterKind::DacCv, Some(path)) => FilterSpec::DacCv(DacCvConfig {
-            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
+            model: read_model(&path)?,
             ..DacCvConfig::default()
         }),
         (FilterKind::DacImm, Some(path)) => FilterSpec::DacImm(DacImmConfig {
-            model: ErrorModel::from_file(&path, |path| std::fs::read_to_string(path))?,
+            model: read_model(&path)?,
             ..DacImmConfig::default()
         }),
         (FilterKind::DacKf | FilterKind::DacCv | FilterKind::DacImm, None) => {

@@ -40,7 +40,7 @@ pub fn run(input: Option<PathBuf>) -> anyhow::Result<()> {
         None => Box::new(std::io::stdin().lock()),
     };
     let mut out = BufWriter::new(std::io::stdout().lock());
-    let mut cameras = Cameras::new(|path| std::fs::read_to_string(path));
+    let mut cameras = Cameras::new(trackdrop_runtime::read_text);
     for (index, line) in reader.lines().enumerate() {
         let line = line.context("cannot read the input")?;
         if line.trim().is_empty() {

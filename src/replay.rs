@@ -158,7 +158,7 @@ fn check_fusion(reader: &LogReader, args: &ReplayArgs) -> anyhow::Result<()> {
     if observations.first().is_some_and(|o| o.header.seq != 0) {
         bail!("the log misses the flight's first observations: fusion's inputs are incomplete");
     }
-    let spec = config.spec(|path| std::fs::read_to_string(path))?;
+    let spec = config.spec(trackdrop_runtime::read_text)?;
     let mut tracker = Tracker::new(config.tracker, spec);
     let mut taken = 0u64;
     let (mut same, mut checked) = (0usize, 0usize);

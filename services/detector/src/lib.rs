@@ -68,7 +68,7 @@ impl DetectorConfig {
         Ok(match self.kind {
             DetectorKind::Colour => Detector::Colour(self.colour.clone()),
             DetectorKind::Yolo => Detector::Yolo(Box::new(
-                YoloDetector::load(&self.yolo).map_err(|e| ConfigError::unusable(None, e))?,
+                YoloDetector::load(&self.yolo).map_err(ConfigError::unusable)?,
             )),
         })
     }

@@ -15,8 +15,8 @@ pub use trackdrop_fusion::FusionConfig;
 
 pub fn run<T: Transport>(node: &mut ServiceNode<T>, config: &FusionConfig) -> Result<(), RunError> {
     let spec = config
-        .spec(|path| std::fs::read_to_string(path))
-        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
+        .spec(trackdrop_runtime::read_text)
+        .map_err(ConfigError::unusable)?;
     tracing::info!(filter = spec.name(), "fusing");
     let mut tracker = Tracker::new(config.tracker, spec);
     let mut observations = node.subscriber(topics::OBSERVATIONS)?;

@@ -17,8 +17,8 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &GeolocatorConfig,
 ) -> Result<(), RunError> {
-    let mut locator = Locator::new(config, |path| std::fs::read_to_string(path))
-        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
+    let mut locator =
+        Locator::new(config, trackdrop_runtime::read_text).map_err(ConfigError::unusable)?;
     let mut detections = node.subscriber(topics::DETECTIONS)?;
     let mut uav = node.subscriber(topics::UAV_STATE)?;
     let mut gimbal = node.subscriber(topics::GIMBAL_STATE)?;

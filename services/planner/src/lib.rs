@@ -56,8 +56,8 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &PlannerServiceConfig,
 ) -> Result<(), RunError> {
-    let mut authorizer = Authorizer::new(node.vehicle(), &config.operators)
-        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
+    let mut authorizer =
+        Authorizer::new(node.vehicle(), &config.operators).map_err(ConfigError::unusable)?;
     if config.operators.is_empty() {
         tracing::warn!("no operator keys configured: this planner will never release");
     }

@@ -328,7 +328,7 @@ fn adopt_air(verdict: Verdict, source: WindSource, scene: &mut Scene) -> Result<
 /// The autopilot is set up so that the world cannot follow it: a restart would not change
 /// that, so it is a configuration error (the supervisor gives up and says why).
 fn unfollowable(why: String) -> RunError {
-    RunError::Config(ConfigError::unusable(None, why))
+    RunError::Config(ConfigError::unusable(why))
 }
 
 /// The truth at the scene's time, when it is due and the vehicle is known then.

@@ -172,8 +172,7 @@ pub fn run<T: Transport>(
     node: &mut ServiceNode<T>,
     config: &SimConfig,
 ) -> Result<SimSummary, RunError> {
-    let scenario = Scenario::load(&config.scenario)
-        .map_err(|e| RunError::Config(ConfigError::unusable(None, e)))?;
+    let scenario = Scenario::load(&config.scenario).map_err(ConfigError::unusable)?;
     if config.role == Role::World {
         return crate::external::run(node, config, &scenario);
     }

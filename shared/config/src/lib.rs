@@ -30,9 +30,8 @@ pub enum ConfigError {
     },
     /// In range, but what it names cannot be used: a model that does not load, a key that is
     /// not one, an autopilot set up so that it cannot be followed.
-    #[error("unusable config{}: {source}", in_file(path))]
+    #[error("unusable config: {source}")]
     Unusable {
-        path: Option<PathBuf>,
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
@@ -45,16 +44,19 @@ fn in_file(path: &Option<PathBuf>) -> String {
 }
 
 impl ConfigError {
-    /// A config (of the file at `path`, when there is one) that cannot be used, and why.
-    pub fn unusable(
-        path: Option<&Path>,
-        source: impl Into<Box<dyn std::error::Error + Send + Sync>>,
-    ) -> Self {
+    /// A config that cannot be used, and why (the source names the file it could not use).
+    pub fn unusable(source: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
         ConfigError::Unusable {
-            path: path.map(Path::to_owned),
             source: source.into(),
         }
     }
+}
+
+/// The text of a file a config names, from the file system: what the services and the CLI
+/// hand the cores that take a `read` function (a named function, unlike
+/// `std::fs::read_to_string`, is one for every lifetime of its path).
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    std::fs::read_to_string(path)
 }
 
 /// A value out of its range, or inconsistent with another: its key, dotted as the file spells
@@ -152,7 +154,7 @@ pub fn load_config<C: ServiceConfig>(path: Option<&Path>) -> Result<C, ConfigErr
     let Some(path) = path else {
         return checked(C::default(), None);
     };
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = read_text(path).map_err(|source| ConfigError::Read {
         path: path.to_owned(),
         source,
     })?;

@@ -69,10 +69,7 @@ fn frame_at(t: f64, pixel: Vector2<f64>) -> Detections {
 
 #[test]
 fn a_pixel_is_cast_with_the_pose_at_its_capture_time() {
-    let mut locator = Locator::new(&LocateConfig::default(), |path| {
-        std::fs::read_to_string(path)
-    })
-    .unwrap();
+    let mut locator = Locator::new(&LocateConfig::default(), trackdrop_config::read_text).unwrap();
     feed(&mut locator, 0.0, 2.0);
     // A frame exposed between two state samples.
     let t = 1.013;
@@ -104,7 +101,7 @@ fn a_frame_ahead_of_the_states_waits_and_one_left_behind_is_dropped() {
         history_s: 0.3,
         ..Default::default()
     };
-    let mut locator = Locator::new(&config, |path| std::fs::read_to_string(path)).unwrap();
+    let mut locator = Locator::new(&config, trackdrop_config::read_text).unwrap();
     feed(&mut locator, 0.0, 1.0);
     let pixel = Vector2::new(320.0, 240.0);
     locator.add_detections(frame_at(1.05, pixel), 1_000);
@@ -127,10 +124,7 @@ fn a_frame_ahead_of_the_states_waits_and_one_left_behind_is_dropped() {
 
 #[test]
 fn hostile_states_are_refused_before_they_reach_the_history_or_the_home() {
-    let mut locator = Locator::new(&LocateConfig::default(), |path| {
-        std::fs::read_to_string(path)
-    })
-    .unwrap();
+    let mut locator = Locator::new(&LocateConfig::default(), trackdrop_config::read_text).unwrap();
     let now = 10_000_000_000;
     let good = |stamp_ns: u64| {
         let mut s = UavState {

@@ -59,9 +59,7 @@ impl Sensing {
             camera: SimCamera::new(scenario)?,
             camera_latency_s: scenario.camera.latency_s,
             detector: ColourDetector::default(),
-            locator: Locator::new(&LocateConfig::default(), |path| {
-                std::fs::read_to_string(path)
-            })?,
+            locator: Locator::new(&LocateConfig::default(), trackdrop_config::read_text)?,
             // The autopilot bridge's 50 Hz.
             state_every: ((0.02 / scenario.step_s).round() as u64).max(1),
             steps: 0,

@@ -32,9 +32,7 @@ impl SimCamera {
         let size = (spec.width_px, spec.height_px);
         let camera = match &spec.calibration {
             // The world reads its own files, as it reads the scenario that names this one.
-            Some(path) => {
-                calibration::from_file(path, Some(size), |path| std::fs::read_to_string(path))?
-            }
+            Some(path) => calibration::from_file(path, Some(size), trackdrop_config::read_text)?,
             None => CameraModel::ideal(spec.focal_px, size.0, size.1)?,
         };
         let renderer = Renderer::new(

@@ -26,6 +26,6 @@ pub use one_line::one_line;
 pub use outbox::Outbox;
 pub use stop::StopFlag;
 pub use trackdrop_config::{
-    load_config, parse_config, require, require_non_negative, require_ordered, require_positive,
-    require_rate, ConfigError, Invalid, ServiceConfig,
+    load_config, parse_config, read_text, require, require_non_negative, require_ordered,
+    require_positive, require_rate, ConfigError, Invalid, ServiceConfig,
 };

@@ -44,7 +44,7 @@ fn vehicle_status(
     statuses: &mut <IpcBus as Transport>::Subscriber<VehicleStatus>,
     accept: impl Fn(&VehicleStatus) -> bool,
 ) -> Option<VehicleStatus> {
-    wait_for(Duration::from_secs(10), || {
+    wait_for(GIVE_UP, || {
         let mut last = None;
         while let Some(v) = statuses.try_recv().unwrap() {
             last = Some(v);
@@ -172,8 +172,7 @@ fn actuate_turns_the_gimbal_flies_a_setpoint_and_releases_only_on_the_ground_wit
         "{}",
         text(&refused)
     );
-    let carried = wait_for(Duration::from_secs(2), || truth.try_recv().unwrap())
-        .expect("the simulator's truth");
+    let carried = wait_for(GIVE_UP, || truth.try_recv().unwrap()).expect("the simulator's truth");
     assert_eq!(
         carried.payload,
         PayloadPhase::Carried,
@@ -187,7 +186,7 @@ fn actuate_turns_the_gimbal_flies_a_setpoint_and_releases_only_on_the_ground_wit
     assert!(released.status.success(), "{out}");
     assert!(out.contains("release -> Accepted"), "{out}");
     assert!(out.contains("payload: released (StatusText)"), "{out}");
-    let off = wait_for(Duration::from_secs(3), || {
+    let off = wait_for(GIVE_UP, || {
         let mut last: Option<SimTruth> = None;
         while let Some(t) = truth.try_recv().unwrap() {
             last = Some(t);

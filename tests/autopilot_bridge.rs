@@ -40,7 +40,7 @@ pub(crate) fn bridge_state(
     heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
     wanted: ServiceState,
 ) -> bool {
-    wait_for(Duration::from_secs(8), || {
+    wait_for(GIVE_UP, || {
         let mut seen = None;
         while let Some(h) = heartbeats.try_recv().unwrap() {
             if h.header.source.as_str() == "autopilot" {
@@ -90,9 +90,9 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     );
 
     // State at the requested 50 Hz, on the bus clock, close to the truth at its stamp.
-    let first = latest(&mut uav, Duration::from_secs(5), |_| true).expect("UAV state");
+    let first = latest(&mut uav, GIVE_UP, |_| true).expect("UAV state");
     let start = Instant::now();
-    let mut count = 0;
+    let mut stamps_ns = Vec::new();
     let mut worst = (0.0f64, 0.0f64);
     let mut truths: Vec<SimTruth> = Vec::new();
     while start.elapsed() < Duration::from_secs(2) {
@@ -100,7 +100,7 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
             truths.push(t);
         }
         while let Some(s) = uav.try_recv().unwrap() {
-            count += 1;
+            stamps_ns.push(s.header.stamp_ns);
             if let Some(t) = truths
                 .iter()
                 .min_by_key(|t| t.header.stamp_ns.abs_diff(s.header.stamp_ns))
@@ -122,14 +122,17 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
         std::thread::sleep(Duration::from_millis(5));
     }
     assert!(first.header.stamp_ns <= MonotonicClock.now_ns());
-    // 50 Hz for 2 s; a loaded machine delays some, and never doubles them.
-    assert!((40..=120).contains(&count), "{count} states in 2 s");
+    // 50 Hz on the autopilot's clock, which a loaded test thread does not slow down.
+    let span_s = (stamps_ns[stamps_ns.len() - 1] - stamps_ns[0]) as f64 * 1e-9;
+    let rate_hz = (stamps_ns.len() - 1) as f64 / span_s;
+    assert!(stamps_ns.len() >= 10, "{} states in 2 s", stamps_ns.len());
+    assert!((40.0..=60.0).contains(&rate_hz), "states at {rate_hz} Hz");
     // GPS bias (0.3 m) and baro bias (0.5 m) sigmas, and 20 ms truth spacing at 6 m/s.
     assert!(worst.0 < 2.5, "position off the truth by {} m", worst.0);
     assert!(worst.1 < 0.05, "attitude off the truth by {} rad", worst.1);
 
     // Gimbal rates: tilt up at 0.2 rad/s for a second, then hold.
-    let before = latest(&mut truth, Duration::from_secs(1), |_| true)
+    let before = latest(&mut truth, GIVE_UP, |_| true)
         .unwrap()
         .gimbal_tilt_rad;
     let command = |tilt: f64| GimbalRateCommand {
@@ -154,8 +157,8 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
     // Held: the tilt stops changing (under 1 mrad in 100 ms) once the servo's lag and the
     // bridge's latency are past.
     let mut previous: Option<(Instant, f64)> = None;
-    let after = wait_for(Duration::from_secs(3), || {
-        let tilt = latest(&mut truth, Duration::from_secs(1), |_| true)?.gimbal_tilt_rad;
+    let after = wait_for(GIVE_UP, || {
+        let tilt = latest(&mut truth, GIVE_UP, |_| true)?.gimbal_tilt_rad;
         match previous {
             Some((at, _)) if at.elapsed() < Duration::from_millis(100) => None,
             Some((_, then)) if (tilt - then).abs() < 1e-3 => Some(tilt),
@@ -171,7 +174,7 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
         "tilted by {} rad",
         after - before
     );
-    let reported = latest(&mut gimbal, Duration::from_secs(1), |_| true).unwrap();
+    let reported = latest(&mut gimbal, GIVE_UP, |_| true).unwrap();
     assert!(
         (reported.tilt_rad - after).abs() < 0.02,
         "the bridge reports {} vs {after}",
@@ -188,13 +191,11 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
             },
         )
         .unwrap();
-    let off = latest(&mut truth, Duration::from_secs(3), |t| {
-        t.payload != PayloadPhase::Carried
-    })
-    .expect("the payload left the hook");
+    let off = latest(&mut truth, GIVE_UP, |t| t.payload != PayloadPhase::Carried)
+        .expect("the payload left the hook");
     // On the bus: the autopilot accepted it at once, and said the load was off only once it
     // was (the simulator's gripper takes its travel time, as ArduPilot's servo does).
-    let released = latest(&mut payloads, Duration::from_secs(3), |p| {
+    let released = latest(&mut payloads, GIVE_UP, |p| {
         p.state == PayloadState::Released
     })
     .expect("the payload's release on the bus");
@@ -212,14 +213,12 @@ fn the_bridge_carries_state_rates_and_release_between_mavlink_and_the_bus() {
         released.released_ns,
         off.released_at_ns
     );
-    let ack = latest(&mut acks, Duration::from_secs(1), |a| {
-        a.what.as_str() == "release"
-    })
-    .expect("the release's COMMAND_ACK on the bus");
+    let ack = latest(&mut acks, GIVE_UP, |a| a.what.as_str() == "release")
+        .expect("the release's COMMAND_ACK on the bus");
     assert_eq!((ack.outcome, ack.attempts), (CommandOutcome::Accepted, 1));
     // The vehicle's status from the simulator's SYS_STATUS, GPS_RAW_INT, BATTERY_STATUS,
     // EXTENDED_SYS_STATE and HOME_POSITION: flying on a draining battery with a 3D fix.
-    let status = latest(&mut statuses, Duration::from_secs(8), |v| {
+    let status = latest(&mut statuses, GIVE_UP, |v| {
         v.home.known && v.battery.consumed_mah > 0.0 && v.landed != LandedState::Unknown
     })
     .expect("the vehicle's status");
@@ -281,7 +280,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
 
     // The state as the script streams it: attitude (0.1, -0.05, 1.0), NED (10, -5, -20),
     // gimbal pitch -60 degrees from the horizon = 30 degrees from nadir, yaw 0.2.
-    let state = latest(&mut uav, Duration::from_secs(5), |_| true).expect("UAV state");
+    let state = latest(&mut uav, GIVE_UP, |_| true).expect("UAV state");
     let [w, x, y, z] = state.ned_from_body_wxyz;
     let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
     let expected = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 1.0);
@@ -290,7 +289,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
     assert!(
         (state.latitude_deg - 47.0).abs() < 1e-7 && (state.altitude_amsl_m - 520.0).abs() < 1e-3
     );
-    let joints = latest(&mut gimbal, Duration::from_secs(5), |_| true).expect("gimbal state");
+    let joints = latest(&mut gimbal, GIVE_UP, |_| true).expect("gimbal state");
     assert!(
         (joints.tilt_rad - 30f64.to_radians()).abs() < 1e-5,
         "{joints:?}"
@@ -323,7 +322,7 @@ fn a_scripted_pymavlink_autopilot_sees_rates_geo_status_and_a_retried_release() 
         )
         .unwrap();
     // Commands at the pipeline's rate until the script has seen everything and gone quiet.
-    let went_quiet = wait_for(Duration::from_secs(20), || {
+    let went_quiet = wait_for(GIVE_UP, || {
         rates
             .publish(
                 now(),
@@ -473,7 +472,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
         if number == cycles {
             // Up, and the bridge hears it (this connection's state is on the bus): this
             // release goes out once.
-            let heard = wait_for(Duration::from_secs(5), || {
+            let heard = wait_for(GIVE_UP, || {
                 drain(&mut heartbeats, i64::from(number)).then_some(())
             });
             assert!(heard.is_some(), "no state from connection {number}");
@@ -527,7 +526,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
         );
     }
     assert!(alive(bridge.pid()), "the bridge survived the flapping");
-    let after = wait_for(Duration::from_secs(3), || {
+    let after = wait_for(GIVE_UP, || {
         let c = last_counters(&mut heartbeats);
         (c.rejected > rejected_before_outage_release).then_some(c)
     });
@@ -541,7 +540,7 @@ fn a_flapping_link_is_rejoined_every_time_and_a_release_it_could_not_send_in_tim
 pub(crate) fn last_counters(
     heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
 ) -> trackdrop_messages::Counters {
-    let beat = latest(heartbeats, Duration::from_secs(3), |h| {
+    let beat = latest(heartbeats, GIVE_UP, |h| {
         h.header.source.as_str() == "autopilot"
     })
     .expect("a heartbeat from the bridge");

@@ -97,7 +97,7 @@ fn bridge_reason(
     heartbeats: &mut <IpcBus as Transport>::Subscriber<Heartbeat>,
     wanted: impl Fn(&Heartbeat) -> bool,
 ) -> Option<Heartbeat> {
-    wait_for(Duration::from_secs(20), || {
+    wait_for(GIVE_UP, || {
         let mut seen = None;
         while let Some(h) = heartbeats.try_recv().unwrap() {
             if h.header.source.as_str() == "autopilot" {
@@ -222,7 +222,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
     let mut release = test_outbox(&bus, topics::RELEASE_COMMAND);
     let _bridge = service("trackdrop-autopilot", &vehicle, Some(&bridge_config));
     assert!(bridge_state(&mut heartbeats, ServiceState::Running));
-    let status = latest(&mut statuses, Duration::from_secs(5), |_| true).expect("status");
+    let status = latest(&mut statuses, GIVE_UP, |_| true).expect("status");
     assert_eq!(status.autopilot, AutopilotKind::Px4);
     assert_eq!(status.mode.as_str(), "AUTO.LOITER");
     let now = || MonotonicClock.now_ns();
@@ -239,7 +239,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
         rates.publish(now(), command).unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
-    let turning = latest(&mut gimbal, Duration::from_secs(1), |_| true).expect("gimbal state");
+    let turning = latest(&mut gimbal, GIVE_UP, |_| true).expect("gimbal state");
     assert!((turning.yaw_rate_rad_s - 0.2).abs() < 0.05, "{turning:?}");
     let hold = GimbalRateCommand {
         mode: GimbalMode::Hold,
@@ -270,7 +270,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
         entered >= Duration::from_millis(1_500),
         "asked before the setpoints streamed: {entered:?}"
     );
-    let held = latest(&mut statuses, Duration::from_secs(2), |_| true).unwrap();
+    let held = latest(&mut statuses, GIVE_UP, |_| true).unwrap();
     assert_eq!(held.mode.as_str(), "OFFBOARD", "{held:?}");
 
     // The gripper: IN_PROGRESS, then ACCEPTED a second later (--gripper-s 1).
@@ -283,7 +283,7 @@ fn with_px4_the_gimbal_turns_offboard_is_entered_and_held_and_the_gripper_is_fol
             },
         )
         .unwrap();
-    let released = latest(&mut payloads, Duration::from_secs(4), |p| {
+    let released = latest(&mut payloads, GIVE_UP, |p| {
         p.state == PayloadState::Released
     })
     .expect("the gripper's final answer");

@@ -107,7 +107,7 @@ fn the_ticker_and_echo_processes_exchange_pings_and_the_ticker_notices_a_dead_ec
         Duration::from_secs(10),
     )
     .expect("ticker never ran");
-    let answered = wait_for(Duration::from_secs(5), || {
+    let answered = wait_for(GIVE_UP, || {
         let beat: Heartbeat =
             recv_timeout(&bus, &mut heartbeats, Duration::from_millis(50)).unwrap()?;
         (beat.header.source.as_str() == "echo" && beat.counters.published > 3).then_some(beat)

@@ -46,7 +46,7 @@ fn a_yolo_detector_service_finds_the_models_box_in_published_frames() {
     let _detector = service("trackdrop-detector", &vehicle, Some(&config));
 
     // A red frame (BGR 0, 0, 255) until the detector answers one.
-    let found = wait_for(Duration::from_secs(10), || {
+    let found = wait_for(GIVE_UP, || {
         let header = FrameHeader::packed(
             Header {
                 stamp_ns: 42,

@@ -53,7 +53,7 @@ direction = "from_ground"
     );
     // The Zenoh peers connect as clients, which fails at once if nothing listens yet: wait for
     // the gateway to report itself running, which it does once its session is open.
-    wait_for(Duration::from_secs(10), || {
+    wait_for(GIVE_UP, || {
         let beat: Heartbeat = recv_timeout(&bus, &mut beats, Duration::from_millis(50)).unwrap()?;
         (beat.header.source.as_str() == "gateway" && beat.state == ServiceState::Running)
             .then_some(())
@@ -137,7 +137,7 @@ fn malformed_bytes_from_zenoh_are_counted_and_dropped_and_valid_ones_reach_the_b
             .args(["put", &gateway.endpoint, &key, "3", "5"]),
     );
 
-    let ping: Ping = wait_for(Duration::from_secs(20), || {
+    let ping: Ping = wait_for(GIVE_UP, || {
         recv_timeout(&bus, &mut pings, Duration::from_millis(50)).unwrap()
     })
     .expect("no valid ping crossed the gateway");
@@ -155,7 +155,7 @@ fn malformed_bytes_from_zenoh_are_counted_and_dropped_and_valid_ones_reach_the_b
     assert!(ground
         .wait_exit(Duration::from_secs(20))
         .is_some_and(|s| s.success()));
-    let beat: Heartbeat = wait_for(Duration::from_secs(5), || {
+    let beat: Heartbeat = wait_for(GIVE_UP, || {
         let beat: Heartbeat = recv_timeout(&bus, &mut beats, Duration::from_millis(50)).unwrap()?;
         (beat.header.source.as_str() == "gateway" && beat.counters.rejected > 0).then_some(beat)
     })

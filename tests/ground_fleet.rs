@@ -60,7 +60,7 @@ fn json(text: &str) -> serde_json::Value {
 }
 
 fn next_command<S: Subscriber<OperatorCommand>>(commands: &mut S) -> Option<OperatorCommand> {
-    wait_for(Duration::from_secs(5), || commands.try_recv().unwrap())
+    wait_for(GIVE_UP, || commands.try_recv().unwrap())
 }
 
 #[test]
@@ -130,7 +130,7 @@ fn one_station_follows_and_commands_several_vehicles_over_mutual_tls() {
     assert_eq!(fleet[2]["link"]["state"], "unreachable", "{fleet:?}");
     for v in [&a, &b] {
         let path = format!("/api/snapshot?vehicle={}", v.name);
-        let services = wait_for(Duration::from_secs(10), || {
+        let services = wait_for(GIVE_UP, || {
             let snapshot = json(&http("GET", &http_address, &path, None).1);
             let services = snapshot["services"].as_array()?.clone();
             let running = services.iter().any(|s| s["reported"] == "Running");

@@ -4,7 +4,6 @@
 //! Authorize click must reach the vehicle's bus as a command the planner's own check accepts.
 
 use std::process::{Command, Stdio};
-use std::time::Duration;
 
 use crate::common::*;
 use trackdrop_authorization::{Authorizer, OperatorKey};
@@ -69,7 +68,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
 
     // The click, through the station and the gateway, on the vehicle's bus: signed, fresh, and
     // accepted by the planner's own check.
-    let command = wait_for(Duration::from_secs(5), || commands.try_recv().unwrap())
+    let command = wait_for(GIVE_UP, || commands.try_recv().unwrap())
         .expect("the authorization on the vehicle's bus");
     assert_eq!(command.action, OperatorAction::Authorize);
     let mut authorizer = Authorizer::new(
@@ -117,7 +116,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         .status()
         .unwrap();
     assert!(abort.success());
-    let command = wait_for(Duration::from_secs(5), || {
+    let command = wait_for(GIVE_UP, || {
         std::iter::from_fn(|| commands.try_recv().unwrap())
             .find(|c| c.action == OperatorAction::Abort)
     })

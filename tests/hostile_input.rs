@@ -7,7 +7,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::common::{wait_for, wait_running};
+use crate::common::{wait_for, wait_running, GIVE_UP};
 use trackdrop_authorization::{sign, OperatorKey};
 use trackdrop_bus::in_process::{InProcessBus, InProcessNode};
 use trackdrop_bus::{Publisher, Subscriber, Transport};
@@ -324,7 +324,7 @@ fn hostile_inputs_are_counted_nothing_is_released_and_every_service_stays_up() {
             std::thread::sleep(Duration::from_millis(10));
         }
 
-        let located = wait_for(Duration::from_secs(10), || observations.try_recv().unwrap());
+        let located = wait_for(GIVE_UP, || observations.try_recv().unwrap());
         assert!(
             located.is_some(),
             "the geolocator went quiet after the hostile inputs"

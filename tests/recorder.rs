@@ -106,7 +106,7 @@ fn record_and_stop(signal: i32) -> (Vec<(String, Vec<u8>)>, Option<String>) {
     }
     // Stopped only once the 50 states are on disk, flushed.
     let log = first_file_in(&dir.path().join("log"), Duration::from_secs(1)).unwrap();
-    let flushed = wait_for(Duration::from_secs(10), || {
+    let flushed = wait_for(GIVE_UP, || {
         let states = topics_in(&log)
             .iter()
             .filter(|t| *t == "autopilot/uav_state")
@@ -359,7 +359,7 @@ fn the_recorder_rotates_files_by_age_and_loses_nothing_between_them() {
     // Stopped once it has taken all 150, as its heartbeat counts them.
     let bus_beats = IpcBus::open(&vehicle, "test-counts").unwrap();
     let mut beats = bus_beats.subscriber(topics::HEARTBEAT).unwrap();
-    let taken = wait_for(Duration::from_secs(10), || {
+    let taken = wait_for(GIVE_UP, || {
         std::iter::from_fn(|| beats.try_recv().unwrap())
             .any(|b| b.header.source.as_str() == "recorder" && b.counters.received >= 150)
             .then_some(())

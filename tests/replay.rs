@@ -72,7 +72,7 @@ fn record_fusion(dir: &std::path::Path) -> std::path::PathBuf {
     }
     // Fusion has taken the last observation once its tracks say so; the recorder has them all
     // once it has the tracks that followed.
-    let taken = wait_for(Duration::from_secs(10), || {
+    let taken = wait_for(GIVE_UP, || {
         std::iter::from_fn(|| tracks.try_recv().unwrap())
             .any(|t| t.observations_taken == k)
             .then_some(())

@@ -57,10 +57,7 @@ fn a_pymavlink_ground_station_flies_the_simulator_and_the_camera_streams_frames(
 
     // Frames while the ground station works: 640x480 BGR at the camera's 15 Hz, stamped with
     // increasing exposure times, the target's red somewhere in most of them.
-    wait_for(Duration::from_secs(20), || {
-        frames.try_recv_with(|_, _| ()).unwrap()
-    })
-    .expect("a first frame");
+    wait_for(GIVE_UP, || frames.try_recv_with(|_, _| ()).unwrap()).expect("a first frame");
     let start = Instant::now();
     let (mut count, mut last_stamp, mut with_target) = (0u32, 0u64, 0u32);
     while start.elapsed() < Duration::from_secs(4) {
@@ -186,10 +183,8 @@ fn a_world_on_a_port_another_client_holds_says_so_then_follows_once_it_is_free()
         Some(&vehicle_half),
     );
     // Someone else (a bridge on the wrong port, say) takes it first, and is served.
-    let mut squatter = wait_for(Duration::from_secs(20), || {
-        std::net::TcpStream::connect(&address).ok()
-    })
-    .expect("the vehicle half's second port");
+    let mut squatter = wait_for(GIVE_UP, || std::net::TcpStream::connect(&address).ok())
+        .expect("the vehicle half's second port");
     squatter
         .set_read_timeout(Some(Duration::from_secs(5)))
         .unwrap();

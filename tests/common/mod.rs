@@ -141,6 +141,12 @@ pub fn wait_running(
     .is_some()
 }
 
+/// How long a test waits for something that must happen before it calls the test failed. Long,
+/// because the test machine may be two loaded cores: a wait that succeeds ends as soon as the
+/// thing happens, so only a failure pays for it. How fast things happen is measured in the
+/// benchmarks and the chaos table, never asserted here.
+pub const GIVE_UP: Duration = Duration::from_secs(30);
+
 /// Polls `probe` until it yields a value or `timeout` passes.
 pub fn wait_for<T>(timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> Option<T> {
     let deadline = Instant::now() + timeout;

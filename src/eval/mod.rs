@@ -1,9 +1,11 @@
 //! `trackdrop eval ...`: the evaluations of the lab (`trackdrop-lab`) whose figures
 //! docs/results.md reports, printed as tables or JSON.
 
+use std::num::NonZeroUsize;
 use std::path::PathBuf;
 
 use serde::Serialize;
+use trackdrop_lab::parallel::Threads;
 use trackdrop_lab::{ballistics, drops, fusion, gimbal};
 use trackdrop_sim::scenario::Scenario;
 
@@ -47,6 +49,10 @@ pub enum EvalCommand {
         scenario: PathBuf,
         #[arg(long, default_value_t = 200)]
         runs: u64,
+        /// Threads to spread the runs over (default: one per core); the figures are the same
+        /// whatever the count.
+        #[arg(long)]
+        threads: Option<NonZeroUsize>,
         /// Folder for the plot.
         #[arg(long, default_value = "docs/results")]
         out: PathBuf,
@@ -74,12 +80,14 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Drops {
             scenario,
             runs,
+            threads,
             out,
             json,
         } => {
             let scenario = Scenario::load(&scenario)?;
+            let threads = threads.map_or_else(Threads::all_cores, Threads::new);
             let bar = indicatif::ProgressBar::new(runs);
-            let report = drops::evaluate(&scenario, runs, &out, &mut || bar.inc(1));
+            let report = drops::evaluate(&scenario, runs, threads, &out, &|| bar.inc(1));
             bar.finish_and_clear();
             print(&report?, json)
         }

@@ -5,6 +5,7 @@
 
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use ed25519_dalek::SigningKey;
@@ -23,11 +24,13 @@ use trackdrop_messages::{
 };
 use trackdrop_planning::decision::{Inputs, Planner, PlannerConfig};
 use trackdrop_pointing::{Pointing, PointingConfig};
+use trackdrop_render::{one_thread_per_call, GroundTexture, SimCamera};
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::World;
 
+use crate::parallel::{map_runs, Threads};
 use crate::plot::{create_folder, line_chart, Series};
 use crate::sensing::{ns, Sensing};
 use crate::LabError;
@@ -118,7 +121,12 @@ fn fly(
     }
 }
 
-fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> Result<Ending, LabError> {
+fn engagement(
+    scenario: &Scenario,
+    ground: &Arc<GroundTexture>,
+    seed: u64,
+    limit_s: f64,
+) -> Result<Ending, LabError> {
     let scenario = Scenario {
         seed,
         ..scenario.clone()
@@ -126,7 +134,7 @@ fn engagement(scenario: &Scenario, seed: u64, limit_s: f64) -> Result<Ending, La
     let s = &scenario;
     let mut world = World::new(s.world.clone(), seed);
     let mut autopilot = Autopilot::new(s.airborne_at_start());
-    let mut sensing = Sensing::new(s)?;
+    let mut sensing = Sensing::with_ground(s, Arc::clone(ground))?;
     let mut tracker = Tracker::new(
         TrackerConfig::default(),
         FilterSpec::Kf {
@@ -226,6 +234,8 @@ pub struct DropsReport {
     /// The seed of the first run; run `i` has `seed + i`.
     pub seed: u64,
     pub runs: u64,
+    /// The threads the runs were spread over; the figures do not depend on it.
+    pub threads: usize,
     pub released: usize,
     /// Of the runs that released.
     #[serde(flatten)]
@@ -241,26 +251,38 @@ pub struct DropsReport {
 pub const CEP50_GOAL_M: f64 = 0.5;
 pub const R95_GOAL_M: f64 = 1.0;
 
-/// `runs` engagements of `scenario`, seeds counting up from its own; calls `progress` after
-/// each, and draws the impacts into `out`.
+/// `runs` engagements of `scenario`, seeds counting up from its own, over `threads`; calls
+/// `progress` after each, and draws the impacts into `out`. Each run depends on its seed
+/// alone, so the report is the same whatever `threads` is. The runs fly over one field, the
+/// scenario's own (the texture its seed generates, as the SIL renders it); everything else
+/// (wind, noise, target, sensors) is drawn per run.
 pub fn evaluate(
     scenario: &Scenario,
     runs: u64,
+    threads: Threads,
     out: &Path,
-    progress: &mut dyn FnMut(),
+    progress: &(dyn Fn() + Sync),
 ) -> Result<DropsReport, LabError> {
     if runs == 0 {
         return Err(LabError::NoRuns);
     }
     let started = Instant::now();
-    let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
     let limit_s = scenario.duration_s.min(45.0);
-    for run in 0..runs {
-        match engagement(scenario, scenario.seed + run, limit_s).map_err(|source| {
-            LabError::Run {
-                run,
-                source: Box::new(source),
-            }
+    let ground = SimCamera::ground_of(scenario)?;
+    if threads.count() > 1 {
+        one_thread_per_call()?;
+    }
+    let endings = map_runs(
+        runs as usize,
+        threads,
+        |run| engagement(scenario, &ground, scenario.seed + run as u64, limit_s),
+        progress,
+    );
+    let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
+    for (run, ending) in (0..).zip(endings) {
+        match ending.map_err(|source| LabError::Run {
+            run,
+            source: Box::new(source),
         })? {
             Ending::Landed { miss_m, offset } => impacts.push((miss_m, offset)),
             Ending::NoRelease(why) => match refusals.iter_mut().find(|(r, _)| *r == why) {
@@ -268,7 +290,6 @@ pub fn evaluate(
                 None => refusals.push((why, 1)),
             },
         }
-        progress();
     }
     let wall_s = started.elapsed().as_secs_f64();
     let plot = if impacts.is_empty() {
@@ -280,6 +301,7 @@ pub fn evaluate(
         scenario: scenario.name.clone(),
         seed: scenario.seed,
         runs,
+        threads: threads.count(),
         released: impacts.len(),
         spread: Spread::of(&impacts),
         refusals,
@@ -353,8 +375,9 @@ impl fmt::Display for DropsReport {
         }
         writeln!(
             f,
-            "wall              {:.1} s ({:.2} s per engagement)",
+            "wall              {:.1} s on {} threads ({:.2} s per engagement)",
             self.wall_s,
+            self.threads,
             self.wall_s / self.runs as f64
         )?;
         if let Some(plot) = &self.plot {
@@ -413,15 +436,52 @@ mod tests {
         assert_eq!((authorizer.accepted(), operator.nonce), (2, 2));
     }
 
-    #[test]
-    fn a_campaign_of_no_runs_is_refused() {
-        let scenario = Scenario::load(Path::new(concat!(
+    fn drop_20m() -> Scenario {
+        Scenario::load(Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../deploy/scenarios/drop-20m.toml"
         )))
-        .unwrap();
+        .unwrap()
+    }
+
+    /// The first 1.5 s of an engagement's sensing (world, rendered frames, detector, locator).
+    fn first_observations(scenario: &Scenario, seed: u64) -> Vec<Observation> {
+        let s = Scenario {
+            seed,
+            ..scenario.clone()
+        };
+        let mut world = World::new(s.world.clone(), seed);
+        let mut autopilot = Autopilot::new(s.airborne_at_start());
+        let mut sensing = Sensing::new(&s).unwrap();
+        let mut seen = Vec::new();
+        while world.time_s() < 1.5 {
+            seen.extend(sensing.step(&mut world).unwrap().observations);
+            let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
+            world.step(s.step_s, &commands);
+        }
+        seen
+    }
+
+    #[test]
+    fn runs_side_by_side_sense_exactly_what_they_sense_one_after_the_other() {
+        // Nothing is shared between runs, OpenCV's state included, so threads change nothing.
+        let scenario = drop_20m();
+        let sense = |i: usize| first_observations(&scenario, 40 + i as u64);
+        let alone = map_runs(2, Threads::ONE, sense, &|| {});
+        let two = Threads::new(std::num::NonZeroUsize::new(2).unwrap());
+        let side_by_side = map_runs(2, two, sense, &|| {});
+        assert!(alone.iter().all(|seen| seen.len() > 5), "{alone:?}");
+        // Bit for bit, NaN (the unset geodetic fields) included: Debug prints every f64 exactly.
+        let bits = |runs: &[Vec<Observation>]| format!("{runs:?}");
+        assert_ne!(bits(&alone[..1]), bits(&alone[1..]), "two seeds sensed the same");
+        assert_eq!(bits(&side_by_side), bits(&alone));
+    }
+
+    #[test]
+    fn a_campaign_of_no_runs_is_refused() {
+        let scenario = drop_20m();
         let out = tempfile::tempdir().unwrap();
-        let error = evaluate(&scenario, 0, out.path(), &mut || {}).unwrap_err();
+        let error = evaluate(&scenario, 0, Threads::ONE, out.path(), &|| {}).unwrap_err();
         assert!(matches!(error, LabError::NoRuns), "{error}");
     }
 }

@@ -7,13 +7,14 @@
 //! - [`fusion`]: the paper's 5.1 protocol (error model, Tab. 3) on simulated and rendered
 //!   observations.
 //! - [`drops`]: Monte Carlo of whole engagements in-process, with the library code the
-//!   services run.
+//!   services run, over the cores ([`parallel`]).
 
 pub mod ballistics;
 pub mod drops;
 mod error;
 pub mod fusion;
 pub mod gimbal;
+pub mod parallel;
 mod plot;
 pub mod rendered;
 pub mod sensing;

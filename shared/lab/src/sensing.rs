@@ -5,11 +5,12 @@
 //! `eval fusion` scores them against the truth. Only the bus and MAVLink are left out.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use trackdrop_geolocation::{LocateConfig, Locator};
 use trackdrop_messages::{Detections, GimbalState, Observation, UavState};
 use trackdrop_perception::ColourDetector;
-use trackdrop_render::SimCamera;
+use trackdrop_render::{GroundTexture, SimCamera};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::world::World;
 
@@ -55,8 +56,13 @@ pub struct Sensing {
 
 impl Sensing {
     pub fn new(scenario: &Scenario) -> Result<Self, LabError> {
+        Self::with_ground(scenario, SimCamera::ground_of(scenario)?)
+    }
+
+    /// Sensing over a ground texture shared with other runs.
+    pub fn with_ground(scenario: &Scenario, ground: Arc<GroundTexture>) -> Result<Self, LabError> {
         Ok(Self {
-            camera: SimCamera::new(scenario)?,
+            camera: SimCamera::with_ground(scenario, ground)?,
             camera_latency_s: scenario.camera.latency_s,
             detector: ColourDetector::default(),
             locator: Locator::new(&LocateConfig::default(), trackdrop_config::read_text)?,

@@ -5,12 +5,17 @@
 //! (`warp_perspective`); the sky above the horizon is painted over; targets and distractors are
 //! coloured footprints projected with the same pinhole the geolocator inverts; lens distortion
 //! is one `remap` of the ideal image; motion blur is a line kernel as long as the image moves
-//! during the exposure; sensor noise comes from a per-frame seeded OpenCV RNG, so the same scene
-//! and seed give the same bytes.
+//! during the exposure; sensor noise is a window of a noise field four frames large, drawn once
+//! from the seed, at an offset drawn per frame, so the same scene and seed give the same bytes.
+//! Every pixel's noise is still Gaussian and independent of its neighbours', and two frames
+//! share a pixel's noise only when their offsets coincide (about one pair in 300,000 at VGA),
+//! for a fraction of the cost of drawing each frame's anew (a quarter of an engagement's time).
 
 mod blur;
 mod sim_camera;
 mod texture;
+
+use std::sync::Arc;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use opencv::core::{self, Mat, Point, Scalar, Size, Vector, CV_16SC3, CV_32FC2, CV_8UC3};
@@ -49,22 +54,32 @@ pub struct RenderSettings {
     pub exposure_s: f64,
     /// One-sigma sensor noise in grey levels.
     pub noise_sigma: f64,
-    /// Seeds the texture and, with the frame index, each frame's noise.
+    /// Seeds the noise and, unless the ground is given, the texture.
     pub seed: u64,
 }
 
 const SKY_BGR: [u8; 3] = [235, 206, 160];
 
+/// Has OpenCV run each call on its calling thread alone, for the whole process: for campaigns
+/// that already keep every core busy with a run each, where OpenCV's own pool only contends
+/// with them (200 drops 8% faster on two cores). The pixels are the same either way.
+pub fn one_thread_per_call() -> Result<(), RenderError> {
+    core::set_num_threads(1)?;
+    Ok(())
+}
+
 pub struct Renderer {
     geolocator: Geolocator,
     ground_down_m: f64,
-    texture: GroundTexture,
+    texture: Arc<GroundTexture>,
     settings: RenderSettings,
     /// For each output pixel, the ideal-pinhole pixel it shows (distorted cameras only).
     distortion_map: Option<Mat>,
     ideal: Mat,
     blurred: Mat,
-    noise: Mat,
+    /// Twice the frame's size each way, drawn on first use; each frame adds a window of it.
+    noise_field: Mat,
+    noisy: Mat,
 }
 
 fn scalar(bgr: [u8; 3]) -> Scalar {
@@ -72,11 +87,24 @@ fn scalar(bgr: [u8; 3]) -> Scalar {
 }
 
 impl Renderer {
+    /// A renderer over the ground texture of `settings.seed`.
     pub fn new(
         camera: CameraModel,
         mount: Mount,
         ground_down_m: f64,
         settings: RenderSettings,
+    ) -> Result<Self, RenderError> {
+        let texture = Arc::new(GroundTexture::generate(settings.seed)?);
+        Self::with_ground(camera, mount, ground_down_m, settings, texture)
+    }
+
+    /// A renderer over a texture others share (a campaign's runs over one field).
+    pub fn with_ground(
+        camera: CameraModel,
+        mount: Mount,
+        ground_down_m: f64,
+        settings: RenderSettings,
+        texture: Arc<GroundTexture>,
     ) -> Result<Self, RenderError> {
         let distortion_map = if camera.distortion == Default::default() {
             None
@@ -93,12 +121,13 @@ impl Renderer {
                 horizon_margin_rad: 0.0,
             },
             ground_down_m,
-            texture: GroundTexture::generate(settings.seed)?,
+            texture,
             settings,
             distortion_map,
             ideal: Mat::default(),
             blurred: Mat::default(),
-            noise: Mat::default(),
+            noise_field: Mat::default(),
+            noisy: Mat::default(),
         })
     }
 
@@ -292,33 +321,38 @@ impl Renderer {
             return Ok(());
         }
         let size = self.blurred.size()?;
-        if self.noise.size()? != size {
-            self.noise = Mat::new_size_with_default(size, CV_16SC3, Scalar::default())?;
+        let field = Size::new(2 * size.width, 2 * size.height);
+        if self.noise_field.size()? != field {
+            self.noise_field = Mat::new_size_with_default(field, CV_16SC3, Scalar::default())?;
+            core::RNG::new(frame_seed(self.settings.seed, u64::MAX))?.fill(
+                &mut self.noise_field,
+                core::RNG_NORMAL,
+                &Scalar::all(0.0),
+                &Scalar::all(self.settings.noise_sigma),
+                false,
+            )?;
         }
-        let mut rng = core::RNG::new(frame_seed(self.settings.seed, frame_index))?;
-        let sigma = self.settings.noise_sigma;
-        rng.fill(
-            &mut self.noise,
-            core::RNG_NORMAL,
-            &Scalar::all(0.0),
-            &Scalar::all(sigma),
-            false,
-        )?;
-        let mut noisy = Mat::default();
+        let offset = frame_seed(self.settings.seed, frame_index);
+        let window = core::Rect::new(
+            (offset % size.width as u64) as i32,
+            ((offset >> 32) % size.height as u64) as i32,
+            size.width,
+            size.height,
+        );
         core::add(
             &self.blurred,
-            &self.noise,
-            &mut noisy,
+            &Mat::roi(&self.noise_field, window)?,
+            &mut self.noisy,
             &core::no_array(),
             CV_8UC3,
         )?;
-        self.blurred = noisy;
+        std::mem::swap(&mut self.blurred, &mut self.noisy);
         Ok(())
     }
 }
 
-/// One RNG state per frame, mixed from the run seed (splitmix64), never 0 (OpenCV would
-/// replace it).
+/// One number per frame, mixed from the run seed (splitmix64), never 0 (OpenCV would replace
+/// it as an RNG state).
 fn frame_seed(seed: u64, frame_index: u64) -> u64 {
     let mut z = seed ^ frame_index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);

@@ -2,12 +2,14 @@
 //! ideal pinhole or a calibration file), the exposure schedule, and the scene at each
 //! exposure: the target's footprint at its heading and the distractors.
 
+use std::sync::Arc;
+
 use opencv::core::Mat;
 use trackdrop_geometry::{calibration, CameraModel, Pose};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::scene::Scene;
 
-use crate::{Patch, RenderError, RenderSettings, Renderer};
+use crate::{GroundTexture, Patch, RenderError, RenderSettings, Renderer};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimCameraError {
@@ -27,7 +29,22 @@ pub struct SimCamera {
 }
 
 impl SimCamera {
+    /// The camera of `scenario`, over the ground its seed generates.
     pub fn new(scenario: &Scenario) -> Result<Self, SimCameraError> {
+        Self::with_ground(scenario, Self::ground_of(scenario)?)
+    }
+
+    /// The ground texture `new` would render `scenario` over, to share between cameras.
+    pub fn ground_of(scenario: &Scenario) -> Result<Arc<GroundTexture>, SimCameraError> {
+        let texture = GroundTexture::generate(scenario.seed).map_err(RenderError::from)?;
+        Ok(Arc::new(texture))
+    }
+
+    /// The camera of `scenario` over `ground`, its noise still from the scenario's seed.
+    pub fn with_ground(
+        scenario: &Scenario,
+        ground: Arc<GroundTexture>,
+    ) -> Result<Self, SimCameraError> {
         let spec = &scenario.camera;
         let size = (spec.width_px, spec.height_px);
         let camera = match &spec.calibration {
@@ -35,7 +52,7 @@ impl SimCamera {
             Some(path) => calibration::from_file(path, Some(size), trackdrop_config::read_text)?,
             None => CameraModel::ideal(spec.focal_px, size.0, size.1)?,
         };
-        let renderer = Renderer::new(
+        let renderer = Renderer::with_ground(
             camera,
             scenario.world.mount,
             scenario.world.ground_down_m,
@@ -44,6 +61,7 @@ impl SimCamera {
                 noise_sigma: spec.noise_sigma,
                 seed: scenario.seed,
             },
+            ground,
         )?;
         Ok(Self {
             renderer,

@@ -1,5 +1,8 @@
 //! `eval gimbal`: the paper's 5.2 scenarios on the tracking plane for the damped Jacobian, the
 //! undamped pseudo-inverse and PD angle tracking, with plots of the paths and the yaw rates.
+//! The damped Jacobian is evaluated as the vehicle flies it (the gimbal service's defaults,
+//! `PointingConfig`, which no shipped deploy overrides) and with the smaller lambda and V_max
+//! this evaluation used before; the paper gives no values for either.
 
 use std::fmt;
 use std::path::Path;
@@ -12,6 +15,8 @@ use trackdrop_control::scenario::{
 use trackdrop_control::{
     ControllerKind, DampedJacobian, GimbalJoints, PdAngle, ServoModel, TrackingPlane,
 };
+
+use trackdrop_pointing::PointingConfig;
 
 use crate::plot::{create_folder, line_chart, Series};
 use crate::LabError;
@@ -28,13 +33,17 @@ const SETTLE_S: f64 = 2.0;
 
 fn controllers() -> Vec<(&'static str, ControllerKind)> {
     let damped = DampedJacobian {
-        kp_per_s: 2.0,
+        max_rate_rad_s: MAX_RATE_RAD_S,
+        ..PointingConfig::default().controller
+    };
+    let tighter = DampedJacobian {
         max_speed_m_s: 5.0,
         damping_m: 0.5,
-        max_rate_rad_s: MAX_RATE_RAD_S,
+        ..damped
     };
     vec![
-        ("damped-jacobian", ControllerKind::DampedJacobian(damped)),
+        ("damped-flown", ControllerKind::DampedJacobian(damped)),
+        ("damped-l0.5-v5", ControllerKind::DampedJacobian(tighter)),
         (
             "pseudo-inverse",
             ControllerKind::DampedJacobian(damped.undamped()),
@@ -190,6 +199,12 @@ impl fmt::Display for GimbalReport {
             "Paper 5.2 on the tracking plane: L = {} m, dt = {DT_S} s, w_max = {MAX_RATE_RAD_S} rad/s, {DURATION_S} s,",
             PLANE.distance_m
         )?;
+        let flown = PointingConfig::default().controller;
+        writeln!(
+            f,
+            "the damped Jacobian as flown: lambda = {} m, V_max = {} m/s, kp = {} /s;",
+            flown.damping_m, flown.max_speed_m_s, flown.kp_per_s
+        )?;
         writeln!(
             f,
             "gimbal starting at nadir; errors after {SETTLE_S} s. Plots in {}.\n",
@@ -226,7 +241,7 @@ mod tests {
     fn the_damped_jacobian_tracks_through_nadir_without_the_pseudo_inverses_chatter() {
         let out = tempfile::tempdir().unwrap();
         let report = evaluate(out.path()).unwrap();
-        assert_eq!(report.rows.len(), 9);
+        assert_eq!(report.rows.len(), 12);
         let row = |scenario, controller| {
             &report
                 .rows
@@ -236,7 +251,7 @@ mod tests {
                 .metrics
         };
         let (damped, undamped) = (
-            row("line-through-nadir", "damped-jacobian"),
+            row("line-through-nadir", "damped-flown"),
             row("line-through-nadir", "pseudo-inverse"),
         );
         // Paper 5.2: through the singularity the damping keeps the error down and the rate

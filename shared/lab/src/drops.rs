@@ -473,7 +473,11 @@ mod tests {
         assert!(alone.iter().all(|seen| seen.len() > 5), "{alone:?}");
         // Bit for bit, NaN (the unset geodetic fields) included: Debug prints every f64 exactly.
         let bits = |runs: &[Vec<Observation>]| format!("{runs:?}");
-        assert_ne!(bits(&alone[..1]), bits(&alone[1..]), "two seeds sensed the same");
+        assert_ne!(
+            bits(&alone[..1]),
+            bits(&alone[1..]),
+            "two seeds sensed the same"
+        );
         assert_eq!(bits(&side_by_side), bits(&alone));
     }
 

@@ -7,7 +7,7 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use trackdrop_geolocation::{LocateConfig, Locator};
+use trackdrop_geolocation::{CameraConfig, LocateConfig, Locator};
 use trackdrop_messages::{Detections, GimbalState, Observation, UavState};
 use trackdrop_perception::ColourDetector;
 use trackdrop_render::{GroundTexture, SimCamera};
@@ -19,6 +19,23 @@ use crate::LabError;
 /// Bus time of simulated time `t_s`: one second in, so that no stamp is zero.
 pub fn ns(t_s: f64) -> u64 {
     (t_s * 1e9) as u64 + 1_000_000_000
+}
+
+/// The geolocator as the scenario's vehicle would be configured: its camera (the calibration
+/// file, or the ideal pinhole), its gimbal mount and its ground.
+pub fn locate_config(scenario: &Scenario) -> LocateConfig {
+    let camera = &scenario.camera;
+    LocateConfig {
+        camera: CameraConfig {
+            calibration: camera.calibration.clone(),
+            width_px: camera.width_px,
+            height_px: camera.height_px,
+            focal_px: camera.focal_px,
+        },
+        mount: scenario.world.mount,
+        ground_down_m: scenario.world.ground_down_m,
+        ..LocateConfig::default()
+    }
 }
 
 /// The next item on its way that has arrived by `t_s`.
@@ -65,7 +82,7 @@ impl Sensing {
             camera: SimCamera::with_ground(scenario, ground)?,
             camera_latency_s: scenario.camera.latency_s,
             detector: ColourDetector::default(),
-            locator: Locator::new(&LocateConfig::default(), trackdrop_config::read_text)?,
+            locator: Locator::new(&locate_config(scenario), trackdrop_config::read_text)?,
             // The autopilot bridge's 50 Hz.
             state_every: ((0.02 / scenario.step_s).round() as u64).max(1),
             steps: 0,
@@ -143,5 +160,55 @@ impl Sensing {
             exposed,
             observations,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use trackdrop_sim::autopilot::Autopilot;
+
+    use super::*;
+
+    /// The horizontal distance of each observation from the true target, over the first 2 s.
+    fn misses_m(scenario: &Scenario) -> Vec<f64> {
+        let mut world = World::new(scenario.world.clone(), scenario.seed);
+        let mut autopilot = Autopilot::new(scenario.airborne_at_start());
+        let mut sensing = Sensing::new(scenario).unwrap();
+        let mut misses = Vec::new();
+        while world.time_s() < 2.0 {
+            let target = world.truth().target_ned_m;
+            for o in sensing.step(&mut world).unwrap().observations {
+                let d = nalgebra::Vector2::new(o.point_ned_m[0], o.point_ned_m[1]) - target.xy();
+                misses.push(d.norm());
+            }
+            let commands = autopilot.commands(&world, &scenario.mission, &scenario.gimbal_script);
+            world.step(scenario.step_s, &commands);
+        }
+        misses
+    }
+
+    #[test]
+    fn the_locator_takes_the_scenarios_mount_not_a_default_one() {
+        let level = Scenario::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/drop-20m.toml"
+        )))
+        .unwrap();
+        // The gimbal's base pitched 5 degrees on the airframe: a locator with a level mount
+        // would put the target metres off along the slant ray.
+        let mut pitched = level.clone();
+        pitched.world.mount.body_from_base =
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 5f64.to_radians(), 0.0);
+        let mean = |misses: Vec<f64>| {
+            assert!(misses.len() > 5, "{misses:?}");
+            misses.iter().sum::<f64>() / misses.len() as f64
+        };
+        let (level_m, pitched_m) = (mean(misses_m(&level)), mean(misses_m(&pitched)));
+        assert!(
+            pitched_m < level_m + 0.5,
+            "pitched mount {pitched_m} m from the target, level {level_m} m"
+        );
     }
 }

@@ -5,6 +5,7 @@ use std::num::NonZeroUsize;
 use std::path::PathBuf;
 
 use serde::Serialize;
+use trackdrop_lab::inputs::InputErrors;
 use trackdrop_lab::parallel::Threads;
 use trackdrop_lab::{ballistics, drops, fusion, gimbal};
 use trackdrop_sim::scenario::Scenario;
@@ -49,6 +50,11 @@ pub enum EvalCommand {
         scenario: PathBuf,
         #[arg(long, default_value_t = 200)]
         runs: u64,
+        /// What the planner and the hardware get: `realistic` (a wind estimate 0.5 m/s off,
+        /// drag 10% off, the gripper 10 ms off, 1% of frames lost, the camera's jitter) or
+        /// `oracle` (the true wind and drag, an exact gripper, every frame).
+        #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
+        inputs: Inputs,
         /// Threads to spread the runs over (default: one per core); the figures are the same
         /// whatever the count.
         #[arg(long)]
@@ -59,6 +65,12 @@ pub enum EvalCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Inputs {
+    Realistic,
+    Oracle,
 }
 
 pub fn run(command: EvalCommand) -> anyhow::Result<()> {
@@ -80,14 +92,19 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Drops {
             scenario,
             runs,
+            inputs,
             threads,
             out,
             json,
         } => {
             let scenario = Scenario::load(&scenario)?;
             let threads = threads.map_or_else(Threads::all_cores, Threads::new);
+            let inputs = match inputs {
+                Inputs::Realistic => InputErrors::REALISTIC,
+                Inputs::Oracle => InputErrors::ORACLE,
+            };
             let bar = indicatif::ProgressBar::new(runs);
-            let report = drops::evaluate(&scenario, runs, threads, &out, &|| bar.inc(1));
+            let report = drops::evaluate(&scenario, runs, &inputs, threads, &out, &|| bar.inc(1));
             bar.finish_and_clear();
             print(&report?, json)
         }

@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::release::ReleaseProblem;
-use crate::{Drag, Environment};
+use crate::Environment;
 
 /// One-sigma uncertainties of the inputs of a release, all independent.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -109,16 +109,9 @@ pub fn dispersion(
         let n = n3();
         truth.uav_position_ned_m.z += n.x * uncertainty.height_sigma_m;
         truth.latency_s = (truth.latency_s + n.y * uncertainty.latency_sigma_s).max(0.0);
-        let scale = (1.0 + n.z * uncertainty.drag_sigma_fraction).max(0.0);
-        world.drag = match world.drag {
-            Drag::None => Drag::None,
-            Drag::Linear { k_per_s } => Drag::Linear {
-                k_per_s: k_per_s * scale,
-            },
-            Drag::Quadratic { c_per_m } => Drag::Quadratic {
-                c_per_m: c_per_m * scale,
-            },
-        };
+        world.drag = world
+            .drag
+            .scaled((1.0 + n.z * uncertainty.drag_sigma_fraction).max(0.0));
         // A sample whose release would not fall (height error past the ground) is a miss as
         // large as the release altitude: it counts against the plan, never silently vanishes.
         match truth.outcome(&world, command_in_s) {
@@ -195,6 +188,7 @@ impl std::fmt::Display for Spread {
 mod tests {
     use super::*;
     use crate::release::{solve, Target};
+    use crate::Drag;
 
     fn problem() -> ReleaseProblem {
         ReleaseProblem {

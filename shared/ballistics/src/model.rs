@@ -15,6 +15,21 @@ pub enum Drag {
     Quadratic { c_per_m: f64 },
 }
 
+impl Drag {
+    /// The same model with its coefficient times `factor` (a payload of another shape or mass).
+    pub fn scaled(self, factor: f64) -> Self {
+        match self {
+            Drag::None => Drag::None,
+            Drag::Linear { k_per_s } => Drag::Linear {
+                k_per_s: k_per_s * factor,
+            },
+            Drag::Quadratic { c_per_m } => Drag::Quadratic {
+                c_per_m: c_per_m * factor,
+            },
+        }
+    }
+}
+
 /// The air the payload falls through.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -30,9 +30,10 @@ use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::World;
 
+use crate::inputs::{Drawn, InputErrors};
 use crate::parallel::{map_runs, Threads};
 use crate::plot::{create_folder, line_chart, Series};
-use crate::sensing::{ns, Sensing};
+use crate::sensing::{ns, FrameErrors, Sensing};
 use crate::LabError;
 
 /// How one engagement ended.
@@ -121,20 +122,41 @@ fn fly(
     }
 }
 
-fn engagement(
-    scenario: &Scenario,
-    ground: &Arc<GroundTexture>,
-    seed: u64,
+/// One campaign's common ground: the scenario, its field, the input errors and the time limit.
+struct Campaign<'a> {
+    scenario: &'a Scenario,
+    ground: Arc<GroundTexture>,
+    inputs: &'a InputErrors,
     limit_s: f64,
-) -> Result<Ending, LabError> {
-    let scenario = Scenario {
-        seed,
-        ..scenario.clone()
-    };
+}
+
+impl Campaign<'_> {
+    /// Run `seed`'s scenario, whose payload has the drawn drag, and the planner's config,
+    /// which knows the nominal drag and the estimated wind.
+    fn run(&self, drawn: &Drawn, seed: u64) -> (Scenario, PlannerConfig) {
+        let nominal_drag = self.scenario.world.payload_drag;
+        let mut scenario = Scenario {
+            seed,
+            ..self.scenario.clone()
+        };
+        scenario.world.payload_drag = nominal_drag.scaled(drawn.drag_factor);
+        let planner = PlannerConfig {
+            wind_ned_m_s: (scenario.world.wind.mean_ned_m_s + drawn.wind_error_ned_m_s).into(),
+            drag: nominal_drag,
+            ..Default::default()
+        };
+        (scenario, planner)
+    }
+}
+
+fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
+    let drawn = campaign.inputs.draw(seed);
+    let (scenario, planner_config) = campaign.run(&drawn, seed);
     let s = &scenario;
     let mut world = World::new(s.world.clone(), seed);
     let mut autopilot = Autopilot::new(s.airborne_at_start());
-    let mut sensing = Sensing::with_ground(s, Arc::clone(ground))?;
+    let frames = FrameErrors::of(s, campaign.inputs);
+    let mut sensing = Sensing::with_ground(s, Arc::clone(&campaign.ground), frames)?;
     let mut tracker = Tracker::new(
         TrackerConfig::default(),
         FilterSpec::Kf {
@@ -151,11 +173,7 @@ fn engagement(
             gimbal_device_id: 0,
         },
     );
-    let planner_config = PlannerConfig {
-        wind_ned_m_s: s.world.wind.mean_ned_m_s.into(),
-        ..Default::default()
-    };
-    let latency_s = planner_config.release_latency_s;
+    let gripper_s = (planner_config.release_latency_s + drawn.gripper_error_s).max(0.0);
     let mut release_at: Option<f64> = None;
     let mut planner = Planner::new(planner_config);
     let mut operator = Operator {
@@ -169,7 +187,7 @@ fn engagement(
     let mut last_refusal = RefusalReason::NoConfirmedTrack;
     let control_every = ((0.05 / s.step_s).round() as u64).max(1);
     let mut k = 0u64;
-    while world.time_s() < limit_s {
+    while world.time_s() < campaign.limit_s {
         let t = world.time_s();
         let now = ns(t);
         let observations = sensing.step(&mut world)?.observations;
@@ -206,10 +224,10 @@ fn engagement(
                 fly(&g, heading, now, &mut engagement, &mut autopilot, &world);
             }
             if decision.release.is_some() {
-                release_at.get_or_insert(t + latency_s);
+                release_at.get_or_insert(t + gripper_s);
             }
         }
-        // The gripper opens after the release latency the planner plans with.
+        // The gripper opens after its own delay, which the planner knows only as a nominal.
         if release_at.is_some_and(|at| t >= at) {
             let _ = autopilot.release(&mut world);
         }
@@ -234,6 +252,7 @@ pub struct DropsReport {
     /// The seed of the first run; run `i` has `seed + i`.
     pub seed: u64,
     pub runs: u64,
+    pub inputs: InputErrors,
     /// The threads the runs were spread over; the figures do not depend on it.
     pub threads: usize,
     pub released: usize,
@@ -259,6 +278,7 @@ pub const R95_GOAL_M: f64 = 1.0;
 pub fn evaluate(
     scenario: &Scenario,
     runs: u64,
+    inputs: &InputErrors,
     threads: Threads,
     out: &Path,
     progress: &(dyn Fn() + Sync),
@@ -267,15 +287,19 @@ pub fn evaluate(
         return Err(LabError::NoRuns);
     }
     let started = Instant::now();
-    let limit_s = scenario.duration_s.min(45.0);
-    let ground = SimCamera::ground_of(scenario)?;
+    let campaign = Campaign {
+        scenario,
+        ground: SimCamera::ground_of(scenario)?,
+        inputs,
+        limit_s: scenario.duration_s.min(45.0),
+    };
     if threads.count() > 1 {
         one_thread_per_call()?;
     }
     let endings = map_runs(
         runs as usize,
         threads,
-        |run| engagement(scenario, &ground, scenario.seed + run as u64, limit_s),
+        |run| engagement(&campaign, scenario.seed + run as u64),
         progress,
     );
     let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
@@ -301,6 +325,7 @@ pub fn evaluate(
         scenario: scenario.name.clone(),
         seed: scenario.seed,
         runs,
+        inputs: *inputs,
         threads: threads.count(),
         released: impacts.len(),
         spread: Spread::of(&impacts),
@@ -356,6 +381,17 @@ impl fmt::Display for DropsReport {
             f,
             "scenario          {} x {} seeds from {}",
             self.scenario, self.runs, self.seed
+        )?;
+        let i = &self.inputs;
+        writeln!(
+            f,
+            "inputs            {}: planner's wind +-{} m/s, drag +-{}%, gripper +-{} ms (1 sigma), >= {}% frames lost, camera jitter {}",
+            i.name,
+            i.wind_sigma_m_s,
+            i.drag_sigma_fraction * 100.0,
+            i.gripper_sigma_s * 1e3,
+            i.frame_drop_probability * 100.0,
+            if i.camera_jitter { "the scenario's" } else { "none" }
         )?;
         writeln!(
             f,
@@ -485,7 +521,15 @@ mod tests {
     fn a_campaign_of_no_runs_is_refused() {
         let scenario = drop_20m();
         let out = tempfile::tempdir().unwrap();
-        let error = evaluate(&scenario, 0, Threads::ONE, out.path(), &|| {}).unwrap_err();
+        let error = evaluate(
+            &scenario,
+            0,
+            &InputErrors::REALISTIC,
+            Threads::ONE,
+            out.path(),
+            &|| {},
+        )
+        .unwrap_err();
         assert!(matches!(error, LabError::NoRuns), "{error}");
     }
 }

@@ -14,6 +14,7 @@ pub mod drops;
 mod error;
 pub mod fusion;
 pub mod gimbal;
+pub mod inputs;
 pub mod parallel;
 mod plot;
 pub mod rendered;

@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 
 use opencv::core::Mat;
 use opencv::prelude::*;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use trackdrop_bus::{FramePublisher, Transport};
 use trackdrop_geometry::Pose;
@@ -59,7 +59,7 @@ impl<T: Transport> CameraOut<T> {
     /// The exposure due at `t_s`, unless the scenario drops it.
     pub fn exposure_due(&mut self, t_s: f64) -> Option<Exposure> {
         let index = self.camera.exposure_due(t_s)?;
-        let dropped = self.rng.gen_bool(self.spec.drop_probability);
+        let dropped = self.spec.loses_frame(&mut self.rng);
         (!dropped).then_some(Exposure { index, t_s })
     }
 
@@ -71,7 +71,7 @@ impl<T: Transport> CameraOut<T> {
             .render(scene, pose, exposure.index)
             .map_err(|e| RunError::Failed(format!("rendering failed: {e}")))?;
         let publish_at =
-            exposure.t_s + self.spec.latency_s + self.spec.jitter_s * self.rng.gen_range(0.0..=1.0);
+            exposure.t_s + self.spec.latency_s + self.spec.jitter_draw_s(&mut self.rng);
         self.pending.push_back((publish_at, exposure.t_s, image));
         Ok(())
     }

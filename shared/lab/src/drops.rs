@@ -33,7 +33,7 @@ use trackdrop_sim::world::World;
 use crate::inputs::{Drawn, InputErrors};
 use crate::parallel::{map_runs, Threads};
 use crate::plot::{create_folder, line_chart, Series};
-use crate::sensing::{ns, FrameErrors, Sensing};
+use crate::sensing::{ns, Sensing};
 use crate::LabError;
 
 /// How one engagement ended.
@@ -155,8 +155,7 @@ fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
     let s = &scenario;
     let mut world = World::new(s.world.clone(), seed);
     let mut autopilot = Autopilot::new(s.airborne_at_start());
-    let frames = FrameErrors::of(s, campaign.inputs);
-    let mut sensing = Sensing::with_ground(s, Arc::clone(&campaign.ground), frames)?;
+    let mut sensing = Sensing::with_ground(s, Arc::clone(&campaign.ground), campaign.inputs)?;
     let mut tracker = Tracker::new(
         TrackerConfig::default(),
         FilterSpec::Kf {

@@ -8,6 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::Serialize;
+use trackdrop_sim::scenario::CameraSpec;
 
 /// The error sources of one campaign, each with its size (one sigma unless said).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -44,6 +45,26 @@ impl InputErrors {
         frame_drop_probability: 0.01,
         camera_jitter: true,
     };
+
+    /// The scenario's camera as these inputs deliver its frames to the detector: losing at
+    /// least `frame_drop_probability` of them (none for inputs that honour neither loss nor
+    /// jitter) and jittering them only if `camera_jitter`.
+    pub fn camera(&self, spec: &CameraSpec) -> CameraSpec {
+        let lossy = self.camera_jitter || self.frame_drop_probability > 0.0;
+        CameraSpec {
+            drop_probability: if lossy {
+                spec.drop_probability.max(self.frame_drop_probability)
+            } else {
+                0.0
+            },
+            jitter_s: if self.camera_jitter {
+                spec.jitter_s
+            } else {
+                0.0
+            },
+            ..spec.clone()
+        }
+    }
 
     /// One run's draws, from a stream of its own so that the world's draws are those of the
     /// oracle run with the same seed.

@@ -7,52 +7,17 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use trackdrop_geolocation::{CameraConfig, LocateConfig, Locator};
 use trackdrop_messages::{Detections, GimbalState, Observation, UavState};
 use trackdrop_perception::ColourDetector;
 use trackdrop_render::{GroundTexture, SimCamera};
-use trackdrop_sim::scenario::Scenario;
+use trackdrop_sim::scenario::{CameraSpec, Scenario};
 use trackdrop_sim::world::World;
 
 use crate::inputs::InputErrors;
 use crate::LabError;
-
-/// What happens to frames between the camera and the detector.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FrameErrors {
-    pub drop_probability: f64,
-    /// Each frame's latency is the camera's plus up to this much (uniform).
-    pub jitter_s: f64,
-}
-
-impl FrameErrors {
-    pub const NONE: Self = Self {
-        drop_probability: 0.0,
-        jitter_s: 0.0,
-    };
-
-    /// The scenario's camera under `inputs`: its jitter if they honour it, and the larger of
-    /// its drop probability and theirs.
-    pub fn of(scenario: &Scenario, inputs: &InputErrors) -> Self {
-        if inputs.camera_jitter || inputs.frame_drop_probability > 0.0 {
-            Self {
-                drop_probability: scenario
-                    .camera
-                    .drop_probability
-                    .max(inputs.frame_drop_probability),
-                jitter_s: if inputs.camera_jitter {
-                    scenario.camera.jitter_s
-                } else {
-                    0.0
-                },
-            }
-        } else {
-            Self::NONE
-        }
-    }
-}
 
 /// Bus time of simulated time `t_s`: one second in, so that no stamp is zero.
 pub fn ns(t_s: f64) -> u64 {
@@ -95,8 +60,8 @@ pub struct Sensed {
 
 pub struct Sensing {
     camera: SimCamera,
-    camera_latency_s: f64,
-    frame_errors: FrameErrors,
+    /// How the frames reach the detector: their latency, jitter and losses.
+    delivery: CameraSpec,
     /// Draws the frame losses and jitters, on a stream of the run's seed of its own.
     frame_rng: ChaCha8Rng,
     detector: ColourDetector,
@@ -115,21 +80,22 @@ pub struct Sensing {
 impl Sensing {
     /// Every frame reaches the detector after the camera's latency.
     pub fn new(scenario: &Scenario) -> Result<Self, LabError> {
-        Self::with_ground(scenario, SimCamera::ground_of(scenario)?, FrameErrors::NONE)
+        let ground = SimCamera::ground_of(scenario)?;
+        Self::with_ground(scenario, ground, &InputErrors::ORACLE)
     }
 
-    /// Sensing over a ground texture shared with other runs, its frames subject to `frames`.
+    /// Sensing over a ground texture shared with other runs, its frames delivered as `inputs`
+    /// say.
     pub fn with_ground(
         scenario: &Scenario,
         ground: Arc<GroundTexture>,
-        frames: FrameErrors,
+        inputs: &InputErrors,
     ) -> Result<Self, LabError> {
         let mut frame_rng = ChaCha8Rng::seed_from_u64(scenario.seed);
         frame_rng.set_stream(12);
         Ok(Self {
             camera: SimCamera::with_ground(scenario, ground)?,
-            camera_latency_s: scenario.camera.latency_s,
-            frame_errors: frames,
+            delivery: inputs.camera(&scenario.camera),
             frame_rng,
             detector: ColourDetector::default(),
             locator: Locator::new(&locate_config(scenario), trackdrop_config::read_text)?,
@@ -183,8 +149,9 @@ impl Sensing {
             self.gimbal = Some(g);
         }
         let exposed = self.camera.exposure_due(t);
-        let lost = |rng: &mut ChaCha8Rng| rng.gen_bool(self.frame_errors.drop_probability);
-        if let Some(index) = exposed.filter(|_| !lost(&mut self.frame_rng)) {
+        let delivery = &self.delivery;
+        let rng = &mut self.frame_rng;
+        if let Some(index) = exposed.filter(|_| !delivery.loses_frame(rng)) {
             let image = self
                 .camera
                 .render(world.scene(), &world.true_pose(), index)?;
@@ -194,9 +161,8 @@ impl Sensing {
             };
             found.header.stamp_ns = now;
             trackdrop_perception::frame::keep_best(&mut found, &self.detector.detect(&image)?, 0.2);
-            let jitter_s = self.frame_errors.jitter_s * self.frame_rng.gen_range(0.0..=1.0);
-            self.frames
-                .push_back((t + self.camera_latency_s + jitter_s, found));
+            let arrival_s = t + delivery.latency_s + delivery.jitter_draw_s(rng);
+            self.frames.push_back((arrival_s, found));
         }
         while let Some(d) = pop_arrived(&mut self.frames, t) {
             self.locator.add_detections(d, now);

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::release::{solve, ReleaseProblem, Target as LinearTarget};
 use trackdrop_ballistics::Environment;
@@ -50,6 +51,18 @@ impl Default for CameraSpec {
             drop_probability: 0.0,
             noise_sigma: 2.0,
         }
+    }
+}
+
+impl CameraSpec {
+    /// Whether the way from the camera to the detector loses the next frame.
+    pub fn loses_frame(&self, rng: &mut impl Rng) -> bool {
+        rng.gen_bool(self.drop_probability)
+    }
+
+    /// A frame's delay beyond `latency_s`: up to `jitter_s`, uniform.
+    pub fn jitter_draw_s(&self, rng: &mut impl Rng) -> f64 {
+        self.jitter_s * rng.gen_range(0.0..=1.0)
     }
 }
 

@@ -427,6 +427,7 @@ mod tests {
     use trackdrop_authorization::Authorizer;
 
     use super::*;
+    use crate::sensing::tests::{drop_20m, sense};
 
     fn operator_and_authorizer() -> (Operator, Authorizer) {
         let key = SigningKey::from_bytes(&[5u8; 32]);
@@ -471,29 +472,14 @@ mod tests {
         assert_eq!((authorizer.accepted(), operator.nonce), (2, 2));
     }
 
-    fn drop_20m() -> Scenario {
-        Scenario::load(Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../deploy/scenarios/drop-20m.toml"
-        )))
-        .unwrap()
-    }
-
     /// The first 1.5 s of an engagement's sensing (world, rendered frames, detector, locator).
     fn first_observations(scenario: &Scenario, seed: u64) -> Vec<Observation> {
         let s = Scenario {
             seed,
             ..scenario.clone()
         };
-        let mut world = World::new(s.world.clone(), seed);
-        let mut autopilot = Autopilot::new(s.airborne_at_start());
-        let mut sensing = Sensing::new(&s).unwrap();
         let mut seen = Vec::new();
-        while world.time_s() < 1.5 {
-            seen.extend(sensing.step(&mut world).unwrap().observations);
-            let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
-            world.step(s.step_s, &commands);
-        }
+        sense(&s, 1.5, |_, observations| seen.extend(observations));
         seen
     }
 

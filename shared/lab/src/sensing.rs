@@ -183,38 +183,55 @@ impl Sensing {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use std::path::Path;
 
+    use nalgebra::Vector3;
     use trackdrop_sim::autopilot::Autopilot;
 
     use super::*;
 
-    /// The horizontal distance of each observation from the true target, over the first 2 s.
-    fn misses_m(scenario: &Scenario) -> Vec<f64> {
+    pub(crate) fn drop_20m() -> Scenario {
+        Scenario::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/drop-20m.toml"
+        )))
+        .unwrap()
+    }
+
+    /// The first `seconds` of `scenario`'s sensing, its mission flown by the simulated
+    /// autopilot: each step's observations, with where the target truly was at the step.
+    pub(crate) fn sense(
+        scenario: &Scenario,
+        seconds: f64,
+        mut seen: impl FnMut(Vector3<f64>, Vec<Observation>),
+    ) {
         let mut world = World::new(scenario.world.clone(), scenario.seed);
         let mut autopilot = Autopilot::new(scenario.airborne_at_start());
         let mut sensing = Sensing::new(scenario).unwrap();
-        let mut misses = Vec::new();
-        while world.time_s() < 2.0 {
+        while world.time_s() < seconds {
             let target = world.truth().target_ned_m;
-            for o in sensing.step(&mut world).unwrap().observations {
-                let d = nalgebra::Vector2::new(o.point_ned_m[0], o.point_ned_m[1]) - target.xy();
-                misses.push(d.norm());
-            }
+            seen(target, sensing.step(&mut world).unwrap().observations);
             let commands = autopilot.commands(&world, &scenario.mission, &scenario.gimbal_script);
             world.step(scenario.step_s, &commands);
         }
+    }
+
+    /// The horizontal distance of each observation from the true target, over the first 2 s.
+    fn misses_m(scenario: &Scenario) -> Vec<f64> {
+        let mut misses = Vec::new();
+        sense(scenario, 2.0, |target, observations| {
+            for o in observations {
+                let d = nalgebra::Vector2::new(o.point_ned_m[0], o.point_ned_m[1]) - target.xy();
+                misses.push(d.norm());
+            }
+        });
         misses
     }
 
     #[test]
     fn the_locator_takes_the_scenarios_mount_not_a_default_one() {
-        let level = Scenario::load(Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../deploy/scenarios/drop-20m.toml"
-        )))
-        .unwrap();
+        let level = drop_20m();
         // The gimbal's base pitched 5 degrees on the airframe: a locator with a level mount
         // would put the target metres off along the slant ray.
         let mut pitched = level.clone();

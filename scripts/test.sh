@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The test command: set up (idempotent), check formatting, build every target with clippy's lints
-# as errors, run every test, and check that the ground station builds on its own.
+# as errors (the ground station on its own too), and run every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Each stage's start, in seconds since the command began (docs/benchmarks.md reports them).
@@ -33,27 +33,29 @@ RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
 stage "build with lints"
-cargo build --workspace --all-targets --quiet
 if cargo tree -p trackdrop --no-default-features --features ground -e normal | grep -E ' (opencv|iceoryx2) v'; then
   echo "the ground build pulls in OpenCV or iceoryx2" >&2
   exit 1
 fi
+# The ground station and operator CLI on their own (neither OpenCV nor iceoryx2) first, then
+# the workspace: shared/workspace-hack gives both builds the same third-party features, so
+# the second reuses what the first compiled, and it leaves the full CLI in target/debug for
+# the tests.
+cargo build -p trackdrop --no-default-features --features ground --quiet
+stage "build of the workspace with lints"
+cargo build --workspace --all-targets --quiet
 finished "$python" python "setup.sh python (the tests' Python peers)"
 
-# Three stages at once, as their loads differ: the integration tests wait on processes, sockets
-# and the simulator's real time (about a third of one core), while the unit tests and the check
-# of the ground build (the ground station and operator CLI on their own, with neither OpenCV nor
-# iceoryx2: their own feature set, so their own target folder) compute. The integration binary
-# is run directly, as `cargo test` would run it, so that cargo's lock does not serialise them.
-stage "tests (unit, integration) and the ground build's check, side by side"
+# Two stages at once, as their loads differ: the integration tests wait on processes, sockets
+# and the simulator's real time (about a third of one core), while the unit tests compute. The
+# integration binary is run directly, as `cargo test` would run it, so that cargo's lock does
+# not serialise them.
+stage "tests (unit, integration) side by side"
 integration="$(cargo test -p trackdrop-tests --no-run --message-format=json 2>/dev/null |
   sed -n 's/.*"executable":"\([^"]*\)".*/\1/p')"
 [ -x "$integration" ] || { echo "test.sh: no integration test binary" >&2; exit 1; }
 (cd tests && "$integration") >"$logs/integration" 2>&1 &
 integration_tests=$!
-CARGO_TARGET_DIR=target/ground cargo check -p trackdrop --no-default-features --features ground \
-  --quiet >"$logs/ground" 2>&1 &
-ground=$!
 # A unit test's failure waits for the integration tests: their guards stop the processes they
 # started only when the tests end.
 unit=0
@@ -62,5 +64,4 @@ stage "unit and doc tests done"
 finished "$integration_tests" integration "the integration tests (trackdrop-tests)"
 cat "$logs/integration"
 [ "$unit" -eq 0 ] || { echo "test.sh: the unit or doc tests failed" >&2; exit 1; }
-finished "$ground" ground "the ground build (-p trackdrop --no-default-features --features ground)"
 stage "done"

@@ -51,8 +51,10 @@ finished "$python" python "setup.sh python (the tests' Python peers)"
 # integration binary is run directly, as `cargo test` would run it, so that cargo's lock does
 # not serialise them.
 stage "tests (unit, integration) side by side"
-integration="$(cargo test -p trackdrop-tests --no-run --message-format=json 2>/dev/null |
-  sed -n 's/.*"executable":"\([^"]*\)".*/\1/p')"
+# Asked of the whole workspace, as it was built: `-p trackdrop-tests` alone would resolve other
+# features and compile 45 units again.
+integration="$(cargo test --workspace --no-run --message-format=json 2>/dev/null |
+  grep '"name":"integration"' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p')"
 [ -x "$integration" ] || { echo "test.sh: no integration test binary" >&2; exit 1; }
 (cd tests && "$integration") >"$logs/integration" 2>&1 &
 integration_tests=$!

@@ -5,6 +5,7 @@ use std::num::NonZeroUsize;
 use std::path::PathBuf;
 
 use serde::Serialize;
+use trackdrop_lab::envelope::{self, Cell};
 use trackdrop_lab::inputs::InputErrors;
 use trackdrop_lab::parallel::Threads;
 use trackdrop_lab::{ballistics, drops, fusion, gimbal};
@@ -65,12 +66,42 @@ pub enum EvalCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Whole engagements over the operating envelope: release heights 15, 20, 30 and 40 m,
+    /// ten target motions (stopped; straight, turning and weaving at 1, 3 and 5 m/s) and mean
+    /// winds of 0, 3 and 6 m/s, 120 cells with fixed seeds each; per cell the release rate,
+    /// CEP50, R95, the planner's predicted CEP50 and the refusals, and a heat map per wind.
+    Envelope {
+        /// The layout every cell starts from (the UAV 40 m behind the target).
+        #[arg(long, default_value = "deploy/scenarios/drop-20m.toml")]
+        scenario: PathBuf,
+        /// Engagements per cell.
+        #[arg(long, default_value_t = 10)]
+        runs: u64,
+        #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
+        inputs: Inputs,
+        #[arg(long)]
+        threads: Option<NonZeroUsize>,
+        /// Folder for the heat maps.
+        #[arg(long, default_value = "docs/results")]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum Inputs {
     Realistic,
     Oracle,
+}
+
+impl Inputs {
+    fn errors(self) -> InputErrors {
+        match self {
+            Self::Realistic => InputErrors::REALISTIC,
+            Self::Oracle => InputErrors::ORACLE,
+        }
+    }
 }
 
 pub fn run(command: EvalCommand) -> anyhow::Result<()> {
@@ -99,12 +130,34 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         } => {
             let scenario = Scenario::load(&scenario)?;
             let threads = threads.map_or_else(Threads::all_cores, Threads::new);
-            let inputs = match inputs {
-                Inputs::Realistic => InputErrors::REALISTIC,
-                Inputs::Oracle => InputErrors::ORACLE,
-            };
             let bar = indicatif::ProgressBar::new(runs);
-            let report = drops::evaluate(&scenario, runs, &inputs, threads, &out, &|| bar.inc(1));
+            let report = drops::evaluate(&scenario, runs, &inputs.errors(), threads, &out, &|| {
+                bar.inc(1)
+            });
+            bar.finish_and_clear();
+            print(&report?, json)
+        }
+        EvalCommand::Envelope {
+            scenario,
+            runs,
+            inputs,
+            threads,
+            out,
+            json,
+        } => {
+            let scenario = Scenario::load(&scenario)?;
+            let threads = threads.map_or_else(Threads::all_cores, Threads::new);
+            let cells = Cell::all();
+            let bar = indicatif::ProgressBar::new(cells.len() as u64 * runs);
+            let report = envelope::evaluate(
+                &scenario,
+                &cells,
+                runs,
+                &inputs.errors(),
+                threads,
+                &out,
+                &|| bar.inc(1),
+            );
             bar.finish_and_clear();
             print(&report?, json)
         }

@@ -26,6 +26,7 @@ use trackdrop_planning::decision::{Inputs, Planner, PlannerConfig};
 use trackdrop_pointing::{Pointing, PointingConfig};
 use trackdrop_render::{one_thread_per_call, GroundTexture, SimCamera};
 use trackdrop_sim::autopilot::{Autopilot, FlightMode, GimbalTarget};
+use trackdrop_sim::payload::{ImpactRecord, Payload};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::vehicle::Setpoint;
 use trackdrop_sim::world::World;
@@ -37,13 +38,63 @@ use crate::sensing::{ns, Sensing};
 use crate::LabError;
 
 /// How one engagement ended.
-enum Ending {
+pub(crate) enum Ending {
     Landed {
         miss_m: f64,
         offset: Vector3<f64>,
+        /// The planner's CEP50 for this release, as it gated on it.
+        predicted_cep_m: f64,
     },
     /// No release before the time ran out; the planner's last refusal.
     NoRelease(RefusalReason),
+}
+
+/// A campaign's endings, added up.
+#[derive(Default)]
+pub(crate) struct Outcomes {
+    impacts: Vec<(f64, Vector3<f64>)>,
+    predicted_cep_m: Vec<f64>,
+    refusals: Vec<(RefusalReason, usize)>,
+}
+
+impl Outcomes {
+    pub(crate) fn add(&mut self, ending: Ending) {
+        match ending {
+            Ending::Landed {
+                miss_m,
+                offset,
+                predicted_cep_m,
+            } => {
+                self.impacts.push((miss_m, offset));
+                self.predicted_cep_m.push(predicted_cep_m);
+            }
+            Ending::NoRelease(why) => match self.refusals.iter_mut().find(|(r, _)| *r == why) {
+                Some((_, count)) => *count += 1,
+                None => self.refusals.push((why, 1)),
+            },
+        }
+    }
+
+    pub(crate) fn released(&self) -> usize {
+        self.impacts.len()
+    }
+
+    pub(crate) fn spread(&self) -> Option<Spread> {
+        Spread::of(&self.impacts)
+    }
+
+    /// The median of the planner's CEP50s at release: what it expected the campaign's CEP50
+    /// to be.
+    pub(crate) fn predicted_cep50_m(&self) -> Option<f64> {
+        let mut sorted = self.predicted_cep_m.clone();
+        sorted.sort_by(f64::total_cmp);
+        let n = sorted.len();
+        (n > 0).then(|| 0.5 * (sorted[(n - 1) / 2] + sorted[n / 2]))
+    }
+
+    pub(crate) fn into_refusals(self) -> Vec<(RefusalReason, usize)> {
+        self.refusals
+    }
 }
 
 const VEHICLE: &str = "eval";
@@ -122,15 +173,32 @@ fn fly(
     }
 }
 
-/// One campaign's common ground: the scenario, its field, the input errors and the time limit.
-struct Campaign<'a> {
-    scenario: &'a Scenario,
+/// One campaign's common ground: the scenario, the planner's config (its wind and drag
+/// aside), the field, the input errors and the time limit.
+pub(crate) struct Campaign<'a> {
+    scenario: Scenario,
+    planner: PlannerConfig,
     ground: Arc<GroundTexture>,
     inputs: &'a InputErrors,
     limit_s: f64,
 }
 
-impl Campaign<'_> {
+impl<'a> Campaign<'a> {
+    pub(crate) fn new(
+        scenario: Scenario,
+        planner: PlannerConfig,
+        ground: Arc<GroundTexture>,
+        inputs: &'a InputErrors,
+    ) -> Self {
+        Self {
+            limit_s: scenario.duration_s.min(45.0),
+            scenario,
+            planner,
+            ground,
+            inputs,
+        }
+    }
+
     /// Run `seed`'s scenario, whose payload has the drawn drag, and the planner's config,
     /// which knows the nominal drag and the estimated wind.
     fn run(&self, drawn: &Drawn, seed: u64) -> (Scenario, PlannerConfig) {
@@ -143,13 +211,13 @@ impl Campaign<'_> {
         let planner = PlannerConfig {
             wind_ned_m_s: (scenario.world.wind.mean_ned_m_s + drawn.wind_error_ned_m_s).into(),
             drag: nominal_drag,
-            ..Default::default()
+            ..self.planner.clone()
         };
         (scenario, planner)
     }
 }
 
-fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
+pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
     let drawn = campaign.inputs.draw(seed);
     let (scenario, planner_config) = campaign.run(&drawn, seed);
     let s = &scenario;
@@ -173,7 +241,7 @@ fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
         },
     );
     let gripper_s = (planner_config.release_latency_s + drawn.gripper_error_s).max(0.0);
-    let mut release_at: Option<f64> = None;
+    let mut release_at: Option<(f64, f64)> = None;
     let mut planner = Planner::new(planner_config);
     let mut operator = Operator {
         key: SigningKey::from_bytes(&[5u8; 32]),
@@ -187,6 +255,18 @@ fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
     let control_every = ((0.05 / s.step_s).round() as u64).max(1);
     let mut k = 0u64;
     while world.time_s() < campaign.limit_s {
+        // Once the payload has let go, its fall is the world's physics alone (the sensors draw
+        // from a stream of their own), so the frames, tracks and guidance after it are skipped:
+        // a sixth of an engagement, and the same impact to the last bit.
+        if !matches!(world.payload(), Payload::Carried) {
+            let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
+            world.step(s.step_s, &commands);
+            if let Some(impact) = world.payload().impact() {
+                let predicted_cep_m = release_at.map_or(f64::NAN, |(_, cep)| cep);
+                return Ok(landed(impact, predicted_cep_m));
+            }
+            continue;
+        }
         let t = world.time_s();
         let now = ns(t);
         let observations = sensing.step(&mut world)?.observations;
@@ -223,25 +303,27 @@ fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
                 fly(&g, heading, now, &mut engagement, &mut autopilot, &world);
             }
             if decision.release.is_some() {
-                release_at.get_or_insert(t + gripper_s);
+                release_at.get_or_insert((t + gripper_s, decision.plan.predicted_cep_m));
             }
         }
         // The gripper opens after its own delay, which the planner knows only as a nominal.
-        if release_at.is_some_and(|at| t >= at) {
+        if release_at.is_some_and(|(at, _)| t >= at) {
             let _ = autopilot.release(&mut world);
         }
         let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
         world.step(s.step_s, &commands);
         k += 1;
-        if let Some(impact) = world.payload().impact() {
-            let d = impact.point_ned_m - impact.target_ned_m;
-            return Ok(Ending::Landed {
-                miss_m: impact.miss_m,
-                offset: Vector3::new(d.x, d.y, 0.0),
-            });
-        }
     }
     Ok(Ending::NoRelease(last_refusal))
+}
+
+fn landed(impact: &ImpactRecord, predicted_cep_m: f64) -> Ending {
+    let d = impact.point_ned_m - impact.target_ned_m;
+    Ending::Landed {
+        miss_m: impact.miss_m,
+        offset: Vector3::new(d.x, d.y, 0.0),
+        predicted_cep_m,
+    }
 }
 
 /// The report of `eval drops`.
@@ -258,6 +340,8 @@ pub struct DropsReport {
     /// Of the runs that released.
     #[serde(flatten)]
     pub spread: Option<Spread>,
+    /// The median of the planner's CEP50 at each release, to hold against the achieved one.
+    pub predicted_cep50_m: Option<f64>,
     /// The runs without a release, by the planner's last refusal.
     pub refusals: Vec<(RefusalReason, usize)>,
     pub wall_s: f64,
@@ -286,12 +370,12 @@ pub fn evaluate(
         return Err(LabError::NoRuns);
     }
     let started = Instant::now();
-    let campaign = Campaign {
-        scenario,
-        ground: SimCamera::ground_of(scenario)?,
+    let campaign = Campaign::new(
+        scenario.clone(),
+        PlannerConfig::default(),
+        SimCamera::ground_of(scenario)?,
         inputs,
-        limit_s: scenario.duration_s.min(45.0),
-    };
+    );
     if threads.count() > 1 {
         one_thread_per_call()?;
     }
@@ -301,24 +385,18 @@ pub fn evaluate(
         |run| engagement(&campaign, scenario.seed + run as u64),
         progress,
     );
-    let (mut impacts, mut refusals) = (Vec::new(), Vec::<(RefusalReason, usize)>::new());
+    let mut outcomes = Outcomes::default();
     for (run, ending) in (0..).zip(endings) {
-        match ending.map_err(|source| LabError::Run {
+        outcomes.add(ending.map_err(|source| LabError::Run {
             run,
             source: Box::new(source),
-        })? {
-            Ending::Landed { miss_m, offset } => impacts.push((miss_m, offset)),
-            Ending::NoRelease(why) => match refusals.iter_mut().find(|(r, _)| *r == why) {
-                Some((_, count)) => *count += 1,
-                None => refusals.push((why, 1)),
-            },
-        }
+        })?);
     }
     let wall_s = started.elapsed().as_secs_f64();
-    let plot = if impacts.is_empty() {
+    let plot = if outcomes.released() == 0 {
         None
     } else {
-        Some(scatter_plot(&scenario.name, &impacts, out)?)
+        Some(scatter_plot(&scenario.name, &outcomes.impacts, out)?)
     };
     Ok(DropsReport {
         scenario: scenario.name.clone(),
@@ -326,9 +404,10 @@ pub fn evaluate(
         runs,
         inputs: *inputs,
         threads: threads.count(),
-        released: impacts.len(),
-        spread: Spread::of(&impacts),
-        refusals,
+        released: outcomes.released(),
+        spread: outcomes.spread(),
+        predicted_cep50_m: outcomes.predicted_cep50_m(),
+        refusals: outcomes.into_refusals(),
         wall_s,
         plot,
     })
@@ -400,6 +479,13 @@ impl fmt::Display for DropsReport {
         )?;
         if let Some(spread) = &self.spread {
             write!(f, "{spread}")?;
+            if let Some(predicted) = self.predicted_cep50_m {
+                writeln!(
+                    f,
+                    "predicted CEP50   {predicted:.3} m (the planner's, median at release; achieved/predicted {:.2})",
+                    spread.dispersion.cep50_m / predicted
+                )?;
+            }
             writeln!(
                 f,
                 "goals             CEP50 <= {CEP50_GOAL_M} m, R95 <= {R95_GOAL_M} m"

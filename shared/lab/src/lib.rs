@@ -8,9 +8,11 @@
 //!   observations.
 //! - [`drops`]: Monte Carlo of whole engagements in-process, with the library code the
 //!   services run, over the cores ([`parallel`]).
+//! - [`envelope`]: the same engagements over a grid of heights, target motions and winds.
 
 pub mod ballistics;
 pub mod drops;
+pub mod envelope;
 mod error;
 pub mod fusion;
 pub mod gimbal;

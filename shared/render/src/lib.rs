@@ -18,7 +18,7 @@ mod texture;
 use std::sync::Arc;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
-use opencv::core::{self, Mat, Point, Scalar, Size, Vector, CV_16SC3, CV_32FC2, CV_8UC3};
+use opencv::core::{self, Mat, Point, Scalar, Size, Vector, CV_16SC2, CV_16SC3, CV_32FC2, CV_8UC3};
 use opencv::imgproc;
 use opencv::prelude::*;
 use trackdrop_geometry::ground::Ground;
@@ -74,7 +74,7 @@ pub struct Renderer {
     texture: Arc<GroundTexture>,
     settings: RenderSettings,
     /// For each output pixel, the ideal-pinhole pixel it shows (distorted cameras only).
-    distortion_map: Option<Mat>,
+    distortion_map: Option<FixedPointMap>,
     ideal: Mat,
     blurred: Mat,
     /// Twice the frame's size each way, drawn on first use; each frame adds a window of it.
@@ -109,7 +109,7 @@ impl Renderer {
         let distortion_map = if camera.distortion == Default::default() {
             None
         } else {
-            Some(distortion_map(&camera)?)
+            Some(FixedPointMap::of(&distortion_map(&camera)?)?)
         };
         Ok(Self {
             geolocator: Geolocator {
@@ -188,8 +188,8 @@ impl Renderer {
             imgproc::remap(
                 &self.blurred,
                 &mut self.ideal,
-                map,
-                &core::no_array(),
+                &map.pixels,
+                &map.fractions,
                 imgproc::INTER_LINEAR,
                 core::BORDER_REPLICATE,
                 Scalar::default(),
@@ -358,6 +358,30 @@ fn frame_seed(seed: u64, frame_index: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     (z ^ (z >> 31)).max(1)
+}
+
+/// A `remap` map in OpenCV's fixed-point form: each pixel's whole source pixel and the index of
+/// its fraction in the interpolation tables. `remap` turns a float map into this form on every
+/// call, rounding the same way, so converting it once gives the same pixels for about half the
+/// remap's time.
+struct FixedPointMap {
+    pixels: Mat,
+    fractions: Mat,
+}
+
+impl FixedPointMap {
+    fn of(map: &Mat) -> Result<Self, RenderError> {
+        let (mut pixels, mut fractions) = (Mat::default(), Mat::default());
+        imgproc::convert_maps(
+            map,
+            &core::no_array(),
+            &mut pixels,
+            &mut fractions,
+            CV_16SC2,
+            false,
+        )?;
+        Ok(Self { pixels, fractions })
+    }
 }
 
 /// For every pixel of the distorted image, the ideal-pinhole pixel that lands there.

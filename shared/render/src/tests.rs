@@ -113,6 +113,42 @@ fn with_distortion_the_target_moves_where_the_lens_model_says() {
 }
 
 #[test]
+fn the_fixed_point_distortion_map_gives_the_float_maps_pixels() {
+    let camera = CameraModel {
+        distortion: Distortion::from_opencv(&[-0.28, 0.09, 0.001, -0.0005, -0.012]).unwrap(),
+        ..CameraModel::ideal(520.0, 640, 480).unwrap()
+    };
+    let mut r = renderer(camera, 3.0);
+    let pose = pose(0.45, 0.3);
+    let image = r.render(&pose, &[], 4).unwrap().clone();
+    let float_map = distortion_map(&camera).unwrap();
+    let fixed = FixedPointMap::of(&float_map).unwrap();
+    let remapped = |map1: &Mat, map2: &Mat| {
+        let mut out = Mat::default();
+        imgproc::remap(
+            &image,
+            &mut out,
+            map1,
+            map2,
+            imgproc::INTER_LINEAR,
+            core::BORDER_REPLICATE,
+            Scalar::default(),
+        )
+        .unwrap();
+        out.data_bytes().unwrap().to_vec()
+    };
+    // An empty second map: the float map alone, as the renderer used it before.
+    let by_float = remapped(&float_map, &Mat::default());
+    let by_fixed = remapped(&fixed.pixels, &fixed.fractions);
+    let differing = by_float
+        .iter()
+        .zip(&by_fixed)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(differing, 0, "of {} bytes", by_float.len());
+}
+
+#[test]
 fn the_same_scene_and_seed_give_the_same_bytes() {
     let pose = pose(0.5, 0.2);
     let mut a = renderer(CameraModel::ideal(500.0, 640, 480).unwrap(), 3.0);

@@ -95,43 +95,28 @@ impl ColourDetector {
         if bgr.typ() != CV_8UC3 {
             return Err(DetectError::NotBgr(bgr.typ()));
         }
-        let mut hsv = Mat::default();
-        imgproc::cvt_color(bgr, &mut hsv, imgproc::COLOR_BGR2HSV, 0)?;
-        let mut mask = Mat::default();
-        let mut part = Mat::default();
-        for (i, r) in self.ranges.iter().enumerate() {
-            core::in_range(&hsv, &scalar(r.low), &scalar(r.high), &mut part)?;
-            if i == 0 {
-                std::mem::swap(&mut mask, &mut part);
-            } else {
-                let mut both = Mat::default();
-                core::bitwise_or(&mask, &part, &mut both, &core::no_array())?;
-                mask = both;
-            }
+        let mask = self.mask(bgr)?;
+        // The opening and the labelling only ever keep pixels of the mask, so they run on the
+        // box around its pixels, grown by the kernel's reach (where the frame allows), and
+        // find what they would over the whole frame: the labelling was a fifth of an
+        // engagement's time in `eval drops`, for a target a few hundred pixels large.
+        let found = imgproc::bounding_rect(&mask)?;
+        if found.area() == 0 {
+            return Ok(Vec::new());
         }
-        if self.open_px > 1 {
-            let kernel = imgproc::get_structuring_element(
-                imgproc::MORPH_RECT,
-                Size::new(self.open_px, self.open_px),
-                Point::new(-1, -1),
-            )?;
-            let mut opened = Mat::default();
-            imgproc::morphology_ex(
-                &mask,
-                &mut opened,
-                imgproc::MORPH_OPEN,
-                &kernel,
-                Point::new(-1, -1),
-                1,
-                core::BORDER_CONSTANT,
-                imgproc::morphology_default_border_value()?,
-            )?;
-            mask = opened;
-        }
+        let reach = self.open_px.max(1);
+        let frame = core::Rect::new(0, 0, mask.cols(), mask.rows());
+        let region = core::Rect::new(
+            found.x - reach,
+            found.y - reach,
+            found.width + 2 * reach,
+            found.height + 2 * reach,
+        ) & frame;
+        let opened = self.open(&Mat::roi(&mask, region)?.try_clone()?)?;
         let (mut labels, mut stats, mut centroids) =
             (Mat::default(), Mat::default(), Mat::default());
         let count = imgproc::connected_components_with_stats(
-            &mask,
+            &opened,
             &mut labels,
             &mut stats,
             &mut centroids,
@@ -143,8 +128,8 @@ impl ColourDetector {
         for label in 1..count {
             let stat = |field: i32| stats.at_2d::<i32>(label, field).copied();
             let (x, y, w, h) = (
-                stat(imgproc::CC_STAT_LEFT)?,
-                stat(imgproc::CC_STAT_TOP)?,
+                stat(imgproc::CC_STAT_LEFT)? + region.x,
+                stat(imgproc::CC_STAT_TOP)? + region.y,
                 stat(imgproc::CC_STAT_WIDTH)?,
                 stat(imgproc::CC_STAT_HEIGHT)?,
             );
@@ -152,8 +137,8 @@ impl ColourDetector {
             if area < self.min_area_px || area > self.max_area_px {
                 continue;
             }
-            let cx = *centroids.at_2d::<f64>(label, 0)? as f32;
-            let cy = *centroids.at_2d::<f64>(label, 1)? as f32;
+            let cx = (*centroids.at_2d::<f64>(label, 0)? + f64::from(region.x)) as f32;
+            let cy = (*centroids.at_2d::<f64>(label, 1)? + f64::from(region.y)) as f32;
             // A solid blob fills much of its box; a ragged one of noise does not.
             let fill = area / (w * h).max(1) as f32;
             let size = (area / (4.0 * self.min_area_px.max(1.0))).min(1.0);
@@ -170,6 +155,49 @@ impl ColourDetector {
         blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
         blobs.truncate(self.max_blobs);
         Ok(blobs)
+    }
+
+    /// The pixels in any of the ranges, 255, the others 0.
+    fn mask(&self, bgr: &impl core::ToInputArray) -> Result<Mat, DetectError> {
+        let mut hsv = Mat::default();
+        imgproc::cvt_color(bgr, &mut hsv, imgproc::COLOR_BGR2HSV, 0)?;
+        let mut mask = Mat::default();
+        let mut part = Mat::default();
+        for (i, r) in self.ranges.iter().enumerate() {
+            core::in_range(&hsv, &scalar(r.low), &scalar(r.high), &mut part)?;
+            if i == 0 {
+                std::mem::swap(&mut mask, &mut part);
+            } else {
+                let mut both = Mat::default();
+                core::bitwise_or(&mask, &part, &mut both, &core::no_array())?;
+                mask = both;
+            }
+        }
+        Ok(mask)
+    }
+
+    /// `mask` opened by the square kernel: specks smaller than it gone.
+    fn open(&self, mask: &Mat) -> Result<Mat, DetectError> {
+        if self.open_px <= 1 {
+            return Ok(mask.clone());
+        }
+        let kernel = imgproc::get_structuring_element(
+            imgproc::MORPH_RECT,
+            Size::new(self.open_px, self.open_px),
+            Point::new(-1, -1),
+        )?;
+        let mut opened = Mat::default();
+        imgproc::morphology_ex(
+            mask,
+            &mut opened,
+            imgproc::MORPH_OPEN,
+            &kernel,
+            Point::new(-1, -1),
+            1,
+            core::BORDER_CONSTANT,
+            imgproc::morphology_default_border_value()?,
+        )?;
+        Ok(opened)
     }
 }
 

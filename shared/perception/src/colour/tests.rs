@@ -120,3 +120,91 @@ fn bad_thresholds_are_refused() {
     .is_err());
     ColourDetector::default().validate().unwrap();
 }
+
+/// Every component of the whole frame's opened mask, by OpenCV alone: (left, top, width,
+/// height, area, centroid), in label order.
+fn whole_frame_components(detector: &ColourDetector, bgr: &Mat) -> Vec<[f64; 7]> {
+    let mask = detector.mask(bgr).unwrap();
+    let kernel = imgproc::get_structuring_element(
+        imgproc::MORPH_RECT,
+        Size::new(detector.open_px, detector.open_px),
+        Point::new(-1, -1),
+    )
+    .unwrap();
+    let mut opened = Mat::default();
+    imgproc::morphology_ex(
+        &mask,
+        &mut opened,
+        imgproc::MORPH_OPEN,
+        &kernel,
+        Point::new(-1, -1),
+        1,
+        core::BORDER_CONSTANT,
+        imgproc::morphology_default_border_value().unwrap(),
+    )
+    .unwrap();
+    let (mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default());
+    let count = imgproc::connected_components_with_stats(
+        &opened,
+        &mut labels,
+        &mut stats,
+        &mut centroids,
+        8,
+        CV_32S,
+    )
+    .unwrap();
+    (1..count)
+        .map(|l| {
+            let s = |f: i32| f64::from(*stats.at_2d::<i32>(l, f).unwrap());
+            let c = |i: i32| *centroids.at_2d::<f64>(l, i).unwrap();
+            [s(0), s(1), s(2), s(3), s(4), c(0), c(1)]
+        })
+        .collect()
+}
+
+#[test]
+fn the_blobs_are_those_of_the_whole_frame_wherever_they_are() {
+    let detector = ColourDetector::default();
+    let red = Scalar::new(30.0, 30.0, 220.0, 0.0);
+    let mut image =
+        Mat::new_rows_cols_with_default(480, 640, CV_8UC3, Scalar::new(90.0, 120.0, 80.0, 0.0))
+            .unwrap();
+    // Blobs apart, one on the frame's corner, one on its bottom edge, a speck the opening
+    // removes, and a ragged one the opening splits.
+    for (x, y, w, h) in [
+        (100, 80, 30, 20),
+        (0, 0, 12, 9),
+        (600, 470, 40, 10),
+        (300, 200, 2, 2),
+        (400, 300, 25, 4),
+        (400, 304, 4, 20),
+        (430, 300, 3, 3),
+    ] {
+        imgproc::rectangle(
+            &mut image,
+            core::Rect::new(x, y, w, h),
+            red,
+            -1,
+            imgproc::LINE_8,
+            0,
+        )
+        .unwrap();
+    }
+    let mut expected: Vec<[f64; 7]> = whole_frame_components(&detector, &image)
+        .into_iter()
+        .filter(|c| c[4] as f32 >= detector.min_area_px)
+        .collect();
+    expected.sort_by(|a, b| b[4].total_cmp(&a[4]));
+    let found = detector.detect(&image).unwrap();
+    assert!(expected.len() >= 4, "{expected:?}");
+    assert_eq!(found.len(), expected.len(), "{found:?} {expected:?}");
+    for (blob, c) in found.iter().zip(&expected) {
+        assert_eq!(blob.min_px, [c[0] as f32 - 0.5, c[1] as f32 - 0.5]);
+        assert_eq!(
+            blob.max_px,
+            [(c[0] + c[2]) as f32 - 0.5, (c[1] + c[3]) as f32 - 0.5]
+        );
+        assert_eq!(blob.area_px, c[4] as f32);
+        assert_eq!(blob.centre_px, [c[5] as f32, c[6] as f32]);
+    }
+}

@@ -8,6 +8,7 @@ use serde::Serialize;
 use trackdrop_lab::envelope::{self, Cell};
 use trackdrop_lab::inputs::InputErrors;
 use trackdrop_lab::parallel::Threads;
+use trackdrop_lab::sensing::Frames;
 use trackdrop_lab::{ballistics, drops, fusion, gimbal};
 use trackdrop_sim::scenario::Scenario;
 
@@ -56,10 +57,8 @@ pub enum EvalCommand {
         /// `oracle` (the true wind and drag, an exact gripper, every frame).
         #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
         inputs: Inputs,
-        /// Threads to spread the runs over (default: one per core); the figures are the same
-        /// whatever the count.
-        #[arg(long)]
-        threads: Option<NonZeroUsize>,
+        #[command(flatten)]
+        run: RunArgs,
         /// Folder for the plot.
         #[arg(long, default_value = "docs/results")]
         out: PathBuf,
@@ -79,14 +78,46 @@ pub enum EvalCommand {
         runs: u64,
         #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
         inputs: Inputs,
-        #[arg(long)]
-        threads: Option<NonZeroUsize>,
+        #[command(flatten)]
+        run: RunArgs,
         /// Folder for the heat maps.
         #[arg(long, default_value = "docs/results")]
         out: PathBuf,
         #[arg(long)]
         json: bool,
     },
+}
+
+/// How the engagements of a campaign run; none of it changes their figures.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Threads to spread the runs over (default: one per core).
+    #[arg(long)]
+    threads: Option<NonZeroUsize>,
+    /// What the camera renders for the detector: `around-patches` (only around the target and
+    /// the distractors; the detector finds the same) or `whole` (every pixel, as the
+    /// simulator service renders).
+    #[arg(long, value_enum, default_value_t = FramesArg::AroundPatches)]
+    frames: FramesArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum FramesArg {
+    AroundPatches,
+    Whole,
+}
+
+impl RunArgs {
+    fn options(&self, inputs: Inputs) -> drops::Options {
+        drops::Options {
+            inputs: inputs.errors(),
+            frames: match self.frames {
+                FramesArg::AroundPatches => Frames::AroundPatches,
+                FramesArg::Whole => Frames::Whole,
+            },
+            threads: self.threads.map_or_else(Threads::all_cores, Threads::new),
+        }
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -124,16 +155,14 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
             scenario,
             runs,
             inputs,
-            threads,
+            run,
             out,
             json,
         } => {
             let scenario = Scenario::load(&scenario)?;
-            let threads = threads.map_or_else(Threads::all_cores, Threads::new);
             let bar = indicatif::ProgressBar::new(runs);
-            let report = drops::evaluate(&scenario, runs, &inputs.errors(), threads, &out, &|| {
-                bar.inc(1)
-            });
+            let options = run.options(inputs);
+            let report = drops::evaluate(&scenario, runs, &options, &out, &|| bar.inc(1));
             bar.finish_and_clear();
             print(&report?, json)
         }
@@ -141,23 +170,16 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
             scenario,
             runs,
             inputs,
-            threads,
+            run,
             out,
             json,
         } => {
             let scenario = Scenario::load(&scenario)?;
-            let threads = threads.map_or_else(Threads::all_cores, Threads::new);
             let cells = Cell::all();
             let bar = indicatif::ProgressBar::new(cells.len() as u64 * runs);
-            let report = envelope::evaluate(
-                &scenario,
-                &cells,
-                runs,
-                &inputs.errors(),
-                threads,
-                &out,
-                &|| bar.inc(1),
-            );
+            let options = run.options(inputs);
+            let report =
+                envelope::evaluate(&scenario, &cells, runs, &options, &out, &|| bar.inc(1));
             bar.finish_and_clear();
             print(&report?, json)
         }

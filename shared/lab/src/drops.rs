@@ -34,7 +34,7 @@ use trackdrop_sim::world::World;
 use crate::inputs::{Drawn, InputErrors};
 use crate::parallel::{map_runs, Threads};
 use crate::plot::{create_folder, line_chart, Series};
-use crate::sensing::{ns, Sensing};
+use crate::sensing::{ns, Frames, Sensing};
 use crate::LabError;
 
 /// How one engagement ended.
@@ -173,13 +173,33 @@ fn fly(
     }
 }
 
+/// How a campaign runs: what the planner and the hardware get, what the camera renders, and
+/// over how many threads (none of which changes a run's figures but the inputs).
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub inputs: InputErrors,
+    pub frames: Frames,
+    pub threads: Threads,
+}
+
+impl Options {
+    /// Sets the process up for the runs: OpenCV on the calling thread alone when the runs
+    /// already fill the cores.
+    pub(crate) fn prepare(&self) -> Result<(), LabError> {
+        if self.threads.count() > 1 {
+            one_thread_per_call()?;
+        }
+        Ok(())
+    }
+}
+
 /// One campaign's common ground: the scenario, the planner's config (its wind and drag
 /// aside), the field, the input errors and the time limit.
 pub(crate) struct Campaign<'a> {
     scenario: Scenario,
     planner: PlannerConfig,
     ground: Arc<GroundTexture>,
-    inputs: &'a InputErrors,
+    options: &'a Options,
     limit_s: f64,
 }
 
@@ -188,14 +208,14 @@ impl<'a> Campaign<'a> {
         scenario: Scenario,
         planner: PlannerConfig,
         ground: Arc<GroundTexture>,
-        inputs: &'a InputErrors,
+        options: &'a Options,
     ) -> Self {
         Self {
             limit_s: scenario.duration_s.min(45.0),
             scenario,
             planner,
             ground,
-            inputs,
+            options,
         }
     }
 
@@ -218,12 +238,17 @@ impl<'a> Campaign<'a> {
 }
 
 pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabError> {
-    let drawn = campaign.inputs.draw(seed);
+    let drawn = campaign.options.inputs.draw(seed);
     let (scenario, planner_config) = campaign.run(&drawn, seed);
     let s = &scenario;
     let mut world = World::new(s.world.clone(), seed);
     let mut autopilot = Autopilot::new(s.airborne_at_start());
-    let mut sensing = Sensing::with_ground(s, Arc::clone(&campaign.ground), campaign.inputs)?;
+    let mut sensing = Sensing::with_ground(
+        s,
+        Arc::clone(&campaign.ground),
+        campaign.options.frames,
+        &campaign.options.inputs,
+    )?;
     let mut tracker = Tracker::new(
         TrackerConfig::default(),
         FilterSpec::Kf {
@@ -334,6 +359,7 @@ pub struct DropsReport {
     pub seed: u64,
     pub runs: u64,
     pub inputs: InputErrors,
+    pub frames: Frames,
     /// The threads the runs were spread over; the figures do not depend on it.
     pub threads: usize,
     pub released: usize,
@@ -361,8 +387,7 @@ pub const R95_GOAL_M: f64 = 1.0;
 pub fn evaluate(
     scenario: &Scenario,
     runs: u64,
-    inputs: &InputErrors,
-    threads: Threads,
+    options: &Options,
     out: &Path,
     progress: &(dyn Fn() + Sync),
 ) -> Result<DropsReport, LabError> {
@@ -374,14 +399,12 @@ pub fn evaluate(
         scenario.clone(),
         PlannerConfig::default(),
         SimCamera::ground_of(scenario)?,
-        inputs,
+        options,
     );
-    if threads.count() > 1 {
-        one_thread_per_call()?;
-    }
+    options.prepare()?;
     let endings = map_runs(
         runs as usize,
-        threads,
+        options.threads,
         |run| engagement(&campaign, scenario.seed + run as u64),
         progress,
     );
@@ -402,8 +425,9 @@ pub fn evaluate(
         scenario: scenario.name.clone(),
         seed: scenario.seed,
         runs,
-        inputs: *inputs,
-        threads: threads.count(),
+        inputs: options.inputs,
+        frames: options.frames,
+        threads: options.threads.count(),
         released: outcomes.released(),
         spread: outcomes.spread(),
         predicted_cep50_m: outcomes.predicted_cep50_m(),
@@ -471,6 +495,7 @@ impl fmt::Display for DropsReport {
             i.frame_drop_probability * 100.0,
             if i.camera_jitter { "the scenario's" } else { "none" }
         )?;
+        writeln!(f, "frames            {:?}", self.frames)?;
         writeln!(
             f,
             "released          {} ({} runs without a release)",
@@ -592,15 +617,12 @@ mod tests {
     fn a_campaign_of_no_runs_is_refused() {
         let scenario = drop_20m();
         let out = tempfile::tempdir().unwrap();
-        let error = evaluate(
-            &scenario,
-            0,
-            &InputErrors::REALISTIC,
-            Threads::ONE,
-            out.path(),
-            &|| {},
-        )
-        .unwrap_err();
+        let options = Options {
+            inputs: InputErrors::REALISTIC,
+            frames: Frames::AroundPatches,
+            threads: Threads::ONE,
+        };
+        let error = evaluate(&scenario, 0, &options, out.path(), &|| {}).unwrap_err();
         assert!(matches!(error, LabError::NoRuns), "{error}");
     }
 }

@@ -13,14 +13,15 @@ use serde::Serialize;
 use trackdrop_ballistics::dispersion::Spread;
 use trackdrop_messages::RefusalReason;
 use trackdrop_planning::decision::PlannerConfig;
-use trackdrop_render::{one_thread_per_call, SimCamera};
+use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 
-use crate::drops::{engagement, Campaign, Outcomes, CEP50_GOAL_M, R95_GOAL_M};
+use crate::drops::{engagement, Campaign, Options, Outcomes, CEP50_GOAL_M, R95_GOAL_M};
 use crate::inputs::InputErrors;
-use crate::parallel::{map_runs, Threads};
+use crate::parallel::map_runs;
 use crate::plot::{create_folder, heat_map, HeatCell};
+use crate::sensing::Frames;
 use crate::LabError;
 
 /// Release heights above the ground (m).
@@ -194,6 +195,7 @@ pub struct EnvelopeReport {
     pub scenario: String,
     pub runs_per_cell: u64,
     pub inputs: InputErrors,
+    pub frames: Frames,
     pub threads: usize,
     pub cells: Vec<CellReport>,
     pub wall_s: f64,
@@ -207,8 +209,7 @@ pub fn evaluate(
     base: &Scenario,
     cells: &[Cell],
     runs_per_cell: u64,
-    inputs: &InputErrors,
-    threads: Threads,
+    options: &Options,
     out: &Path,
     progress: &(dyn Fn() + Sync),
 ) -> Result<EnvelopeReport, LabError> {
@@ -221,17 +222,15 @@ pub fn evaluate(
         .iter()
         .map(|cell| {
             let scenario = cell.scenario(base);
-            Campaign::new(scenario, cell.planner(), ground.clone(), inputs)
+            Campaign::new(scenario, cell.planner(), ground.clone(), options)
         })
         .collect();
-    if threads.count() > 1 {
-        one_thread_per_call()?;
-    }
+    options.prepare()?;
     let n = runs_per_cell as usize;
     let seed_of = |cell: usize, run: usize| seeds_from(base, cell) + run as u64;
     let endings = map_runs(
         cells.len() * n,
-        threads,
+        options.threads,
         |i| engagement(&campaigns[i / n], seed_of(i / n, i % n)),
         progress,
     );
@@ -258,8 +257,9 @@ pub fn evaluate(
     Ok(EnvelopeReport {
         scenario: base.name.clone(),
         runs_per_cell,
-        inputs: *inputs,
-        threads: threads.count(),
+        inputs: options.inputs,
+        frames: options.frames,
+        threads: options.threads.count(),
         cells: reports,
         wall_s: started.elapsed().as_secs_f64(),
         plots,
@@ -386,6 +386,7 @@ mod tests {
     use trackdrop_config::ServiceConfig;
 
     use super::*;
+    use crate::parallel::Threads;
     use crate::sensing::tests::drop_20m;
 
     #[test]
@@ -424,16 +425,12 @@ mod tests {
     #[test]
     fn an_envelope_of_no_cells_is_refused() {
         let out = tempfile::tempdir().unwrap();
-        let error = evaluate(
-            &drop_20m(),
-            &[],
-            1,
-            &InputErrors::REALISTIC,
-            Threads::ONE,
-            out.path(),
-            &|| {},
-        )
-        .unwrap_err();
+        let options = Options {
+            inputs: InputErrors::REALISTIC,
+            frames: Frames::AroundPatches,
+            threads: Threads::ONE,
+        };
+        let error = evaluate(&drop_20m(), &[], 1, &options, out.path(), &|| {}).unwrap_err();
         assert!(matches!(error, LabError::NoRuns), "{error}");
     }
 }

@@ -92,6 +92,34 @@ impl ColourDetector {
         &self,
         bgr: &(impl MatTraitConst + core::ToInputArray),
     ) -> Result<Vec<Blob>, DetectError> {
+        let blobs = self.blobs_at(bgr, Point::new(0, 0))?;
+        Ok(self.largest(blobs))
+    }
+
+    /// The blobs of a frame of which only `parts` were rendered, each at its place in the
+    /// frame, in the frame's pixels, largest first: those `detect` finds in the whole frame,
+    /// if the rest is bare of the ranges' colours and each part reaches far enough past what
+    /// it shows for the opening (`Renderer::render_regions`).
+    pub fn detect_parts(&self, parts: &[(core::Rect, Mat)]) -> Result<Vec<Blob>, DetectError> {
+        let mut blobs = Vec::new();
+        for (region, image) in parts {
+            blobs.extend(self.blobs_at(image, region.tl())?);
+        }
+        Ok(self.largest(blobs))
+    }
+
+    fn largest(&self, mut blobs: Vec<Blob>) -> Vec<Blob> {
+        blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
+        blobs.truncate(self.max_blobs);
+        blobs
+    }
+
+    /// The blobs of `bgr`, whose pixel (0, 0) is the frame's `origin`, in the frame's pixels.
+    fn blobs_at(
+        &self,
+        bgr: &(impl MatTraitConst + core::ToInputArray),
+        origin: Point,
+    ) -> Result<Vec<Blob>, DetectError> {
         if bgr.typ() != CV_8UC3 {
             return Err(DetectError::NotBgr(bgr.typ()));
         }
@@ -123,13 +151,16 @@ impl ColourDetector {
             8,
             CV_32S,
         )?;
+        // Each blob's place in the frame is added before any rounding, so a part's blob is the
+        // whole frame's to the bit.
+        let (dx, dy) = (region.x + origin.x, region.y + origin.y);
         let mut blobs = Vec::new();
         // Label 0 is the background.
         for label in 1..count {
             let stat = |field: i32| stats.at_2d::<i32>(label, field).copied();
             let (x, y, w, h) = (
-                stat(imgproc::CC_STAT_LEFT)? + region.x,
-                stat(imgproc::CC_STAT_TOP)? + region.y,
+                stat(imgproc::CC_STAT_LEFT)? + dx,
+                stat(imgproc::CC_STAT_TOP)? + dy,
                 stat(imgproc::CC_STAT_WIDTH)?,
                 stat(imgproc::CC_STAT_HEIGHT)?,
             );
@@ -137,8 +168,8 @@ impl ColourDetector {
             if area < self.min_area_px || area > self.max_area_px {
                 continue;
             }
-            let cx = (*centroids.at_2d::<f64>(label, 0)? + f64::from(region.x)) as f32;
-            let cy = (*centroids.at_2d::<f64>(label, 1)? + f64::from(region.y)) as f32;
+            let cx = (*centroids.at_2d::<f64>(label, 0)? + f64::from(dx)) as f32;
+            let cy = (*centroids.at_2d::<f64>(label, 1)? + f64::from(dy)) as f32;
             // A solid blob fills much of its box; a ragged one of noise does not.
             let fill = area / (w * h).max(1) as f32;
             let size = (area / (4.0 * self.min_area_px.max(1.0))).min(1.0);
@@ -152,8 +183,6 @@ impl ColourDetector {
                 class_id: 0,
             });
         }
-        blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
-        blobs.truncate(self.max_blobs);
         Ok(blobs)
     }
 

@@ -6,6 +6,9 @@ use opencv::core::{self, Mat, Point, Scalar, CV_32FC1};
 use opencv::imgproc;
 use opencv::prelude::*;
 
+/// Longer than this is a smear no detector gets anything out of; the kernel stays bounded.
+const MAX_LENGTH_PX: f64 = 60.0;
+
 /// Blurs `src` into `dst` along `motion`; under half a pixel of motion it is a copy.
 pub fn apply(src: &Mat, dst: &mut Mat, motion: Vector2<f64>) -> Result<(), opencv::Error> {
     let length = motion.norm();
@@ -13,10 +16,9 @@ pub fn apply(src: &Mat, dst: &mut Mat, motion: Vector2<f64>) -> Result<(), openc
         src.copy_to(dst)?;
         return Ok(());
     }
-    // Longer than this is a smear no detector gets anything out of; keep the kernel bounded.
-    let length = length.min(60.0);
+    let length = length.min(MAX_LENGTH_PX);
     let motion = motion.normalize() * length;
-    let half = (length / 2.0).ceil() as i32;
+    let half = reach_px(motion);
     let side = 2 * half + 1;
     let mut kernel = Mat::new_rows_cols_with_default(side, side, CV_32FC1, Scalar::default())?;
     let samples = (4.0 * length).ceil() as usize + 1;
@@ -39,4 +41,15 @@ pub fn apply(src: &Mat, dst: &mut Mat, motion: Vector2<f64>) -> Result<(), openc
         core::BORDER_REPLICATE,
     )?;
     Ok(())
+}
+
+/// How many pixels from where it is a pixel's smear reaches along `motion`: the kernel's half
+/// side, 0 under half a pixel of motion.
+pub fn reach_px(motion: Vector2<f64>) -> i32 {
+    let length = motion.norm();
+    if length < 0.5 {
+        0
+    } else {
+        (length.min(MAX_LENGTH_PX) / 2.0).ceil() as i32
+    }
 }

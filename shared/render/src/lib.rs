@@ -18,7 +18,9 @@ mod texture;
 use std::sync::Arc;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
-use opencv::core::{self, Mat, Point, Scalar, Size, Vector, CV_16SC2, CV_16SC3, CV_32FC2, CV_8UC3};
+use opencv::core::{
+    self, Mat, Point, Rect, Scalar, Size, Vector, CV_16SC2, CV_16SC3, CV_32FC2, CV_8UC3,
+};
 use opencv::imgproc;
 use opencv::prelude::*;
 use trackdrop_geometry::ground::Ground;
@@ -159,6 +161,59 @@ impl Renderer {
         patches: &[Patch],
         frame_index: u64,
     ) -> Result<&Mat, RenderError> {
+        self.check(pose)?;
+        let whole = self.frame();
+        let blur_px = self.image_motion_px(pose);
+        self.draw_region(pose, patches, whole, blur_px)?;
+        if let Some(map) = &self.distortion_map {
+            imgproc::remap(
+                &self.blurred,
+                &mut self.ideal,
+                &map.pixels,
+                &map.fractions,
+                imgproc::INTER_LINEAR,
+                core::BORDER_REPLICATE,
+                Scalar::default(),
+            )?;
+            std::mem::swap(&mut self.ideal, &mut self.blurred);
+        }
+        self.add_noise(frame_index, whole)?;
+        Ok(&self.blurred)
+    }
+
+    /// Renders only the parts of the frame where a patch shows: each patch's box, grown by
+    /// twice the motion blur's reach (its smear, and the bare ground that smear mixes in) and
+    /// by `margin_px`, boxes that meet merged into one. Each part holds the pixels `render`
+    /// gives there, for detectors that find nothing on bare ground and look no further than
+    /// `margin_px` around what they find (a colour detector's opening). A distorted camera
+    /// gets its whole frame, as one part.
+    pub fn render_regions(
+        &mut self,
+        pose: &Pose,
+        patches: &[Patch],
+        frame_index: u64,
+        margin_px: i32,
+    ) -> Result<Vec<(Rect, Mat)>, RenderError> {
+        if self.distortion_map.is_some() {
+            let whole = self.frame();
+            return Ok(vec![(
+                whole,
+                self.render(pose, patches, frame_index)?.clone(),
+            )]);
+        }
+        self.check(pose)?;
+        let blur_px = self.image_motion_px(pose);
+        let reach = 2 * blur::reach_px(blur_px) + margin_px.max(0);
+        let mut parts = Vec::new();
+        for region in self.regions(pose, patches, reach) {
+            self.draw_region(pose, patches, region, blur_px)?;
+            self.add_noise(frame_index, region)?;
+            parts.push((region, self.blurred.clone()));
+        }
+        Ok(parts)
+    }
+
+    fn check(&self, pose: &Pose) -> Result<(), RenderError> {
         let finite = pose.position_ned_m.iter().all(|v| v.is_finite())
             && pose.ned_from_body.coords.iter().all(|v| v.is_finite())
             && pose.joints.yaw_rad.is_finite()
@@ -173,34 +228,71 @@ impl Renderer {
                 ground_down_m: self.ground_down_m,
             });
         }
-        let size = Size::new(
-            self.geolocator.camera.width_px as i32,
-            self.geolocator.camera.height_px as i32,
-        );
-        self.draw_ground(pose, size)?;
-        self.draw_sky(pose, size)?;
-        for patch in patches {
-            self.draw_patch(pose, patch)?;
-        }
-        let blur_px = self.image_motion_px(pose);
-        blur::apply(&self.ideal, &mut self.blurred, blur_px)?;
-        if let Some(map) = &self.distortion_map {
-            imgproc::remap(
-                &self.blurred,
-                &mut self.ideal,
-                &map.pixels,
-                &map.fractions,
-                imgproc::INTER_LINEAR,
-                core::BORDER_REPLICATE,
-                Scalar::default(),
-            )?;
-            std::mem::swap(&mut self.ideal, &mut self.blurred);
-        }
-        self.add_noise(frame_index)?;
-        Ok(&self.blurred)
+        Ok(())
     }
 
-    fn draw_ground(&mut self, pose: &Pose, size: Size) -> Result<(), RenderError> {
+    fn frame(&self) -> Rect {
+        let c = &self.geolocator.camera;
+        Rect::new(0, 0, c.width_px as i32, c.height_px as i32)
+    }
+
+    /// The boxes around each patch the camera sees, grown by `reach_px` within the frame,
+    /// boxes that overlap merged.
+    fn regions(&self, pose: &Pose, patches: &[Patch], reach_px: i32) -> Vec<Rect> {
+        let frame = self.frame();
+        let mut boxes: Vec<Rect> = patches
+            .iter()
+            .filter_map(|patch| {
+                let corners = self.patch_pixels(pose, patch)?;
+                let (lo, hi) = corners.iter().fold(
+                    (
+                        Vector2::repeat(f64::INFINITY),
+                        Vector2::repeat(f64::NEG_INFINITY),
+                    ),
+                    |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+                );
+                // The anti-aliased edge reaches a pixel past the polygon.
+                let (x0, y0) = (lo.x.floor() as i32 - 1, lo.y.floor() as i32 - 1);
+                let (x1, y1) = (hi.x.ceil() as i32 + 1, hi.y.ceil() as i32 + 1);
+                let grown = Rect::new(
+                    x0 - reach_px,
+                    y0 - reach_px,
+                    x1 - x0 + 2 * reach_px,
+                    y1 - y0 + 2 * reach_px,
+                ) & frame;
+                (grown.area() > 0).then_some(grown)
+            })
+            .collect();
+        // Merged until no two meet: a blob is then inside one box, never cut by two.
+        while let Some((i, j)) = (0..boxes.len())
+            .flat_map(|i| (i + 1..boxes.len()).map(move |j| (i, j)))
+            .find(|&(i, j)| (boxes[i] & boxes[j]).area() > 0)
+        {
+            boxes[i] = boxes[i] | boxes[j];
+            boxes.swap_remove(j);
+        }
+        boxes
+    }
+
+    /// Ground, sky and patches of `region` of the frame into `ideal`, then blurred into
+    /// `blurred`.
+    fn draw_region(
+        &mut self,
+        pose: &Pose,
+        patches: &[Patch],
+        region: Rect,
+        blur_px: Vector2<f64>,
+    ) -> Result<(), RenderError> {
+        self.draw_ground(pose, region)?;
+        self.draw_sky(pose, region)?;
+        for patch in patches {
+            self.draw_patch(pose, patch, region.tl())?;
+        }
+        blur::apply(&self.ideal, &mut self.blurred, blur_px)?;
+        Ok(())
+    }
+
+    fn draw_ground(&mut self, pose: &Pose, region: Rect) -> Result<(), RenderError> {
         let cam_from_ned = self.geolocator.ned_from_cam(pose).inverse();
         let camera = self.geolocator.camera_position_ned_m(pose);
         let m = cam_from_ned.matrix();
@@ -208,7 +300,20 @@ impl Renderer {
         let offset = m * (Vector3::new(0.0, 0.0, self.ground_down_m) - camera);
         let ground_to_cam =
             Matrix3::from_columns(&[m.column(0).into(), m.column(1).into(), offset]);
-        let texture_to_image = self.k() * ground_to_cam * self.texture.ground_from_texture();
+        // Pixels of the region, from the frame's: a translation, the identity for the frame.
+        let region_from_frame = Matrix3::new(
+            1.0,
+            0.0,
+            -f64::from(region.x),
+            0.0,
+            1.0,
+            -f64::from(region.y),
+            0.0,
+            0.0,
+            1.0,
+        );
+        let texture_to_image =
+            region_from_frame * self.k() * ground_to_cam * self.texture.ground_from_texture();
         let h = Mat::from_slice_2d(&[
             texture_to_image.row(0).iter().copied().collect::<Vec<_>>(),
             texture_to_image.row(1).iter().copied().collect::<Vec<_>>(),
@@ -218,7 +323,7 @@ impl Renderer {
             self.texture.image(),
             &mut self.ideal,
             &h,
-            size,
+            region.size(),
             imgproc::INTER_LINEAR,
             core::BORDER_CONSTANT,
             scalar(GroundTexture::BEYOND_BGR),
@@ -227,7 +332,7 @@ impl Renderer {
     }
 
     /// Paints the half plane of pixels whose rays do not come down to the ground.
-    fn draw_sky(&mut self, pose: &Pose, size: Size) -> Result<(), RenderError> {
+    fn draw_sky(&mut self, pose: &Pose, region: Rect) -> Result<(), RenderError> {
         let ned_from_cam = self.geolocator.ned_from_cam(pose);
         let k_inv = self.k().try_inverse().expect("a pinhole's K is invertible");
         // The ground is seen where a pixel's ray points down; within about a degree of the
@@ -236,21 +341,24 @@ impl Renderer {
             let ray = ned_from_cam.matrix() * k_inv * Vector3::new(u, v, 1.0);
             ray.z - 0.02 * ray.norm()
         };
-        let (w, h) = (f64::from(size.width), f64::from(size.height));
-        let corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)];
+        let (x0, y0) = (f64::from(region.x), f64::from(region.y));
+        let (x1, y1) = (x0 + f64::from(region.width), y0 + f64::from(region.height));
+        let corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
         let mut sky = Vector::<Point>::new();
         for i in 0..4 {
             let (a, b) = (corners[i], corners[(i + 1) % 4]);
             let (da, db) = (down(a.0, a.1), down(b.0, b.1));
             if da <= 0.0 {
-                sky.push(Point::new(a.0 as i32, a.1 as i32));
+                sky.push(Point::new(a.0 as i32, a.1 as i32) - region.tl());
             }
             if (da <= 0.0) != (db <= 0.0) {
                 let s = da / (da - db);
-                sky.push(Point::new(
-                    (a.0 + s * (b.0 - a.0)).round() as i32,
-                    (a.1 + s * (b.1 - a.1)).round() as i32,
-                ));
+                sky.push(
+                    Point::new(
+                        (a.0 + s * (b.0 - a.0)).round() as i32,
+                        (a.1 + s * (b.1 - a.1)).round() as i32,
+                    ) - region.tl(),
+                );
             }
         }
         if sky.len() >= 3 {
@@ -259,24 +367,37 @@ impl Renderer {
         Ok(())
     }
 
-    fn draw_patch(&mut self, pose: &Pose, patch: &Patch) -> Result<(), RenderError> {
+    /// Where the ideal pinhole sees each corner of `patch`; none if one is behind the camera
+    /// or too far off the frame to draw.
+    fn patch_pixels(&self, pose: &Pose, patch: &Patch) -> Option<[Vector2<f64>; 4]> {
+        let mut pixels = [Vector2::zeros(); 4];
+        for (pixel, corner) in pixels.iter_mut().zip(&patch.corners_ned_m) {
+            *pixel = self
+                .ideal_pixel(pose, corner)
+                .filter(|p| p.abs().max() <= 1e5)?;
+        }
+        Some(pixels)
+    }
+
+    /// Draws `patch` into `ideal`, whose pixel (0, 0) is the frame's `origin`.
+    fn draw_patch(&mut self, pose: &Pose, patch: &Patch, origin: Point) -> Result<(), RenderError> {
         // Sub-pixel vertices: OpenCV takes them in fixed point with this many fraction bits.
         const SHIFT: i32 = 4;
-        let mut polygon = Vector::<Point>::new();
-        for corner in &patch.corners_ned_m {
-            let Some(p) = self.ideal_pixel(pose, corner) else {
-                return Ok(());
-            };
-            if p.abs().max() > 1e5 {
-                return Ok(());
-            }
-            // OpenCV's fixed-point fill puts pixel centres at integers, as our camera model.
-            let scale = f64::from(1 << SHIFT);
-            polygon.push(Point::new(
-                (p.x * scale).round() as i32,
-                (p.y * scale).round() as i32,
-            ));
-        }
+        let Some(corners) = self.patch_pixels(pose, patch) else {
+            return Ok(());
+        };
+        let scale = f64::from(1 << SHIFT);
+        // OpenCV's fixed-point fill puts pixel centres at integers, as our camera model; the
+        // origin moves every vertex by whole pixels, so a region is drawn as the frame is.
+        let polygon: Vector<Point> = corners
+            .iter()
+            .map(|p| {
+                Point::new(
+                    (p.x * scale).round() as i32 - (origin.x << SHIFT),
+                    (p.y * scale).round() as i32 - (origin.y << SHIFT),
+                )
+            })
+            .collect();
         imgproc::fill_convex_poly(
             &mut self.ideal,
             &polygon,
@@ -316,12 +437,13 @@ impl Renderer {
             .map_or(Vector2::zeros(), |p| p - centre)
     }
 
-    fn add_noise(&mut self, frame_index: u64) -> Result<(), RenderError> {
+    /// Adds the frame's noise to `blurred`, which holds `region` of the frame.
+    fn add_noise(&mut self, frame_index: u64, region: Rect) -> Result<(), RenderError> {
         if self.settings.noise_sigma <= 0.0 {
             return Ok(());
         }
-        let size = self.blurred.size()?;
-        let field = Size::new(2 * size.width, 2 * size.height);
+        let frame = self.frame().size();
+        let field = Size::new(2 * frame.width, 2 * frame.height);
         if self.noise_field.size()? != field {
             self.noise_field = Mat::new_size_with_default(field, CV_16SC3, Scalar::default())?;
             core::RNG::new(frame_seed(self.settings.seed, u64::MAX))?.fill(
@@ -333,11 +455,11 @@ impl Renderer {
             )?;
         }
         let offset = frame_seed(self.settings.seed, frame_index);
-        let window = core::Rect::new(
-            (offset % size.width as u64) as i32,
-            ((offset >> 32) % size.height as u64) as i32,
-            size.width,
-            size.height,
+        let window = Rect::new(
+            (offset % frame.width as u64) as i32 + region.x,
+            ((offset >> 32) % frame.height as u64) as i32 + region.y,
+            region.width,
+            region.height,
         );
         core::add(
             &self.blurred,

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use opencv::core::Mat;
+use opencv::core::{Mat, Rect};
 use trackdrop_geometry::{calibration, CameraModel, Pose};
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::scene::Scene;
@@ -98,21 +98,42 @@ impl SimCamera {
         pose: &Pose,
         frame_index: u64,
     ) -> Result<Mat, RenderError> {
-        let t = scene.time_s();
-        let target = scene.target();
-        let (centre, _) = target.motion.at(t);
-        let mut patches = vec![Patch {
-            corners_ned_m: target
-                .appearance
-                .corners_ned_m(&centre, target.motion.heading_at(t)),
-            colour_bgr: target.appearance.colour_bgr,
-        }];
-        patches.extend(scene.distractors().iter().map(|d| Patch {
-            corners_ned_m: d.appearance.corners_ned_m(&d.at_ned_m, d.heading_rad),
-            colour_bgr: d.appearance.colour_bgr,
-        }));
-        // Distractors first, so the target is drawn over one it crosses.
-        patches.rotate_left(1);
-        Ok(self.renderer.render(pose, &patches, frame_index)?.clone())
+        Ok(self
+            .renderer
+            .render(pose, &patches(scene), frame_index)?
+            .clone())
     }
+
+    /// Only the parts of that frame around the target and the distractors, each with its
+    /// place in the frame (`Renderer::render_regions`).
+    pub fn render_regions(
+        &mut self,
+        scene: &Scene,
+        pose: &Pose,
+        frame_index: u64,
+        margin_px: i32,
+    ) -> Result<Vec<(Rect, Mat)>, RenderError> {
+        self.renderer
+            .render_regions(pose, &patches(scene), frame_index, margin_px)
+    }
+}
+
+/// The target's footprint at its heading and the distractors', as the camera draws them.
+fn patches(scene: &Scene) -> Vec<Patch> {
+    let t = scene.time_s();
+    let target = scene.target();
+    let (centre, _) = target.motion.at(t);
+    let mut patches = vec![Patch {
+        corners_ned_m: target
+            .appearance
+            .corners_ned_m(&centre, target.motion.heading_at(t)),
+        colour_bgr: target.appearance.colour_bgr,
+    }];
+    patches.extend(scene.distractors().iter().map(|d| Patch {
+        corners_ned_m: d.appearance.corners_ned_m(&d.at_ned_m, d.heading_rad),
+        colour_bgr: d.appearance.colour_bgr,
+    }));
+    // Distractors first, so the target is drawn over one it crosses.
+    patches.rotate_left(1);
+    patches
 }

@@ -19,6 +19,10 @@ pub struct Uncertainty {
     pub target_position_cov_m2: Matrix3<f64>,
     /// Of the target's fused velocity, (m/s)^2.
     pub target_velocity_cov_m2_s2: Matrix3<f64>,
+    /// Of an acceleration the target's straight-line prediction leaves out, (m/s^2)^2: its
+    /// position at impact is then off by `a t^2 / 2`, `t` from now to the impact.
+    #[serde(default)]
+    pub target_acceleration_cov_m2_s4: Matrix3<f64>,
     /// Per horizontal axis, of the UAV's velocity (GPS), m/s.
     pub uav_velocity_sigma_m_s: f64,
     /// Of the UAV's height above the ground (barometer), m.
@@ -36,6 +40,7 @@ impl Default for Uncertainty {
         Self {
             target_position_cov_m2: Matrix3::zeros(),
             target_velocity_cov_m2_s2: Matrix3::zeros(),
+            target_acceleration_cov_m2_s4: Matrix3::zeros(),
             uav_velocity_sigma_m_s: 0.0,
             height_sigma_m: 0.0,
             drag_sigma_fraction: 0.0,
@@ -93,6 +98,14 @@ pub fn dispersion(
     }
     let position_sqrt = sqrt_cov(&uncertainty.target_position_cov_m2, "target position")?;
     let velocity_sqrt = sqrt_cov(&uncertainty.target_velocity_cov_m2_s2, "target velocity")?;
+    let acceleration_sqrt = sqrt_cov(
+        &uncertainty.target_acceleration_cov_m2_s4,
+        "target acceleration",
+    )?;
+    // The acceleration draws from a stream of their own, so that without one the other
+    // sources' draws, and so the figures, are what they were before it was modelled.
+    let mut acceleration_rng = ChaCha8Rng::seed_from_u64(seed);
+    acceleration_rng.set_stream(1);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
     let mut misses = Vec::with_capacity(samples);
@@ -116,7 +129,11 @@ pub fn dispersion(
         // large as the release altitude: it counts against the plan, never silently vanishes.
         match truth.outcome(&world, command_in_s) {
             Ok(outcome) => {
-                let offset = outcome.impact.position_ned_m - outcome.target_at_impact_ned_m;
+                let a = acceleration_sqrt
+                    * Vector3::from_fn(|_, _| StandardNormal.sample(&mut acceleration_rng));
+                let t = command_in_s + truth.latency_s + outcome.impact.fall_time_s;
+                let target = outcome.target_at_impact_ned_m + a * (0.5 * t * t);
+                let offset = outcome.impact.position_ned_m - target;
                 offset_sum += Vector3::new(offset.x, offset.y, 0.0);
                 misses.push(offset.xy().norm());
             }
@@ -230,6 +247,37 @@ mod tests {
         );
         assert!((d.r95_m - r95).abs() / r95 < 0.03, "{} vs {r95}", d.r95_m);
         assert!(d.mean_offset_ned_m.norm() < 0.01);
+    }
+
+    #[test]
+    fn an_unmodelled_acceleration_scatters_the_target_by_half_a_t_squared() {
+        // An acceleration of sigma along east alone: the target is off by a t^2 / 2 at the
+        // impact, t from now, so the radial miss is half-normal with median 0.674 sigma t^2/2.
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let sigma = 0.5;
+        let uncertainty = Uncertainty {
+            target_acceleration_cov_m2_s4: Matrix3::from_diagonal(&Vector3::new(
+                0.0,
+                sigma * sigma,
+                0.0,
+            )),
+            ..Default::default()
+        };
+        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
+        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
+        let cep = 0.6745 * sigma * t * t / 2.0;
+        assert!(
+            (d.cep50_m - cep).abs() / cep < 0.03,
+            "{} vs {cep}",
+            d.cep50_m
+        );
+        // Either way along east: no bias.
+        assert!(
+            d.mean_offset_ned_m.norm() < 0.02 * cep,
+            "{}",
+            d.mean_offset_ned_m
+        );
     }
 
     #[test]

@@ -161,6 +161,7 @@ fn sensitivity_rows(
         drag_sigma_fraction: 0.2,
         wind_sigma_m_s: 1.0,
         latency_sigma_s: 0.02,
+        ..Uncertainty::default()
     };
     let scatter = dispersion(env, &base, plan.command_in_s, &all, 5000, 1)?;
     Ok((rows, scatter))

@@ -296,6 +296,10 @@ impl Planner {
         let uncertainty = Uncertainty {
             target_position_cov_m2: fit.position_cov_m2,
             target_velocity_cov_m2_s2: fit.velocity_cov_m2_s2,
+            // The fitted acceleration, either way along it: the target may keep turning as it
+            // did over the window, or turn back.
+            target_acceleration_cov_m2_s4: fit.acceleration_ned_m_s2
+                * fit.acceleration_ned_m_s2.transpose(),
             uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s,
             height_sigma_m: c.height_sigma_m,
             drag_sigma_fraction: c.drag_sigma_fraction,

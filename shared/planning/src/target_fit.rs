@@ -15,6 +15,10 @@ pub struct Fit {
     pub velocity_ned_m_s: Vector3<f64>,
     pub position_cov_m2: Matrix3<f64>,
     pub velocity_cov_m2_s2: Matrix3<f64>,
+    /// The acceleration of a parabola through the same samples: what the straight line leaves
+    /// out when the target turns, weaves or speeds up (zero, give or take the noise, when it
+    /// does not).
+    pub acceleration_ned_m_s2: Vector3<f64>,
     /// Time the fitted samples span.
     pub span_s: f64,
 }
@@ -103,7 +107,24 @@ impl TargetFit {
             velocity_ned_m_s: velocity,
             position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / stt),
             velocity_cov_m2_s2: residual / stt,
+            acceleration_ned_m_s2: self.acceleration(&ts, mean_t),
             span_s: ts[n - 1] - ts[0],
+        })
+    }
+
+    /// Least squares of `p(t) = p0 + v t + a t^2 / 2` over the samples (`ts` from the first,
+    /// centred on `mean_t`): its `a`, zero if the times cannot tell a parabola.
+    fn acceleration(&self, ts: &[f64], mean_t: f64) -> Vector3<f64> {
+        let mut normal = Matrix3::zeros();
+        let mut moments = Matrix3::zeros();
+        for ((_, p), t) in self.samples.iter().zip(ts) {
+            let tau = t - mean_t;
+            let row = Vector3::new(1.0, tau, 0.5 * tau * tau);
+            normal += row * row.transpose();
+            moments += row * p.transpose();
+        }
+        normal.try_inverse().map_or(Vector3::zeros(), |inverse| {
+            (inverse * moments).row(2).transpose()
         })
     }
 }
@@ -140,6 +161,21 @@ mod tests {
         let sigma_v = f.velocity_cov_m2_s2[(0, 0)].sqrt();
         assert!((0.015..0.04).contains(&sigma_v), "{sigma_v}");
         assert!((f.span_s - 44.0 / 15.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_parabola_gives_its_acceleration_and_a_line_none() {
+        let (mut curving, mut straight) = (TargetFit::new(3.0, 1.0), TargetFit::new(3.0, 1.0));
+        for k in 0..45 {
+            let t = k as f64 / 15.0;
+            // x = 1 + 2 t + 0.4 t^2 / 2: 0.4 m/s^2 along north.
+            curving.push(&track(1, t, 1.0 + 2.0 * t + 0.2 * t * t));
+            straight.push(&track(1, t, 2.0 * t));
+        }
+        let a = curving.at(3_000_000_000).unwrap().acceleration_ned_m_s2;
+        assert!((a - Vector3::new(0.4, 0.0, 0.0)).norm() < 1e-9, "{a}");
+        let a = straight.at(3_000_000_000).unwrap().acceleration_ned_m_s2;
+        assert!(a.norm() < 1e-9, "{a}");
     }
 
     #[test]

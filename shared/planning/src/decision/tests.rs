@@ -25,9 +25,11 @@ fn signed(
 }
 
 /// A target moving north at 2 m/s from the origin, a UAV behind it at 20 m flying north at
-/// 6 m/s: straight lines, so the release time has one right answer.
+/// 6 m/s: straight lines, so the release time has one right answer; or the target speeding
+/// up (or braking) at `accel_m_s2`.
 struct Scene {
     t: f64,
+    accel_m_s2: f64,
 }
 
 impl Scene {
@@ -39,7 +41,11 @@ impl Scene {
         Track {
             id: 7,
             status: TrackStatus::Confirmed,
-            position_ned_m: [2.0 * self.t, 0.0, 0.0],
+            position_ned_m: [
+                2.0 * self.t + 0.5 * self.accel_m_s2 * self.t * self.t,
+                0.0,
+                0.0,
+            ],
             velocity_ned_m_s: [2.0, 0.0, 0.0],
             position_cov_m2: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01],
             velocity_cov_m2_s2: [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01],
@@ -67,7 +73,17 @@ fn fly(
     seconds: f64,
     health: Option<&Health>,
 ) -> (Vec<ReleasePlan>, Vec<(f64, ReleaseCommand)>) {
-    let mut scene = Scene { t: 0.0 };
+    fly_over(planner, authorizer, seconds, health, 0.0)
+}
+
+fn fly_over(
+    planner: &mut Planner,
+    authorizer: &Authorizer,
+    seconds: f64,
+    health: Option<&Health>,
+    accel_m_s2: f64,
+) -> (Vec<ReleasePlan>, Vec<(f64, ReleaseCommand)>) {
+    let mut scene = Scene { t: 0.0, accel_m_s2 };
     let (mut plans, mut releases) = (Vec::new(), Vec::new());
     while scene.t < seconds {
         let (track, uav) = (scene.track(), scene.uav());
@@ -103,6 +119,7 @@ fn fit(scene: &Scene) -> crate::target_fit::Fit {
         velocity_ned_m_s: t.velocity_ned_m_s.into(),
         position_cov_m2: nalgebra::Matrix3::zeros(),
         velocity_cov_m2_s2: nalgebra::Matrix3::zeros(),
+        acceleration_ned_m_s2: nalgebra::Vector3::zeros(),
         span_s: 3.0,
     }
 }
@@ -147,6 +164,26 @@ fn authorized_it_releases_once_and_the_payload_lands_on_the_target() {
     let miss = (impact.x - target).hypot(impact.y);
     // Released within 25 ms of the ideal time at a closing speed of 4 m/s: 0.1 m.
     assert!(miss < 0.15, "lands {miss} m from the target");
+}
+
+#[test]
+fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
+    // Braking at 1 m/s^2: the straight line through the last 3 s misses the target's place
+    // at the impact by up to a t^2 / 2 ~ 2.3 m; the fitted acceleration says so and the gate
+    // refuses.
+    let mut planner = Planner::new(PlannerConfig::default());
+    let (plans, releases) = fly_over(&mut planner, &authorized(), 15.0, None, -1.0);
+    assert!(releases.is_empty(), "released at {:?}", releases[0].0);
+    let mut seen: Vec<RefusalReason> = plans.iter().map(|p| p.refusal).collect();
+    seen.dedup();
+    assert!(
+        seen.contains(&RefusalReason::DispersionTooLarge),
+        "{seen:?}"
+    );
+    // 0.01 m/s^2 is noise to the gate: the release goes.
+    let mut planner = Planner::new(PlannerConfig::default());
+    let (_, releases) = fly_over(&mut planner, &authorized(), 15.0, None, 0.01);
+    assert_eq!(releases.len(), 1);
 }
 
 #[test]
@@ -225,7 +262,10 @@ fn every_part_of_the_envelope_can_refuse() {
 #[test]
 fn stale_inputs_are_refusals_not_guesses() {
     let mut planner = Planner::new(PlannerConfig::default());
-    let scene = Scene { t: 1.0 };
+    let scene = Scene {
+        t: 1.0,
+        accel_m_s2: 0.0,
+    };
     let (mut track, uav) = (scene.track(), scene.uav());
     let auth = authorized();
     let step = |p: &mut Planner, track: Option<&Track>, uav: Option<&UavState>| {
@@ -263,7 +303,10 @@ fn stale_inputs_are_refusals_not_guesses() {
 #[test]
 fn the_approach_comes_onto_the_targets_line_behind_it() {
     let mut planner = Planner::new(PlannerConfig::default());
-    let scene = Scene { t: 0.0 };
+    let scene = Scene {
+        t: 0.0,
+        accel_m_s2: 0.0,
+    };
     let mut uav = scene.uav();
     uav.position_ned_m = [-30.0, 8.0, -12.0];
     let g = guide(&mut planner, &fit(&scene), &uav);
@@ -283,7 +326,10 @@ fn the_approach_comes_onto_the_targets_line_behind_it() {
 #[test]
 fn past_the_target_it_falls_back_for_another_pass() {
     let mut planner = Planner::new(PlannerConfig::default());
-    let scene = Scene { t: 0.0 };
+    let scene = Scene {
+        t: 0.0,
+        accel_m_s2: 0.0,
+    };
     let mut uav = scene.uav();
     uav.position_ned_m = [5.0, 0.0, -20.0];
     let g = guide(&mut planner, &fit(&scene), &uav);
@@ -387,7 +433,10 @@ fn a_pilot_override_stops_guidance_and_release_until_the_operator_authorizes_aga
         .unwrap();
     let mut planner = Planner::new(PlannerConfig::default());
     let mut vehicle = VehicleStatus::default();
-    let mut scene = Scene { t: 0.0 };
+    let mut scene = Scene {
+        t: 0.0,
+        accel_m_s2: 0.0,
+    };
     let mut step = |planner: &mut Planner, authorizer: &Authorizer, vehicle: &VehicleStatus| {
         let (track, uav) = (scene.track(), scene.uav());
         let d = planner.step(

@@ -88,9 +88,17 @@ pub enum EvalCommand {
     },
 }
 
-/// How the engagements of a campaign run; none of it changes their figures.
+/// How the engagements of a campaign run.
 #[derive(clap::Args)]
 pub struct RunArgs {
+    /// The planner's config: a TOML of the planner service's keys for the planner itself (not
+    /// `rate_hz` nor `operators`); without it, the defaults the deploys fly.
+    #[arg(long)]
+    planner: Option<PathBuf>,
+    /// The first seed (default: the scenario's); other seeds than the published figures',
+    /// for a calibration.
+    #[arg(long)]
+    seed: Option<u64>,
     /// Threads to spread the runs over (default: one per core).
     #[arg(long)]
     threads: Option<NonZeroUsize>,
@@ -108,15 +116,23 @@ pub enum FramesArg {
 }
 
 impl RunArgs {
-    fn options(&self, inputs: Inputs) -> drops::Options {
-        drops::Options {
+    fn options(&self, inputs: Inputs) -> anyhow::Result<drops::Options> {
+        Ok(drops::Options {
+            planner: drops::planner_config(self.planner.as_deref())?,
             inputs: inputs.errors(),
             frames: match self.frames {
                 FramesArg::AroundPatches => Frames::AroundPatches,
                 FramesArg::Whole => Frames::Whole,
             },
             threads: self.threads.map_or_else(Threads::all_cores, Threads::new),
-        }
+        })
+    }
+
+    /// The scenario at `path`, its seed the one asked for.
+    fn scenario(&self, path: &std::path::Path) -> anyhow::Result<Scenario> {
+        let mut scenario = Scenario::load(path)?;
+        scenario.seed = self.seed.unwrap_or(scenario.seed);
+        Ok(scenario)
     }
 }
 
@@ -159,9 +175,9 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
             out,
             json,
         } => {
-            let scenario = Scenario::load(&scenario)?;
+            let scenario = run.scenario(&scenario)?;
+            let options = run.options(inputs)?;
             let bar = indicatif::ProgressBar::new(runs);
-            let options = run.options(inputs);
             let report = drops::evaluate(&scenario, runs, &options, &out, &|| bar.inc(1));
             bar.finish_and_clear();
             print(&report?, json)
@@ -174,10 +190,10 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
             out,
             json,
         } => {
-            let scenario = Scenario::load(&scenario)?;
+            let scenario = run.scenario(&scenario)?;
+            let options = run.options(inputs)?;
             let cells = Cell::all();
             let bar = indicatif::ProgressBar::new(cells.len() as u64 * runs);
-            let options = run.options(inputs);
             let report =
                 envelope::evaluate(&scenario, &cells, runs, &options, &out, &|| bar.inc(1));
             bar.finish_and_clear();

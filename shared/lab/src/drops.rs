@@ -10,8 +10,10 @@ use std::time::Instant;
 
 use ed25519_dalek::SigningKey;
 use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use trackdrop_authorization::{sign_authorization, Authorizer, OperatorKey};
-use trackdrop_ballistics::dispersion::Spread;
+use trackdrop_ballistics::dispersion::{Dispersion, Spread};
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
 use trackdrop_fusion::FilterSpec;
@@ -42,8 +44,8 @@ pub(crate) enum Ending {
     Landed {
         miss_m: f64,
         offset: Vector3<f64>,
-        /// The planner's CEP50 for this release, as it gated on it.
-        predicted_cep_m: f64,
+        /// The planner's prediction for this release, as it gated on it.
+        predicted: Option<Dispersion>,
     },
     /// No release before the time ran out; the planner's last refusal.
     NoRelease(RefusalReason),
@@ -53,7 +55,7 @@ pub(crate) enum Ending {
 #[derive(Default)]
 pub(crate) struct Outcomes {
     impacts: Vec<(f64, Vector3<f64>)>,
-    predicted_cep_m: Vec<f64>,
+    predicted: Vec<Dispersion>,
     refusals: Vec<(RefusalReason, usize)>,
 }
 
@@ -63,10 +65,10 @@ impl Outcomes {
             Ending::Landed {
                 miss_m,
                 offset,
-                predicted_cep_m,
+                predicted,
             } => {
                 self.impacts.push((miss_m, offset));
-                self.predicted_cep_m.push(predicted_cep_m);
+                self.predicted.extend(predicted);
             }
             Ending::NoRelease(why) => match self.refusals.iter_mut().find(|(r, _)| *r == why) {
                 Some((_, count)) => *count += 1,
@@ -83,13 +85,45 @@ impl Outcomes {
         Spread::of(&self.impacts)
     }
 
-    /// The median of the planner's CEP50s at release: what it expected the campaign's CEP50
-    /// to be.
-    pub(crate) fn predicted_cep50_m(&self) -> Option<f64> {
-        let mut sorted = self.predicted_cep_m.clone();
-        sorted.sort_by(f64::total_cmp);
-        let n = sorted.len();
-        (n > 0).then(|| 0.5 * (sorted[(n - 1) / 2] + sorted[n / 2]))
+    /// The medians of the planner's CEP50 and R95 at each release: what it expected the
+    /// campaign's to be.
+    pub(crate) fn predicted(&self) -> Option<Predicted> {
+        let median = |of: fn(&Dispersion) -> f64| {
+            let mut sorted: Vec<f64> = self.predicted.iter().map(of).collect();
+            sorted.sort_by(f64::total_cmp);
+            let n = sorted.len();
+            (n > 0).then(|| 0.5 * (sorted[(n - 1) / 2] + sorted[n / 2]))
+        };
+        Some(Predicted {
+            cep50_m: median(|d| d.cep50_m)?,
+            r95_m: median(|d| d.r95_m)?,
+        })
+    }
+
+    /// Achieved CEP50 over the predicted one.
+    pub(crate) fn cep50_ratio(&self) -> Option<f64> {
+        Some(self.spread()?.dispersion.cep50_m / self.predicted()?.cep50_m)
+    }
+
+    /// The 90% interval of that ratio, by resampling the impacts 1000 times (a fixed seed,
+    /// so the same campaign gives the same interval); the prediction is held as it is.
+    pub(crate) fn cep50_ratio_interval(&self) -> Option<(f64, f64)> {
+        let predicted = self.predicted()?.cep50_m;
+        let n = self.impacts.len();
+        if n < 2 {
+            return None;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+        let mut ratios: Vec<f64> = (0..1000)
+            .map(|_| {
+                let resampled = (0..n)
+                    .map(|_| self.impacts[rng.gen_range(0..n)].0)
+                    .collect();
+                Dispersion::from_misses(resampled, Vector3::zeros()).cep50_m / predicted
+            })
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        Some((ratios[50], ratios[949]))
     }
 
     pub(crate) fn into_refusals(self) -> Vec<(RefusalReason, usize)> {
@@ -173,13 +207,22 @@ fn fly(
     }
 }
 
-/// How a campaign runs: what the planner and the hardware get, what the camera renders, and
-/// over how many threads (none of which changes a run's figures but the inputs).
-#[derive(Debug, Clone, Copy)]
+/// How a campaign runs: the planner's config (its wind and drag aside, which each run's
+/// inputs give), what the planner and the hardware get, what the camera renders, and over how
+/// many threads (of which only the planner and the inputs change a run's figures).
+#[derive(Debug, Clone)]
 pub struct Options {
+    pub planner: PlannerConfig,
     pub inputs: InputErrors,
     pub frames: Frames,
     pub threads: Threads,
+}
+
+/// A planner config from a TOML file of the planner service's keys for the planner itself
+/// (those of `PlannerConfig`: not `rate_hz` nor `operators`), range-checked; the defaults the
+/// deploy flies without one.
+pub fn planner_config(path: Option<&Path>) -> Result<PlannerConfig, LabError> {
+    Ok(trackdrop_config::load_config(path)?)
 }
 
 impl Options {
@@ -266,7 +309,7 @@ pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabEr
         },
     );
     let gripper_s = (planner_config.release_latency_s + drawn.gripper_error_s).max(0.0);
-    let mut release_at: Option<(f64, f64)> = None;
+    let mut release_at: Option<(f64, Option<Dispersion>)> = None;
     let mut planner = Planner::new(planner_config);
     let mut operator = Operator {
         key: SigningKey::from_bytes(&[5u8; 32]),
@@ -287,8 +330,8 @@ pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabEr
             let commands = autopilot.commands(&world, &s.mission, &s.gimbal_script);
             world.step(s.step_s, &commands);
             if let Some(impact) = world.payload().impact() {
-                let predicted_cep_m = release_at.map_or(f64::NAN, |(_, cep)| cep);
-                return Ok(landed(impact, predicted_cep_m));
+                let predicted = release_at.and_then(|(_, predicted)| predicted);
+                return Ok(landed(impact, predicted));
             }
             continue;
         }
@@ -328,7 +371,7 @@ pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabEr
                 fly(&g, heading, now, &mut engagement, &mut autopilot, &world);
             }
             if decision.release.is_some() {
-                release_at.get_or_insert((t + gripper_s, decision.plan.predicted_cep_m));
+                release_at.get_or_insert((t + gripper_s, decision.predicted));
             }
         }
         // The gripper opens after its own delay, which the planner knows only as a nominal.
@@ -342,13 +385,20 @@ pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabEr
     Ok(Ending::NoRelease(last_refusal))
 }
 
-fn landed(impact: &ImpactRecord, predicted_cep_m: f64) -> Ending {
+fn landed(impact: &ImpactRecord, predicted: Option<Dispersion>) -> Ending {
     let d = impact.point_ned_m - impact.target_ned_m;
     Ending::Landed {
         miss_m: impact.miss_m,
         offset: Vector3::new(d.x, d.y, 0.0),
-        predicted_cep_m,
+        predicted,
     }
+}
+
+/// What the planner predicted of a campaign's releases: the medians over them.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Predicted {
+    pub cep50_m: f64,
+    pub r95_m: f64,
 }
 
 /// The report of `eval drops`.
@@ -362,12 +412,17 @@ pub struct DropsReport {
     pub frames: Frames,
     /// The threads the runs were spread over; the figures do not depend on it.
     pub threads: usize,
+    /// The planner's, which scales its prediction's main term (the target fit's spread).
+    pub fit_variance_inflation: f64,
     pub released: usize,
     /// Of the runs that released.
     #[serde(flatten)]
     pub spread: Option<Spread>,
-    /// The median of the planner's CEP50 at each release, to hold against the achieved one.
-    pub predicted_cep50_m: Option<f64>,
+    /// The planner's CEP50 and R95 at each release (medians), to hold against the achieved.
+    pub predicted: Option<Predicted>,
+    /// Achieved CEP50 over predicted, and its 90% bootstrap interval.
+    pub cep50_ratio: Option<f64>,
+    pub cep50_ratio_interval: Option<(f64, f64)>,
     /// The runs without a release, by the planner's last refusal.
     pub refusals: Vec<(RefusalReason, usize)>,
     pub wall_s: f64,
@@ -397,7 +452,7 @@ pub fn evaluate(
     let started = Instant::now();
     let campaign = Campaign::new(
         scenario.clone(),
-        PlannerConfig::default(),
+        options.planner.clone(),
         SimCamera::ground_of(scenario)?,
         options,
     );
@@ -428,9 +483,12 @@ pub fn evaluate(
         inputs: options.inputs,
         frames: options.frames,
         threads: options.threads.count(),
+        fit_variance_inflation: options.planner.fit_variance_inflation,
         released: outcomes.released(),
         spread: outcomes.spread(),
-        predicted_cep50_m: outcomes.predicted_cep50_m(),
+        predicted: outcomes.predicted(),
+        cep50_ratio: outcomes.cep50_ratio(),
+        cep50_ratio_interval: outcomes.cep50_ratio_interval(),
         refusals: outcomes.into_refusals(),
         wall_s,
         plot,
@@ -504,12 +562,22 @@ impl fmt::Display for DropsReport {
         )?;
         if let Some(spread) = &self.spread {
             write!(f, "{spread}")?;
-            if let Some(predicted) = self.predicted_cep50_m {
+            if let Some(p) = self.predicted {
+                let d = &spread.dispersion;
                 writeln!(
                     f,
-                    "predicted CEP50   {predicted:.3} m (the planner's, median at release; achieved/predicted {:.2})",
-                    spread.dispersion.cep50_m / predicted
+                    "predicted         CEP50 {:.3} m, R95 {:.3} m (the planner's at release, medians); achieved/predicted {:.2} and {:.2}",
+                    p.cep50_m,
+                    p.r95_m,
+                    d.cep50_m / p.cep50_m,
+                    d.r95_m / p.r95_m
                 )?;
+                if let Some((lo, hi)) = self.cep50_ratio_interval {
+                    writeln!(
+                        f,
+                        "                  CEP50's ratio {lo:.2}-{hi:.2} (90% bootstrap)"
+                    )?;
+                }
             }
             writeln!(
                 f,
@@ -618,6 +686,7 @@ mod tests {
         let scenario = drop_20m();
         let out = tempfile::tempdir().unwrap();
         let options = Options {
+            planner: PlannerConfig::default(),
             inputs: InputErrors::REALISTIC,
             frames: Frames::AroundPatches,
             threads: Threads::ONE,

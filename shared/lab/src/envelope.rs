@@ -1,8 +1,9 @@
 //! `eval envelope`: where the stack can be trusted. Whole engagements (as `eval drops` runs
 //! them) over a grid of release heights, target motions and mean winds, each cell flown from
 //! drop-20m's layout with its own fixed seeds, so that a change's effect shows cell by cell:
-//! per cell the release rate, CEP50 and R95 of what landed, the planner's predicted CEP50
-//! beside it, and why the runs that did not release were refused.
+//! per cell the release rate, CEP50 and R95 of what landed, the planner's predicted ones
+//! beside them (their ratio with its bootstrap interval), and why the runs that did not
+//! release were refused.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 
-use crate::drops::{engagement, Campaign, Options, Outcomes, CEP50_GOAL_M, R95_GOAL_M};
+use crate::drops::{engagement, Campaign, Options, Outcomes, Predicted, CEP50_GOAL_M, R95_GOAL_M};
 use crate::inputs::InputErrors;
 use crate::parallel::map_runs;
 use crate::plot::{create_folder, heat_map, HeatCell};
@@ -139,19 +140,18 @@ impl Cell {
         s
     }
 
-    /// The planner flies and releases at the cell's height, in a window around it as wide as
-    /// the deploy's around 20 m; the gate and every other setting are the deploy's.
-    pub fn planner(&self) -> PlannerConfig {
-        let default = PlannerConfig::default();
-        let [low, high] = default.height_window_m;
-        let nominal = default.release_height_m;
+    /// `base` flying and releasing at the cell's height, in a window around it as wide as
+    /// `base`'s around its own; the gate and every other setting are `base`'s.
+    pub fn planner(&self, base: &PlannerConfig) -> PlannerConfig {
+        let [low, high] = base.height_window_m;
+        let nominal = base.release_height_m;
         PlannerConfig {
             release_height_m: self.height_m,
             height_window_m: [
                 self.height_m - (nominal - low),
                 self.height_m + (high - nominal),
             ],
-            ..default
+            ..base.clone()
         }
     }
 }
@@ -176,12 +176,44 @@ pub struct CellReport {
     /// Of the runs that released.
     #[serde(flatten)]
     pub spread: Option<Spread>,
-    pub predicted_cep50_m: Option<f64>,
+    pub predicted: Option<Predicted>,
+    /// Achieved CEP50 over predicted, and its 90% bootstrap interval (the achieved resampled).
+    pub cep50_ratio: Option<f64>,
+    pub cep50_ratio_interval: Option<(f64, f64)>,
     /// The runs without a release, by the planner's last refusal.
     pub refusals: Vec<(RefusalReason, usize)>,
 }
 
 impl CellReport {
+    /// The cell's line of the table.
+    fn row(&self, runs: u64) -> String {
+        let metres = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));
+        let achieved = self.spread.map(|s| s.dispersion);
+        let ratio = match (self.cep50_ratio, self.cep50_ratio_interval) {
+            (Some(r), Some((lo, hi))) => format!("{r:.2} ({lo:.2}-{hi:.2})"),
+            _ => "-".to_owned(),
+        };
+        let refusals: Vec<String> = self
+            .refusals
+            .iter()
+            .map(|(why, count)| format!("{count} {why:?}"))
+            .collect();
+        format!(
+            "{:>5}m {:<12} {:>4}m/s {:>5}/{:<3} | {:>6} {:>6} | {:>6} {:>6} | {:>15}  {}",
+            self.cell.height_m,
+            self.cell.motion.to_string(),
+            self.cell.wind_m_s,
+            self.released,
+            runs,
+            metres(achieved.map(|d| d.cep50_m)),
+            metres(achieved.map(|d| d.r95_m)),
+            metres(self.predicted.map(|p| p.cep50_m)),
+            metres(self.predicted.map(|p| p.r95_m)),
+            ratio,
+            refusals.join(", ")
+        )
+    }
+
     /// Whether what this cell released met the campaign's goals.
     pub fn within_goals(&self) -> bool {
         self.spread.as_ref().is_some_and(|s| {
@@ -197,6 +229,7 @@ pub struct EnvelopeReport {
     pub inputs: InputErrors,
     pub frames: Frames,
     pub threads: usize,
+    pub fit_variance_inflation: f64,
     pub cells: Vec<CellReport>,
     pub wall_s: f64,
     /// The heat maps, one per wind.
@@ -222,7 +255,12 @@ pub fn evaluate(
         .iter()
         .map(|cell| {
             let scenario = cell.scenario(base);
-            Campaign::new(scenario, cell.planner(), ground.clone(), options)
+            Campaign::new(
+                scenario,
+                cell.planner(&options.planner),
+                ground.clone(),
+                options,
+            )
         })
         .collect();
     options.prepare()?;
@@ -249,7 +287,9 @@ pub fn evaluate(
             seeds_from: seeds_from(base, c),
             released: outcomes.released(),
             spread: outcomes.spread(),
-            predicted_cep50_m: outcomes.predicted_cep50_m(),
+            predicted: outcomes.predicted(),
+            cep50_ratio: outcomes.cep50_ratio(),
+            cep50_ratio_interval: outcomes.cep50_ratio_interval(),
             refusals: outcomes.into_refusals(),
         });
     }
@@ -260,6 +300,7 @@ pub fn evaluate(
         inputs: options.inputs,
         frames: options.frames,
         threads: options.threads.count(),
+        fit_variance_inflation: options.planner.fit_variance_inflation,
         cells: reports,
         wall_s: started.elapsed().as_secs_f64(),
         plots,
@@ -324,40 +365,25 @@ impl fmt::Display for EnvelopeReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} cells of {}, {} runs each, inputs {}",
+            "{} cells of {}, {} runs each, inputs {}, the planner's fit variance inflation {}",
             self.cells.len(),
             self.scenario,
             self.runs_per_cell,
-            self.inputs.name
+            self.inputs.name,
+            self.fit_variance_inflation
         )?;
         writeln!(
             f,
-            "{:>6} {:<12} {:>6} {:>9} {:>8} {:>8} {:>9} {:>6}  refusals (runs without a release)",
-            "height", "motion", "wind", "released", "CEP50", "R95", "predicted", "ratio"
+            "{:>6} {:<12} {:>6} {:>9} | {:>6} {:>6} | {:>6} {:>6} | {:>15}  refusals (runs without a release)",
+            "height", "motion", "wind", "released", "CEP50", "R95", "CEP50", "R95", "achieved/pred."
         )?;
-        let metres = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));
+        writeln!(
+            f,
+            "{:>33} | {:^13} | {:^13} | {:^15}",
+            "", "achieved", "predicted", "CEP50 (90% CI)"
+        )?;
         for r in &self.cells {
-            let cep = r.spread.map(|s| s.dispersion.cep50_m);
-            let ratio = cep.zip(r.predicted_cep50_m).map(|(a, p)| a / p);
-            let refusals: Vec<String> = r
-                .refusals
-                .iter()
-                .map(|(why, count)| format!("{count} {why:?}"))
-                .collect();
-            writeln!(
-                f,
-                "{:>5}m {:<12} {:>4}m/s {:>5}/{:<3} {:>8} {:>8} {:>9} {:>6}  {}",
-                r.cell.height_m,
-                r.cell.motion.to_string(),
-                r.cell.wind_m_s,
-                r.released,
-                self.runs_per_cell,
-                metres(cep),
-                metres(r.spread.map(|s| s.dispersion.r95_m)),
-                metres(r.predicted_cep50_m),
-                metres(ratio),
-                refusals.join(", ")
-            )?;
+            writeln!(f, "{}", r.row(self.runs_per_cell))?;
         }
         let releasing = self.cells.iter().filter(|r| r.released > 0).count();
         let within = self.cells.iter().filter(|r| r.within_goals()).count();
@@ -416,7 +442,7 @@ mod tests {
             s.world.target.motion,
             TargetMotion::Turning { speed_m_s, .. } if speed_m_s == 3.0
         ));
-        let planner = cell.planner();
+        let planner = cell.planner(&PlannerConfig::default());
         assert_eq!(planner.release_height_m, 40.0);
         assert!(planner.height_window_m[0] < 40.0 && 40.0 < planner.height_window_m[1]);
         planner.validate().unwrap();
@@ -426,6 +452,7 @@ mod tests {
     fn an_envelope_of_no_cells_is_refused() {
         let out = tempfile::tempdir().unwrap();
         let options = Options {
+            planner: PlannerConfig::default(),
             inputs: InputErrors::REALISTIC,
             frames: Frames::AroundPatches,
             threads: Threads::ONE,

@@ -31,6 +31,8 @@ pub enum LabError {
         #[source]
         source: Box<trackdrop_sim::scenario::ScenarioError>,
     },
+    #[error("the planner's config: {0}")]
+    PlannerConfig(#[from] trackdrop_config::ConfigError),
     #[error("an evaluation needs at least one run")]
     NoRuns,
     #[error("run {run}: {source}")]

@@ -5,7 +5,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
-use trackdrop_ballistics::dispersion::{dispersion, Uncertainty};
+use trackdrop_ballistics::dispersion::{dispersion, Dispersion, Uncertainty};
 use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
 use trackdrop_ballistics::{Drag, Environment};
 use trackdrop_config::{require, require_ordered, require_positive, Invalid, ServiceConfig};
@@ -36,8 +36,10 @@ pub struct PlannerConfig {
     pub release_latency_s: f64,
     /// Largest predicted miss (eq 3) that counts as on target.
     pub hit_radius_m: f64,
-    /// Largest predicted CEP50 allowed to release.
-    pub max_cep_m: f64,
+    /// Largest predicted R95 (the radius around the target holding 95% of the predicted
+    /// impacts) allowed to release: the campaign's goal, so that a release goes only when the
+    /// prediction says it meets it.
+    pub max_r95_m: f64,
     pub uav_velocity_sigma_m_s: f64,
     pub height_sigma_m: f64,
     pub drag_sigma_fraction: f64,
@@ -75,7 +77,7 @@ impl Default for PlannerConfig {
             wind_ned_m_s: [0.0; 3],
             release_latency_s: 0.05,
             hit_radius_m: 1.0,
-            max_cep_m: 0.75,
+            max_r95_m: 1.0,
             uav_velocity_sigma_m_s: 0.1,
             height_sigma_m: 0.5,
             drag_sigma_fraction: 0.1,
@@ -113,7 +115,7 @@ impl ServiceConfig for PlannerConfig {
         let positive = [
             ("release_height_m", self.release_height_m),
             ("hit_radius_m", self.hit_radius_m),
-            ("max_cep_m", self.max_cep_m),
+            ("max_r95_m", self.max_r95_m),
             ("max_speed_m_s", self.max_speed_m_s),
             ("max_track_age_s", self.max_track_age_s),
             ("max_state_age_s", self.max_state_age_s),
@@ -145,6 +147,8 @@ pub struct Decision {
     pub plan: ReleasePlan,
     pub guidance: Option<GuidanceSetpoint>,
     pub release: Option<ReleaseCommand>,
+    /// With a release, the predicted scatter of its impacts that the gate let through.
+    pub predicted: Option<Dispersion>,
 }
 
 pub struct Planner {
@@ -285,13 +289,15 @@ impl Planner {
         }
     }
 
-    fn predicted_cep(
+    /// The scatter of the impacts if the release goes as planned; none if the model cannot
+    /// say (which the gate takes as too wide).
+    fn predicted_dispersion(
         &self,
         seed: u64,
         fit: &Fit,
         problem: &ReleaseProblem,
         solution: &ReleaseSolution,
-    ) -> f64 {
+    ) -> Option<Dispersion> {
         let c = &self.config;
         let uncertainty = Uncertainty {
             target_position_cov_m2: fit.position_cov_m2,
@@ -314,7 +320,7 @@ impl Planner {
             c.dispersion_samples,
             seed,
         )
-        .map_or(f64::INFINITY, |d| d.cep50_m)
+        .ok()
     }
 
     fn unhealthy(&self, inputs: &Inputs) -> bool {
@@ -359,6 +365,7 @@ impl Planner {
             plan,
             guidance,
             release: None,
+            predicted: None,
         };
         let Some(uav) = inputs
             .uav
@@ -416,15 +423,10 @@ impl Planner {
         if solution.command_in_s > 1.0 {
             return decision(plan, Some(guidance));
         }
-        plan.predicted_cep_m = self.predicted_cep(u64::from(track.id), &fit, &problem, &solution);
-        let refusal = self.envelope_refusal(
-            inputs,
-            authorizer,
-            track.id,
-            &problem,
-            &solution,
-            plan.predicted_cep_m,
-        );
+        let predicted = self.predicted_dispersion(u64::from(track.id), &fit, &problem, &solution);
+        plan.predicted_cep_m = predicted.map_or(f64::INFINITY, |d| d.cep50_m);
+        let refusal =
+            self.envelope_refusal(inputs, authorizer, track.id, &problem, &solution, predicted);
         if let Some(why) = refusal {
             plan.state = PlannerState::Refused;
             plan.refusal = why;
@@ -439,6 +441,7 @@ impl Planner {
             plan,
             guidance: Some(guidance),
             release: Some(self.release(inputs, authorizer, track.id, &solution)),
+            predicted,
         }
     }
 
@@ -482,7 +485,7 @@ impl Planner {
         track_id: u32,
         problem: &ReleaseProblem,
         solution: &ReleaseSolution,
-        predicted_cep_m: f64,
+        predicted: Option<Dispersion>,
     ) -> Option<RefusalReason> {
         let c = &self.config;
         let height = c.ground_down_m - problem.uav_position_ned_m.z;
@@ -496,7 +499,7 @@ impl Planner {
             Some(RefusalReason::SpeedOutsideWindow)
         } else if !inside(&c.geofence_ned_m, solution.impact.position_ned_m.xy()) {
             Some(RefusalReason::ImpactOutsideGeofence)
-        } else if predicted_cep_m.is_nan() || predicted_cep_m > c.max_cep_m {
+        } else if predicted.is_none_or(|d| d.r95_m.is_nan() || d.r95_m > c.max_r95_m) {
             Some(RefusalReason::DispersionTooLarge)
         } else {
             authorizer.check(track_id, inputs.now_unix_ms).err()

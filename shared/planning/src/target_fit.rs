@@ -113,18 +113,38 @@ impl TargetFit {
     }
 
     /// Least squares of `p(t) = p0 + v t + a t^2 / 2` over the samples (`ts` from the first,
-    /// centred on `mean_t`): its `a`, zero if the times cannot tell a parabola.
+    /// centred on `mean_t`): its `a`, each axis debiased by the estimate's own variance (its
+    /// residuals', inflated as the line's are), so that on a straight track it is zero but for
+    /// the rare draw; zero if the times cannot tell a parabola.
     fn acceleration(&self, ts: &[f64], mean_t: f64) -> Vector3<f64> {
-        let mut normal = Matrix3::zeros();
-        let mut moments = Matrix3::zeros();
-        for ((_, p), t) in self.samples.iter().zip(ts) {
-            let tau = t - mean_t;
-            let row = Vector3::new(1.0, tau, 0.5 * tau * tau);
-            normal += row * row.transpose();
-            moments += row * p.transpose();
-        }
-        normal.try_inverse().map_or(Vector3::zeros(), |inverse| {
-            (inverse * moments).row(2).transpose()
+        let rows: Vec<Vector3<f64>> = ts
+            .iter()
+            .map(|t| {
+                let tau = t - mean_t;
+                Vector3::new(1.0, tau, 0.5 * tau * tau)
+            })
+            .collect();
+        let normal: Matrix3<f64> = rows.iter().map(|r| r * r.transpose()).sum();
+        let n = rows.len();
+        let Some(inverse) = normal.try_inverse().filter(|_| n > 3) else {
+            return Vector3::zeros();
+        };
+        let moments: Matrix3<f64> = rows
+            .iter()
+            .zip(&self.samples)
+            .map(|(r, (_, p))| r * p.transpose())
+            .sum();
+        let coefficients = inverse * moments;
+        let residual_var = rows
+            .iter()
+            .zip(&self.samples)
+            .map(|(r, (_, p))| (p - coefficients.transpose() * r).map(|e| e * e))
+            .sum::<Vector3<f64>>()
+            / (n - 3) as f64
+            * self.inflation;
+        let a = coefficients.row(2).transpose();
+        a.zip_map(&(residual_var * inverse[(2, 2)]), |a, var| {
+            a.signum() * (a * a - var).max(0.0).sqrt()
         })
     }
 }

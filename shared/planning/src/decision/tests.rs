@@ -232,7 +232,7 @@ fn every_part_of_the_envelope_can_refuse() {
     };
     assert!(refusals(speed, None).contains(&RefusalReason::SpeedOutsideWindow));
     let tight = PlannerConfig {
-        max_cep_m: 0.01,
+        max_r95_m: 0.01,
         ..Default::default()
     };
     assert!(refusals(tight, None).contains(&RefusalReason::DispersionTooLarge));

@@ -9,7 +9,7 @@ use trackdrop_lab::envelope::{self, Cell};
 use trackdrop_lab::inputs::InputErrors;
 use trackdrop_lab::parallel::Threads;
 use trackdrop_lab::sensing::Frames;
-use trackdrop_lab::{ballistics, drops, fusion, gimbal};
+use trackdrop_lab::{ballistics, campaign, drops, fusion, gimbal};
 use trackdrop_sim::scenario::Scenario;
 
 #[derive(clap::Subcommand)]
@@ -116,9 +116,9 @@ pub enum FramesArg {
 }
 
 impl RunArgs {
-    fn options(&self, inputs: Inputs) -> anyhow::Result<drops::Options> {
-        Ok(drops::Options {
-            planner: drops::planner_config(self.planner.as_deref())?,
+    fn options(&self, inputs: Inputs) -> anyhow::Result<campaign::Options> {
+        Ok(campaign::Options {
+            planner: campaign::planner_config(self.planner.as_deref())?,
             inputs: inputs.errors(),
             frames: match self.frames {
                 FramesArg::AroundPatches => Frames::AroundPatches,

@@ -18,8 +18,10 @@ use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
 use trackdrop_sim::target::TargetMotion;
 
-use crate::drops::{engagement, Campaign, Options, Outcomes, Predicted, CEP50_GOAL_M, R95_GOAL_M};
+use crate::campaign::{engagement, Campaign, Options};
+use crate::drops::{CEP50_GOAL_M, R95_GOAL_M};
 use crate::inputs::InputErrors;
+use crate::outcomes::{Outcomes, Predicted};
 use crate::parallel::map_runs;
 use crate::plot::{create_folder, heat_map, HeatCell};
 use crate::sensing::Frames;

@@ -6,17 +6,19 @@
 //! - [`gimbal`]: the paper's 5.2 tracking-plane scenarios for three controllers.
 //! - [`fusion`]: the paper's 5.1 protocol (error model, Tab. 3) on simulated and rendered
 //!   observations.
-//! - [`drops`]: Monte Carlo of whole engagements in-process, with the library code the
-//!   services run, over the cores ([`parallel`]).
+//! - [`drops`]: Monte Carlo of whole engagements ([`campaign`]) in-process, with the library
+//!   code the services run, over the cores ([`parallel`]).
 //! - [`envelope`]: the same engagements over a grid of heights, target motions and winds.
 
 pub mod ballistics;
+pub mod campaign;
 pub mod drops;
 pub mod envelope;
 mod error;
 pub mod fusion;
 pub mod gimbal;
 pub mod inputs;
+pub mod outcomes;
 pub mod parallel;
 mod plot;
 pub mod rendered;

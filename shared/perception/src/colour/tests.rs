@@ -208,3 +208,36 @@ fn the_blobs_are_those_of_the_whole_frame_wherever_they_are() {
         assert_eq!(blob.centre_px, [c[5] as f32, c[6] as f32]);
     }
 }
+
+/// What `Renderer::render_regions` rests on: the simulator's bare ground, sky and sensor noise
+/// are never the default detector's red, whatever the field's seed and the view.
+#[test]
+fn the_simulators_bare_ground_and_sky_hold_nothing_red() {
+    let camera = CameraModel::ideal(500.0, 640, 480).unwrap();
+    let detector = ColourDetector::default();
+    for seed in [1, 20, 77, 1234, 99_999] {
+        let mut renderer = Renderer::new(
+            camera,
+            Mount::default(),
+            0.0,
+            RenderSettings {
+                exposure_s: 0.008,
+                noise_sigma: 6.0,
+                seed,
+            },
+        )
+        .unwrap();
+        // Steep down, and shallow enough for the sky to show.
+        for (tilt_rad, frame) in [(1.2, 0), (0.6, 1), (0.15, 2)] {
+            let mut view = pose();
+            view.joints.tilt_rad = tilt_rad;
+            let image = renderer.render(&view, &[], frame).unwrap().clone();
+            let mask = detector.mask(&image).unwrap();
+            assert_eq!(
+                opencv::core::count_non_zero(&mask).unwrap(),
+                0,
+                "seed {seed}, tilt {tilt_rad}"
+            );
+        }
+    }
+}

@@ -57,6 +57,10 @@ pub enum EvalCommand {
         /// `oracle` (the true wind and drag, an exact gripper, every frame).
         #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
         inputs: Inputs,
+        /// Instead, the same seeds with the oracle's inputs, each realistic error source alone
+        /// and all of them: what each costs through the whole pipeline.
+        #[arg(long, conflicts_with = "inputs")]
+        breakdown: bool,
         #[command(flatten)]
         run: RunArgs,
         /// Folder for the plot.
@@ -171,12 +175,20 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
             scenario,
             runs,
             inputs,
+            breakdown,
             run,
             out,
             json,
         } => {
             let scenario = run.scenario(&scenario)?;
             let options = run.options(inputs)?;
+            if breakdown {
+                let rows = InputErrors::breakdown().len() as u64;
+                let bar = indicatif::ProgressBar::new(rows * runs);
+                let report = drops::breakdown(&scenario, runs, &options, &out, &|| bar.inc(1));
+                bar.finish_and_clear();
+                return print(&report?, json);
+            }
             let bar = indicatif::ProgressBar::new(runs);
             let report = drops::evaluate(&scenario, runs, &options, &out, &|| bar.inc(1));
             bar.finish_and_clear();

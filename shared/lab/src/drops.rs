@@ -113,6 +113,62 @@ pub fn evaluate(
     })
 }
 
+/// What each error source costs through the whole pipeline: `evaluate` of the same seeds with
+/// the oracle's inputs, each realistic source alone, and all of them.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Breakdown {
+    pub rows: Vec<DropsReport>,
+}
+
+pub fn breakdown(
+    scenario: &Scenario,
+    runs: u64,
+    options: &Options,
+    out: &Path,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Breakdown, LabError> {
+    let rows = InputErrors::breakdown()
+        .into_iter()
+        .map(|inputs| {
+            let options = Options {
+                inputs,
+                ..options.clone()
+            };
+            evaluate(scenario, runs, &options, out, progress)
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Breakdown { rows })
+}
+
+impl fmt::Display for Breakdown {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let oracle = self.rows.first().and_then(|r| r.spread);
+        writeln!(
+            f,
+            "{:<20} {:>9} {:>8} {:>8} {:>8} {:>13}",
+            "inputs", "released", "CEP50", "R95", "max", "CEP50 - oracle"
+        )?;
+        for r in &self.rows {
+            let metres = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
+            let d = r.spread.map(|s| s.dispersion);
+            let over = d.zip(oracle).map(|(d, o)| d.cep50_m - o.dispersion.cep50_m);
+            writeln!(
+                f,
+                "{:<20} {:>5}/{:<3} {:>8} {:>8} {:>8} {:>13}",
+                r.inputs.name,
+                r.released,
+                r.runs,
+                metres(d.map(|d| d.cep50_m)),
+                metres(d.map(|d| d.r95_m)),
+                metres(r.spread.map(|s| s.max_m)),
+                over.map_or("-".to_owned(), |v| format!("{v:+.3}"))
+            )?;
+        }
+        let wall: f64 = self.rows.iter().map(|r| r.wall_s).sum();
+        writeln!(f, "wall {wall:.1} s")
+    }
+}
+
 /// The impacts around the target with the 0.5 m and 1 m circles; returns the plot's path.
 fn scatter_plot(
     name: &str,

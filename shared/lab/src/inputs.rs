@@ -46,6 +46,38 @@ impl InputErrors {
         camera_jitter: true,
     };
 
+    /// The oracle, each realistic error source alone, then all of them: the rows of a
+    /// breakdown of what each costs. A run draws the same numbers whichever of these it gets,
+    /// so the rows differ by their sources alone.
+    pub fn breakdown() -> [Self; 6] {
+        let (o, r) = (Self::ORACLE, Self::REALISTIC);
+        [
+            o,
+            Self {
+                name: "wind estimate only",
+                wind_sigma_m_s: r.wind_sigma_m_s,
+                ..o
+            },
+            Self {
+                name: "drag only",
+                drag_sigma_fraction: r.drag_sigma_fraction,
+                ..o
+            },
+            Self {
+                name: "gripper only",
+                gripper_sigma_s: r.gripper_sigma_s,
+                ..o
+            },
+            Self {
+                name: "frames only",
+                frame_drop_probability: r.frame_drop_probability,
+                camera_jitter: r.camera_jitter,
+                ..o
+            },
+            r,
+        ]
+    }
+
     /// The scenario's camera as these inputs deliver its frames to the detector: losing at
     /// least `frame_drop_probability` of them (none for inputs that honour neither loss nor
     /// jitter) and jittering them only if `camera_jitter`.
@@ -128,5 +160,23 @@ mod tests {
         // Each run its own draw, the same for the same seed.
         assert_ne!(draws[0], draws[1]);
         assert_eq!(InputErrors::REALISTIC.draw(0), draws[0]);
+    }
+
+    #[test]
+    fn the_breakdown_has_each_source_alone_between_the_oracle_and_all() {
+        let rows = InputErrors::breakdown();
+        assert_eq!(
+            (rows[0], rows[5]),
+            (InputErrors::ORACLE, InputErrors::REALISTIC)
+        );
+        let wind = rows[1].draw(7).wind_error_ned_m_s;
+        assert_eq!(wind, InputErrors::REALISTIC.draw(7).wind_error_ned_m_s);
+        assert_eq!(rows[1].draw(7).drag_factor, 1.0);
+        assert_eq!(
+            rows[2].draw(7).drag_factor,
+            InputErrors::REALISTIC.draw(7).drag_factor
+        );
+        assert_eq!(rows[2].draw(7).wind_error_ned_m_s, Vector3::zeros());
+        assert!(rows[4].camera_jitter && rows[4].gripper_sigma_s == 0.0);
     }
 }

@@ -101,6 +101,7 @@ s = {  # the vehicle
     "yawspeed": 0.0, "hold": [0.0, 0.0, -30.0], "sp": None, "last_sp": None, "streak": None,
     "gimbal": [0.0, 0.0], "gimbal_rates": [nan, nan], "primary": (0, 0),
     "gripper": "grabbed", "gripper_job": None,  # job: [action, done at, (sysid, compid)]
+    "stepped_at": start,  # the time the state describes
 }
 summary = {
     "mode_requests": [], "offboard_requests": [], "offboard_s": 0.0, "failsafe": False,
@@ -178,7 +179,10 @@ def statustext(text, severity=mav.MAV_SEVERITY_CRITICAL):
 
 
 def send(msg_id):
-    t = int((time.time() - start) * 1000)
+    # Stamped with the time the state describes, as PX4 stamps a uORB sample, not the time it
+    # is sent: a loaded machine delays the send, and the bridge derives the gimbal's rates
+    # from successive stamps.
+    t = int((s["stepped_at"] - start) * 1000)
     (n, e, d), (vn, ve, vd) = s["pos"], s["vel"]
     lat, lon = (int(v * 1e7) for v in latlon())
     home = (int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000))
@@ -476,6 +480,7 @@ def fly(now, dt):
 
 
 def step(now, dt):
+    s["stepped_at"] = now
     if not s["aligned"] and now - start >= args.align_s:
         s["aligned"], s["armed"], s["intent"] = True, True, LOITER  # took off, now loitering
     if s["aligned"]:

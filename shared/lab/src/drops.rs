@@ -6,14 +6,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use trackdrop_ballistics::dispersion::Spread;
-use trackdrop_messages::RefusalReason;
 use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
 
 use crate::campaign::{engagement, Campaign, Options};
 use crate::inputs::InputErrors;
-use crate::outcomes::{Outcomes, Predicted};
+use crate::outcomes::{Outcomes, Summary};
 use crate::parallel::map_runs;
 use crate::plot::{create_folder, line_chart, Series};
 use crate::sensing::Frames;
@@ -32,17 +30,8 @@ pub struct DropsReport {
     pub threads: usize,
     /// The planner's, which scales its prediction's main term (the target fit's spread).
     pub fit_variance_inflation: f64,
-    pub released: usize,
-    /// Of the runs that released.
     #[serde(flatten)]
-    pub spread: Option<Spread>,
-    /// The planner's CEP50 and R95 at each release (medians), to hold against the achieved.
-    pub predicted: Option<Predicted>,
-    /// Achieved CEP50 over predicted, and its 90% bootstrap interval.
-    pub cep50_ratio: Option<f64>,
-    pub cep50_ratio_interval: Option<(f64, f64)>,
-    /// The runs without a release, by the planner's last refusal.
-    pub refusals: Vec<(RefusalReason, usize)>,
+    pub summary: Summary,
     pub wall_s: f64,
     /// The scatter plot of the impacts, if there were any.
     pub plot: Option<PathBuf>,
@@ -102,12 +91,7 @@ pub fn evaluate(
         frames: options.frames,
         threads: options.threads.count(),
         fit_variance_inflation: options.planner.fit_variance_inflation,
-        released: outcomes.released(),
-        spread: outcomes.spread(),
-        predicted: outcomes.predicted(),
-        cep50_ratio: outcomes.cep50_ratio(),
-        cep50_ratio_interval: outcomes.cep50_ratio_interval(),
-        refusals: outcomes.into_refusals(),
+        summary: outcomes.summary(),
         wall_s,
         plot,
     })
@@ -142,7 +126,7 @@ pub fn breakdown(
 
 impl fmt::Display for Breakdown {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let oracle = self.rows.first().and_then(|r| r.spread);
+        let oracle = self.rows.first().and_then(|r| r.summary.spread);
         writeln!(
             f,
             "{:<20} {:>9} {:>8} {:>8} {:>8} {:>13}",
@@ -150,17 +134,17 @@ impl fmt::Display for Breakdown {
         )?;
         for r in &self.rows {
             let metres = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
-            let d = r.spread.map(|s| s.dispersion);
+            let d = r.summary.spread.map(|s| s.dispersion);
             let over = d.zip(oracle).map(|(d, o)| d.cep50_m - o.dispersion.cep50_m);
             writeln!(
                 f,
                 "{:<20} {:>5}/{:<3} {:>8} {:>8} {:>8} {:>13}",
                 r.inputs.name,
-                r.released,
+                r.summary.released,
                 r.runs,
                 metres(d.map(|d| d.cep50_m)),
                 metres(d.map(|d| d.r95_m)),
-                metres(r.spread.map(|s| s.max_m)),
+                metres(r.summary.spread.map(|s| s.max_m)),
                 over.map_or("-".to_owned(), |v| format!("{v:+.3}"))
             )?;
         }
@@ -231,12 +215,12 @@ impl fmt::Display for DropsReport {
         writeln!(
             f,
             "released          {} ({} runs without a release)",
-            self.released,
-            self.runs - self.released as u64
+            self.summary.released,
+            self.runs - self.summary.released as u64
         )?;
-        if let Some(spread) = &self.spread {
+        if let Some(spread) = &self.summary.spread {
             write!(f, "{spread}")?;
-            if let Some(p) = self.predicted {
+            if let Some(p) = self.summary.predicted {
                 let d = &spread.dispersion;
                 writeln!(
                     f,
@@ -246,7 +230,7 @@ impl fmt::Display for DropsReport {
                     d.cep50_m / p.cep50_m,
                     d.r95_m / p.r95_m
                 )?;
-                if let Some((lo, hi)) = self.cep50_ratio_interval {
+                if let Some((lo, hi)) = self.summary.cep50_ratio_interval {
                     writeln!(
                         f,
                         "                  CEP50's ratio {lo:.2}-{hi:.2} (90% bootstrap)"
@@ -258,7 +242,7 @@ impl fmt::Display for DropsReport {
                 "goals             CEP50 <= {CEP50_GOAL_M} m, R95 <= {R95_GOAL_M} m"
             )?;
         }
-        for (why, count) in &self.refusals {
+        for (why, count) in &self.summary.refusals {
             writeln!(f, "no release        {count} x last refusal {why:?}")?;
         }
         writeln!(

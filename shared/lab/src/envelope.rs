@@ -11,8 +11,6 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 use serde::Serialize;
-use trackdrop_ballistics::dispersion::Spread;
-use trackdrop_messages::RefusalReason;
 use trackdrop_planning::decision::PlannerConfig;
 use trackdrop_render::SimCamera;
 use trackdrop_sim::scenario::Scenario;
@@ -21,7 +19,7 @@ use trackdrop_sim::target::TargetMotion;
 use crate::campaign::{engagement, Campaign, Options};
 use crate::drops::{CEP50_GOAL_M, R95_GOAL_M};
 use crate::inputs::InputErrors;
-use crate::outcomes::{Outcomes, Predicted};
+use crate::outcomes::{Outcomes, Summary};
 use crate::parallel::map_runs;
 use crate::plot::{create_folder, heat_map, HeatCell};
 use crate::sensing::Frames;
@@ -174,28 +172,21 @@ pub struct CellReport {
     #[serde(flatten)]
     pub cell: Cell,
     pub seeds_from: u64,
-    pub released: usize,
-    /// Of the runs that released.
     #[serde(flatten)]
-    pub spread: Option<Spread>,
-    pub predicted: Option<Predicted>,
-    /// Achieved CEP50 over predicted, and its 90% bootstrap interval (the achieved resampled).
-    pub cep50_ratio: Option<f64>,
-    pub cep50_ratio_interval: Option<(f64, f64)>,
-    /// The runs without a release, by the planner's last refusal.
-    pub refusals: Vec<(RefusalReason, usize)>,
+    pub summary: Summary,
 }
 
 impl CellReport {
     /// The cell's line of the table.
     fn row(&self, runs: u64) -> String {
         let metres = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));
-        let achieved = self.spread.map(|s| s.dispersion);
-        let ratio = match (self.cep50_ratio, self.cep50_ratio_interval) {
+        let achieved = self.summary.spread.map(|s| s.dispersion);
+        let ratio = match (self.summary.cep50_ratio, self.summary.cep50_ratio_interval) {
             (Some(r), Some((lo, hi))) => format!("{r:.2} ({lo:.2}-{hi:.2})"),
             _ => "-".to_owned(),
         };
         let refusals: Vec<String> = self
+            .summary
             .refusals
             .iter()
             .map(|(why, count)| format!("{count} {why:?}"))
@@ -205,12 +196,12 @@ impl CellReport {
             self.cell.height_m,
             self.cell.motion.to_string(),
             self.cell.wind_m_s,
-            self.released,
+            self.summary.released,
             runs,
             metres(achieved.map(|d| d.cep50_m)),
             metres(achieved.map(|d| d.r95_m)),
-            metres(self.predicted.map(|p| p.cep50_m)),
-            metres(self.predicted.map(|p| p.r95_m)),
+            metres(self.summary.predicted.map(|p| p.cep50_m)),
+            metres(self.summary.predicted.map(|p| p.r95_m)),
             ratio,
             refusals.join(", ")
         )
@@ -218,7 +209,7 @@ impl CellReport {
 
     /// Whether what this cell released met the campaign's goals.
     pub fn within_goals(&self) -> bool {
-        self.spread.as_ref().is_some_and(|s| {
+        self.summary.spread.as_ref().is_some_and(|s| {
             s.dispersion.cep50_m <= CEP50_GOAL_M && s.dispersion.r95_m <= R95_GOAL_M
         })
     }
@@ -287,12 +278,7 @@ pub fn evaluate(
         reports.push(CellReport {
             cell: *cell,
             seeds_from: seeds_from(base, c),
-            released: outcomes.released(),
-            spread: outcomes.spread(),
-            predicted: outcomes.predicted(),
-            cep50_ratio: outcomes.cep50_ratio(),
-            cep50_ratio_interval: outcomes.cep50_ratio_interval(),
-            refusals: outcomes.into_refusals(),
+            summary: outcomes.summary(),
         });
     }
     let plots = heat_maps(&base.name, &reports, runs_per_cell, out)?;
@@ -345,8 +331,8 @@ fn heat_maps(
                     .iter()
                     .position(|m| *m == r.cell.motion.to_string())
                     .unwrap_or(0),
-                value: r.spread.map(|s| s.dispersion.cep50_m),
-                label: format!("{}/{runs_per_cell}", r.released),
+                value: r.summary.spread.map(|s| s.dispersion.cep50_m),
+                label: format!("{}/{runs_per_cell}", r.summary.released),
             })
             .collect();
         let path = out.join(format!("envelope-{name}-wind-{wind}.svg"));
@@ -387,7 +373,7 @@ impl fmt::Display for EnvelopeReport {
         for r in &self.cells {
             writeln!(f, "{}", r.row(self.runs_per_cell))?;
         }
-        let releasing = self.cells.iter().filter(|r| r.released > 0).count();
+        let releasing = self.cells.iter().filter(|r| r.summary.released > 0).count();
         let within = self.cells.iter().filter(|r| r.within_goals()).count();
         writeln!(
             f,

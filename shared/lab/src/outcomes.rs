@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
 use trackdrop_ballistics::dispersion::{Dispersion, Spread};
 use trackdrop_messages::RefusalReason;
 
@@ -89,8 +90,16 @@ impl Outcomes {
         Some((ratios[50], ratios[949]))
     }
 
-    pub(crate) fn into_refusals(self) -> Vec<(RefusalReason, usize)> {
-        self.refusals
+    /// The figures a report gives of these endings.
+    pub(crate) fn summary(self) -> Summary {
+        Summary {
+            released: self.released(),
+            spread: self.spread(),
+            predicted: self.predicted(),
+            cep50_ratio: self.cep50_ratio(),
+            cep50_ratio_interval: self.cep50_ratio_interval(),
+            refusals: self.refusals,
+        }
     }
 }
 
@@ -99,4 +108,20 @@ impl Outcomes {
 pub struct Predicted {
     pub cep50_m: f64,
     pub r95_m: f64,
+}
+
+/// A campaign's (or a cell's) figures, as its report gives them.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub released: usize,
+    /// Of the runs that released.
+    #[serde(flatten)]
+    pub spread: Option<Spread>,
+    /// The planner's CEP50 and R95 at each release (medians), to hold against the achieved.
+    pub predicted: Option<Predicted>,
+    /// Achieved CEP50 over predicted, and its 90% bootstrap interval (the achieved resampled).
+    pub cep50_ratio: Option<f64>,
+    pub cep50_ratio_interval: Option<(f64, f64)>,
+    /// The runs without a release, by the planner's last refusal.
+    pub refusals: Vec<(RefusalReason, usize)>,
 }

@@ -80,6 +80,10 @@ pub enum EvalCommand {
         /// Engagements per cell.
         #[arg(long, default_value_t = 10)]
         runs: u64,
+        /// Only the cells whose name holds this text, as the table writes them
+        /// (`--only "30 m, stopped"`, `--only "wind 6"`); each keeps its own seeds.
+        #[arg(long)]
+        only: Option<String>,
         #[arg(long, value_enum, default_value_t = Inputs::Realistic)]
         inputs: Inputs,
         #[command(flatten)]
@@ -197,6 +201,7 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Envelope {
             scenario,
             runs,
+            only,
             inputs,
             run,
             out,
@@ -204,7 +209,14 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         } => {
             let scenario = run.scenario(&scenario)?;
             let options = run.options(inputs)?;
-            let cells = Cell::all();
+            let cells: Vec<Cell> = Cell::all()
+                .into_iter()
+                .filter(|c| {
+                    only.as_ref()
+                        .is_none_or(|o| c.to_string().contains(o.as_str()))
+                })
+                .collect();
+            anyhow::ensure!(!cells.is_empty(), "no cell's name holds {only:?}");
             let bar = indicatif::ProgressBar::new(cells.len() as u64 * runs);
             let report =
                 envelope::evaluate(&scenario, &cells, runs, &options, &out, &|| bar.inc(1));

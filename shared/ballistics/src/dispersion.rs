@@ -2,7 +2,7 @@
 //! at release time (ours; the paper reports one drop). A Monte Carlo over the error sources with
 //! a fixed seed, so that a plan and its figures are reproducible.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -108,8 +108,7 @@ pub fn dispersion(
     acceleration_rng.set_stream(1);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
-    let mut misses = Vec::with_capacity(samples);
-    let mut offset_sum = Vector3::zeros();
+    let mut offsets = Vec::with_capacity(samples);
     for _ in 0..samples {
         let mut truth = *problem;
         let mut world = *env;
@@ -127,20 +126,64 @@ pub fn dispersion(
             .scaled((1.0 + n.z * uncertainty.drag_sigma_fraction).max(0.0));
         // A sample whose release would not fall (height error past the ground) is a miss as
         // large as the release altitude: it counts against the plan, never silently vanishes.
-        match truth.outcome(&world, command_in_s) {
+        offsets.push(match truth.outcome(&world, command_in_s) {
             Ok(outcome) => {
                 let a = acceleration_sqrt
                     * Vector3::from_fn(|_, _| StandardNormal.sample(&mut acceleration_rng));
                 let t = command_in_s + truth.latency_s + outcome.impact.fall_time_s;
                 let target = outcome.target_at_impact_ned_m + a * (0.5 * t * t);
-                let offset = outcome.impact.position_ned_m - target;
-                offset_sum += Vector3::new(offset.x, offset.y, 0.0);
-                misses.push(offset.xy().norm());
+                Ok((outcome.impact.position_ned_m - target).xy())
             }
-            Err(_) => misses.push(problem.ground_down_m - problem.uav_position_ned_m.z),
-        }
+            Err(_) => Err(problem.ground_down_m - problem.uav_position_ned_m.z),
+        });
     }
-    Ok(Dispersion::from_misses(misses, offset_sum / samples as f64))
+    let shift = noise_in_the_offset(&offsets);
+    let mut offset_sum = Vector2::zeros();
+    let misses = offsets
+        .iter()
+        .map(|o| match o {
+            Ok(offset) => {
+                let offset = offset - shift;
+                offset_sum += offset;
+                offset.norm()
+            }
+            Err(miss) => *miss,
+        })
+        .collect();
+    let mean = offset_sum / samples as f64;
+    Ok(Dispersion::from_misses(
+        misses,
+        Vector3::new(mean.x, mean.y, 0.0),
+    ))
+}
+
+/// The part of the samples' mean offset that is the noise of the estimates it was planned
+/// from. The plan's own offset (where it believes the payload lands, from the target) is
+/// computed from the same estimates whose errors the samples draw, so an offset within that
+/// noise is mostly the noise: counted as a bias and again as the spread, it is counted twice.
+/// By moments, as the target fit debiases its acceleration: the squared Mahalanobis length
+/// of a mean `m` under the samples' covariance is expected at `theta' S^-1 theta + 2`, so the
+/// bias kept is `m sqrt(1 - 2 / d^2)`, none when the offset is within its noise.
+fn noise_in_the_offset(offsets: &[Result<Vector2<f64>, f64>]) -> Vector2<f64> {
+    let landed: Vec<Vector2<f64>> = offsets.iter().filter_map(|o| o.ok()).collect();
+    if landed.len() < 3 {
+        return Vector2::zeros();
+    }
+    let n = landed.len() as f64;
+    let mean = landed.iter().sum::<Vector2<f64>>() / n;
+    let cov = landed
+        .iter()
+        .map(|o| (o - mean) * (o - mean).transpose())
+        .sum::<Matrix2<f64>>()
+        / (n - 1.0);
+    let Some(d2) = cov
+        .try_inverse()
+        .map(|inverse| (mean.transpose() * inverse * mean)[0])
+        .filter(|d2| d2.is_finite() && *d2 > 0.0)
+    else {
+        return Vector2::zeros();
+    };
+    mean * (1.0 - (1.0 - 2.0 / d2).max(0.0).sqrt())
 }
 
 impl Dispersion {
@@ -277,6 +320,42 @@ mod tests {
             d.mean_offset_ned_m.norm() < 0.02 * cep,
             "{}",
             d.mean_offset_ned_m
+        );
+    }
+
+    /// The dispersion of a plan whose impact lands `offset_m` east of the target, with a
+    /// circular target position error of `sigma_m`.
+    fn offset_plan(offset_m: f64, sigma_m: f64) -> Dispersion {
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let mut offset = problem();
+        offset.target.position_ned_m.y -= offset_m;
+        let uncertainty = Uncertainty {
+            target_position_cov_m2: Matrix3::from_diagonal(&Vector3::new(
+                sigma_m * sigma_m,
+                sigma_m * sigma_m,
+                0.0,
+            )),
+            ..Default::default()
+        };
+        dispersion(&env, &offset, plan.command_in_s, &uncertainty, 4000, 3).unwrap()
+    }
+
+    #[test]
+    fn a_planned_offset_beyond_its_noise_is_a_bias_and_one_within_it_is_the_noise() {
+        // 0.8 m against 0.05 m of noise: d^2 = 256, kept at sqrt(1 - 2/256) of itself.
+        let far = offset_plan(0.8, 0.05);
+        assert!((far.mean_offset_ned_m.y - 0.8 * (1.0 - 2.0 / 256.0f64).sqrt()).abs() < 0.01);
+        assert!((far.cep50_m - 0.8).abs() < 0.02, "{}", far.cep50_m);
+        // 0.3 m against 0.5 m: d^2 = 0.36, under the 2 that noise alone gives; the scatter
+        // is the noise's, Rayleigh around the target.
+        let within = offset_plan(0.3, 0.5);
+        assert!(within.mean_offset_ned_m.norm() < 1e-9);
+        let rayleigh = 0.5 * (2.0 * 2f64.ln()).sqrt();
+        assert!(
+            (within.cep50_m - rayleigh).abs() / rayleigh < 0.05,
+            "{}",
+            within.cep50_m
         );
     }
 

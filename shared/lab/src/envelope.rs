@@ -258,7 +258,7 @@ pub fn evaluate(
         .collect();
     options.prepare()?;
     let n = runs_per_cell as usize;
-    let seed_of = |cell: usize, run: usize| seeds_from(base, cell) + run as u64;
+    let seed_of = |cell: usize, run: usize| seeds_from(base, &cells[cell]) + run as u64;
     let endings = map_runs(
         cells.len() * n,
         options.threads,
@@ -277,7 +277,7 @@ pub fn evaluate(
         }
         reports.push(CellReport {
             cell: *cell,
-            seeds_from: seeds_from(base, c),
+            seeds_from: seeds_from(base, cell),
             summary: outcomes.summary(),
         });
     }
@@ -295,8 +295,10 @@ pub fn evaluate(
     })
 }
 
-fn seeds_from(base: &Scenario, cell: usize) -> u64 {
-    base.seed + cell as u64 * SEEDS_PER_CELL
+/// A cell's first seed, by its place in the whole grid: the same whichever cells run.
+fn seeds_from(base: &Scenario, cell: &Cell) -> u64 {
+    let place = Cell::all().iter().position(|c| c == cell).unwrap_or(0);
+    base.seed + place as u64 * SEEDS_PER_CELL
 }
 
 /// One heat map per wind: heights down, motions across, each cell coloured by its CEP50
@@ -434,6 +436,18 @@ mod tests {
         assert_eq!(planner.release_height_m, 40.0);
         assert!(planner.height_window_m[0] < 40.0 && 40.0 < planner.height_window_m[1]);
         planner.validate().unwrap();
+    }
+
+    #[test]
+    fn a_cells_seeds_follow_its_place_in_the_grid_whichever_cells_run() {
+        let base = drop_20m();
+        let cells = Cell::all();
+        for place in [0, 37, 119] {
+            assert_eq!(
+                seeds_from(&base, &cells[place]),
+                base.seed + place as u64 * SEEDS_PER_CELL
+            );
+        }
     }
 
     #[test]

@@ -6,8 +6,9 @@
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::dispersion::{dispersion, Dispersion, Uncertainty};
+use trackdrop_ballistics::fall::impact;
 use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
-use trackdrop_ballistics::{Drag, Environment};
+use trackdrop_ballistics::{Drag, Environment, PayloadState};
 use trackdrop_config::{require, require_ordered, require_positive, Invalid, ServiceConfig};
 use trackdrop_messages::{
     GuidanceSetpoint, Health, PlannerState, RefusalReason, ReleaseCommand, ReleasePlan,
@@ -15,6 +16,7 @@ use trackdrop_messages::{
 };
 
 use crate::target_fit::{Fit, TargetFit};
+use crate::uav_velocity::{Estimate, UavVelocity};
 use trackdrop_authorization::Authorizer;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,7 +42,13 @@ pub struct PlannerConfig {
     /// impacts) allowed to release: the campaign's goal, so that a release goes only when the
     /// prediction says it meets it.
     pub max_r95_m: f64,
+    /// Per horizontal axis, of the UAV's velocity as the planner takes it (a line through the
+    /// readings of `uav_velocity_window_s`), beyond what the line's own residuals show: an
+    /// error the readings share (an estimator's bias), m/s.
     pub uav_velocity_sigma_m_s: f64,
+    /// The UAV's velocity at the release is a line through its readings over this window, at
+    /// the newest (0: the newest reading alone).
+    pub uav_velocity_window_s: f64,
     pub height_sigma_m: f64,
     pub drag_sigma_fraction: f64,
     pub wind_sigma_m_s: f64,
@@ -78,10 +86,13 @@ impl Default for PlannerConfig {
             release_latency_s: 0.05,
             hit_radius_m: 1.0,
             max_r95_m: 1.0,
-            uav_velocity_sigma_m_s: 0.1,
+            // Calibrated on the simulator (docs/results.md): each the size of its error source
+            // there, the UAV's velocity known from the line's residuals alone.
+            uav_velocity_sigma_m_s: 0.0,
+            uav_velocity_window_s: 1.0,
             height_sigma_m: 0.5,
             drag_sigma_fraction: 0.1,
-            wind_sigma_m_s: 0.3,
+            wind_sigma_m_s: 0.5,
             latency_sigma_s: 0.01,
             dispersion_samples: 200,
             max_track_age_s: 0.3,
@@ -158,6 +169,7 @@ pub struct Planner {
     /// Too close to (or past) the target to release on this pass: falling back behind it.
     repositioning: bool,
     fit: TargetFit,
+    uav_velocity: UavVelocity,
     takeover: Takeover,
 }
 
@@ -202,14 +214,15 @@ fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     inside
 }
 
-/// Approach: onto the line the target moves along, behind it, closing at the configured
-/// speed, at the release height. Closer than the payload's throw (or past the target), it
-/// falls back first, for a new pass.
+/// Approach: onto the line the target moves along, upwind of it by the wind's `drift_m` of
+/// the payload, behind it, closing at the configured speed, at the release height. Closer
+/// than the payload's throw (or past the target), it falls back first, for a new pass.
 pub(crate) fn approach(
     c: &PlannerConfig,
     repositioning: &mut bool,
     fit: &Fit,
     uav: &UavState,
+    drift_m: Vector2<f64>,
 ) -> GuidanceSetpoint {
     let v_target = fit.velocity_ned_m_s;
     let target = fit.position_ned_m;
@@ -220,7 +233,9 @@ pub(crate) fn approach(
         .try_normalize(0.3)
         .or_else(|| to_target.try_normalize(1e-3))
         .unwrap_or(Vector2::x());
-    let lateral = to_target - along * to_target.dot(&along);
+    // Along the track the release's timing takes the drift up; across it, only the line flown.
+    let to_aim = to_target - drift_m;
+    let lateral = to_aim - along * to_aim.dot(&along);
     let gap = to_target.dot(&along);
     // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
     // (closing speed x fall time): the gap at the release.
@@ -262,6 +277,7 @@ impl Planner {
             plans: 0,
             repositioning: false,
             fit: TargetFit::new(config.fit_window_s, config.fit_variance_inflation),
+            uav_velocity: UavVelocity::new(config.uav_velocity_window_s),
             takeover: Takeover::default(),
             config,
         }
@@ -271,10 +287,15 @@ impl Planner {
         Environment::new(self.config.drag, self.config.wind_ned_m_s.into())
     }
 
-    fn problem(&self, fit: &Fit, uav: &UavState, now_ns: u64) -> ReleaseProblem {
+    fn problem(
+        &self,
+        fit: &Fit,
+        uav: &UavState,
+        uav_v: Vector3<f64>,
+        now_ns: u64,
+    ) -> ReleaseProblem {
         // The UAV's state is as old as its stamp: carry it to now as well.
         let uav_ahead = now_ns.saturating_sub(uav.header.stamp_ns) as f64 * 1e-9;
-        let uav_v = Vector3::from(uav.velocity_ned_m_s);
         ReleaseProblem {
             uav_position_ned_m: Vector3::from(uav.position_ned_m) + uav_v * uav_ahead,
             uav_velocity_ned_m_s: uav_v,
@@ -289,12 +310,35 @@ impl Planner {
         }
     }
 
+    /// How far the wind carries a payload let go now, at the release height, from where it
+    /// would land in still air: the approach aims off by it.
+    fn wind_drift(&self, uav: &UavState, uav_v: Vector3<f64>) -> Vector2<f64> {
+        let c = &self.config;
+        let release = PayloadState {
+            position_ned_m: Vector3::new(
+                uav.position_ned_m[0],
+                uav.position_ned_m[1],
+                c.ground_down_m - c.release_height_m,
+            ),
+            velocity_ned_m_s: uav_v,
+        };
+        let still = Environment::new(c.drag, Vector3::zeros());
+        match (
+            impact(&self.environment(), &release, c.ground_down_m),
+            impact(&still, &release, c.ground_down_m),
+        ) {
+            (Ok(windy), Ok(still)) => (windy.position_ned_m - still.position_ned_m).xy(),
+            _ => Vector2::zeros(),
+        }
+    }
+
     /// The scatter of the impacts if the release goes as planned; none if the model cannot
     /// say (which the gate takes as too wide).
     fn predicted_dispersion(
         &self,
         seed: u64,
         fit: &Fit,
+        uav_v: &Estimate,
         problem: &ReleaseProblem,
         solution: &ReleaseSolution,
     ) -> Option<Dispersion> {
@@ -306,7 +350,8 @@ impl Planner {
             // did over the window, or turn back.
             target_acceleration_cov_m2_s4: fit.acceleration_ned_m_s2
                 * fit.acceleration_ned_m_s2.transpose(),
-            uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s,
+            // What the readings show of it, and what they cannot (an error they share).
+            uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s.hypot(uav_v.sigma_m_s),
             height_sigma_m: c.height_sigma_m,
             drag_sigma_fraction: c.drag_sigma_fraction,
             wind_sigma_m_s: c.wind_sigma_m_s,
@@ -410,12 +455,20 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, None);
         };
-        let guidance = approach(c, &mut self.repositioning, &fit, uav);
+        let uav_v = self.uav_velocity.push(uav);
+        let drift = self.wind_drift(uav, uav_v.velocity_ned_m_s);
+        let guidance = approach(c, &mut self.repositioning, &fit, uav, drift);
         plan.state = PlannerState::Approaching;
-        let problem = self.problem(&fit, uav, inputs.now_ns);
+        let problem = self.problem(&fit, uav, uav_v.velocity_ned_m_s, inputs.now_ns);
         let Some(solution) = self.solution(&problem, &mut plan) else {
             return decision(plan, Some(guidance));
         };
+        // Falling back for a new pass, the vehicle brakes through every speed toward the
+        // target, and one of them throws the payload onto it: not a release to make, with the
+        // velocity changing by metres a second while the gripper opens.
+        if self.repositioning {
+            return decision(plan, Some(guidance));
+        }
         // Only close to the release is the envelope's verdict needed (and the dispersion's
         // Monte Carlo worth its cost).
         // Half the 50 ms planning period: the release is sent within 25 ms of its time.
@@ -423,7 +476,8 @@ impl Planner {
         if solution.command_in_s > 1.0 {
             return decision(plan, Some(guidance));
         }
-        let predicted = self.predicted_dispersion(u64::from(track.id), &fit, &problem, &solution);
+        let predicted =
+            self.predicted_dispersion(u64::from(track.id), &fit, &uav_v, &problem, &solution);
         plan.predicted_cep_m = predicted.map_or(f64::INFINITY, |d| d.cep50_m);
         let refusal =
             self.envelope_refusal(inputs, authorizer, track.id, &problem, &solution, predicted);

@@ -5,4 +5,6 @@
 
 pub mod bench;
 pub mod decision;
+mod line;
 pub mod target_fit;
+pub mod uav_velocity;

@@ -9,6 +9,8 @@ use std::collections::VecDeque;
 use nalgebra::{Matrix3, Vector3};
 use trackdrop_messages::Track;
 
+use crate::line::Line;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
     pub position_ned_m: Vector3<f64>,
@@ -71,29 +73,13 @@ impl TargetFit {
         if n < 5 {
             return None;
         }
-        let t0 = self.samples[0].0;
-        let ts: Vec<f64> = self
-            .samples
-            .iter()
-            .map(|(t, _)| (t - t0) as f64 * 1e-9)
-            .collect();
-        let mean_t = ts.iter().sum::<f64>() / n as f64;
-        let mean_p = self.samples.iter().map(|(_, p)| p).sum::<Vector3<f64>>() / n as f64;
-        let stt: f64 = ts.iter().map(|t| (t - mean_t).powi(2)).sum();
-        if stt <= 0.0 {
-            return None;
-        }
-        let velocity = self
-            .samples
-            .iter()
-            .zip(&ts)
-            .map(|((_, p), t)| (p - mean_p) * (t - mean_t))
-            .sum::<Vector3<f64>>()
-            / stt;
+        let line = Line::through(self.samples.iter())?;
+        let (ts, mean_t, mean_p, velocity, stt) =
+            (&line.ts, line.mean_t, line.mean, line.slope, line.stt);
         let residual = self
             .samples
             .iter()
-            .zip(&ts)
+            .zip(ts)
             .map(|((_, p), t)| {
                 let r = p - (mean_p + velocity * (t - mean_t));
                 r * r.transpose()
@@ -101,13 +87,13 @@ impl TargetFit {
             .sum::<Matrix3<f64>>()
             / (n - 2) as f64
             * self.inflation;
-        let dt_now = (now_ns.saturating_sub(t0)) as f64 * 1e-9 - mean_t;
+        let dt_now = line.since_mean_s(now_ns);
         Some(Fit {
-            position_ned_m: mean_p + velocity * dt_now,
+            position_ned_m: line.at(now_ns),
             velocity_ned_m_s: velocity,
             position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / stt),
             velocity_cov_m2_s2: residual / stt,
-            acceleration_ned_m_s2: self.acceleration(&ts, mean_t),
+            acceleration_ned_m_s2: self.acceleration(ts, mean_t),
             span_s: ts[n - 1] - ts[0],
         })
     }

@@ -1,7 +1,7 @@
 use ed25519_dalek::SigningKey;
 use trackdrop_authorization::{sign_authorization, OperatorKey};
 use trackdrop_ballistics::closed_form::state_at;
-use trackdrop_ballistics::PayloadState;
+
 use trackdrop_messages::{BoundedVec, Name, OperatorCommand, ServiceHealth};
 
 use super::*;
@@ -108,7 +108,8 @@ fn fly_over(
 }
 
 fn guide(planner: &mut Planner, fit: &crate::target_fit::Fit, uav: &UavState) -> GuidanceSetpoint {
-    approach(&planner.config, &mut planner.repositioning, fit, uav)
+    let drift = planner.wind_drift(uav, uav.velocity_ned_m_s.into());
+    approach(&planner.config, &mut planner.repositioning, fit, uav, drift)
 }
 
 /// The scene's target as the planner's line fit would have it.
@@ -347,9 +348,9 @@ fn past_the_target_it_falls_back_for_another_pass() {
 }
 
 /// The planner flying the simulator's vehicle (its dynamics, lags and limits) onto the
-/// drop-20m target from the true track, released through the simulated gripper.
-#[test]
-fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
+/// drop-20m target from the true track, released through the simulated gripper, in the
+/// scenario's wind or in `wind_ned_m_s`; the miss.
+fn closed_loop_miss(wind_ned_m_s: Option<Vector3<f64>>) -> f64 {
     use trackdrop_sim::autopilot::{Autopilot, FlightMode};
     use trackdrop_sim::scenario::Scenario;
     use trackdrop_sim::vehicle::Setpoint;
@@ -357,7 +358,10 @@ fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
 
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../deploy/scenarios/drop-20m.toml");
-    let s = Scenario::load(&path).unwrap();
+    let mut s = Scenario::load(&path).unwrap();
+    if let Some(wind) = wind_ned_m_s {
+        s.world.wind.mean_ned_m_s = wind;
+    }
     let mut world = World::new(s.world.clone(), s.seed);
     let mut autopilot = Autopilot::new(true);
     let config = PlannerConfig {
@@ -419,9 +423,63 @@ fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
         world.step(s.step_s, &commands);
         k += 1;
     }
-    let impact = world.payload().impact().expect("released and landed");
+    world
+        .payload()
+        .impact()
+        .expect("released and landed")
+        .miss_m
+}
+
+#[test]
+fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
     // Perfect knowledge but for the gusts and the 25 ms decision step: the oracle's 0.06 m CEP50.
-    assert!(impact.miss_m < 0.4, "{impact:?}");
+    let miss_m = closed_loop_miss(None);
+    assert!(miss_m < 0.4, "{miss_m}");
+}
+
+#[test]
+fn in_a_crosswind_it_flies_upwind_of_the_targets_line_by_the_drift() {
+    // 6 m/s across the track carries this payload 0.6 m over its 2 s fall: flown on the
+    // target's line, that is the miss.
+    let miss_m = closed_loop_miss(Some(Vector3::new(0.0, 6.0, 0.0)));
+    assert!(miss_m < 0.3, "{miss_m}");
+}
+
+#[test]
+fn the_drift_it_aims_off_by_is_linear_drags_closed_form() {
+    let k = 0.05;
+    let planner = Planner::new(PlannerConfig {
+        drag: Drag::Linear { k_per_s: k },
+        wind_ned_m_s: [0.0, 6.0, 0.0],
+        ..Default::default()
+    });
+    let uav = Scene {
+        t: 0.0,
+        accel_m_s2: 0.0,
+    }
+    .uav();
+    let drift = planner.wind_drift(&uav, uav.velocity_ned_m_s.into());
+    // Linear drag leaves the vertical fall as it is, so its time is the still air's; across,
+    // x(t) = w (t - (1 - e^-kt) / k) from rest relative to the ground.
+    let still = Environment::new(Drag::Linear { k_per_s: k }, Vector3::zeros());
+    let release = PayloadState {
+        position_ned_m: Vector3::new(0.0, 0.0, -20.0),
+        velocity_ned_m_s: Vector3::new(6.0, 0.0, 0.0),
+    };
+    let t = impact(&still, &release, 0.0).unwrap().fall_time_s;
+    let expected = 6.0 * (t - (1.0 - (-k * t).exp()) / k);
+    assert!((drift.y - expected).abs() < 1e-6, "{drift:?} {expected}");
+    assert!(drift.x.abs() < 1e-6);
+    // Its lateral guidance: upwind, west, from on the line.
+    let g = guide(
+        &mut Planner::new(planner.config.clone()),
+        &fit(&Scene {
+            t: 0.0,
+            accel_m_s2: 0.0,
+        }),
+        &uav,
+    );
+    assert!(g.velocity_ned_m_s[1] < -0.1, "{:?}", g.velocity_ned_m_s);
 }
 
 #[test]

@@ -4,6 +4,7 @@
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
 
+use anyhow::Context;
 use serde::Serialize;
 use trackdrop_lab::envelope::{self, Cell};
 use trackdrop_lab::inputs::InputErrors;
@@ -31,6 +32,11 @@ pub enum EvalCommand {
         /// test3 from this folder.
         #[arg(long, num_args = 0..=1, default_missing_value = "deploy/scenarios")]
         rendered: Option<PathBuf>,
+        /// With --rendered: write the error model fitted on the rendered static run (the
+        /// simulator's default sensors) here, as `fit-error-model` writes one: the model the
+        /// SIL deploy's fusion flies (deploy/sil/error-model.json).
+        #[arg(long, requires = "rendered")]
+        model_out: Option<PathBuf>,
         /// Print the tables as JSON.
         #[arg(long)]
         json: bool,
@@ -103,6 +109,10 @@ pub struct RunArgs {
     /// `rate_hz` nor `operators`); without it, the defaults the deploys fly.
     #[arg(long)]
     planner: Option<PathBuf>,
+    /// The fusion's config: a fusion service TOML (its filter, error model and tracker), as
+    /// the SIL deploy flies it by default.
+    #[arg(long, default_value = "deploy/sil/fusion.toml")]
+    fusion: PathBuf,
     /// The first seed (default: the scenario's); other seeds than the published figures',
     /// for a calibration.
     #[arg(long)]
@@ -127,6 +137,7 @@ impl RunArgs {
     fn options(&self, inputs: Inputs) -> anyhow::Result<campaign::Options> {
         Ok(campaign::Options {
             planner: campaign::planner_config(self.planner.as_deref())?,
+            fusion: campaign::Fusion::load(&self.fusion)?,
             inputs: inputs.errors(),
             frames: match self.frames {
                 FramesArg::AroundPatches => Frames::AroundPatches,
@@ -166,6 +177,7 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Fusion {
             out,
             rendered,
+            model_out,
             json,
         } => {
             // Loaded before any work starts, so that a missing or broken file is said at once.
@@ -173,7 +185,19 @@ pub fn run(command: EvalCommand) -> anyhow::Result<()> {
                 .as_deref()
                 .map(fusion::RenderedScenarios::load)
                 .transpose()?;
-            print(&fusion::evaluate(&out, rendered)?, json)
+            let report = fusion::evaluate(&out, rendered)?;
+            if let Some(path) = model_out {
+                let model = report
+                    .evaluations
+                    .iter()
+                    .find(|e| e.source == fusion::Source::Rendered)
+                    .map(|e| e.error_model)
+                    .context("the rendered evaluation gave no error model")?;
+                std::fs::write(&path, serde_json::to_string_pretty(&model)? + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                eprintln!("error model written to {}", path.display());
+            }
+            print(&report, json)
         }
         EvalCommand::Drops {
             scenario,

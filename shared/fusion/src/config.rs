@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use trackdrop_config::{require_rate, Invalid, ServiceConfig};
 
+use crate::dac_cv::DacCvConfig;
+use crate::dac_imm::DacImmConfig;
 use crate::error_model::{ErrorModel, ModelFileError};
 use crate::filter::AdaptiveNoise;
 use crate::tracker::TrackerConfig;
@@ -15,7 +17,9 @@ use crate::FilterSpec;
 #[serde(deny_unknown_fields, default)]
 pub struct FusionConfig {
     pub filter: FilterSpec,
-    /// With a model from `trackdrop fit-error-model`, the filter is DAC-KF with it.
+    /// A model from `trackdrop fit-error-model` (or `eval fusion --model-out`): the error
+    /// model of a filter that takes one (DAC-KF, DAC-CV, DAC-IMM); any other filter becomes
+    /// DAC-KF with it.
     pub error_model_file: Option<PathBuf>,
     pub tracker: TrackerConfig,
     pub publish_rate_hz: f64,
@@ -48,18 +52,63 @@ impl ServiceConfig for FusionConfig {
 }
 
 impl FusionConfig {
-    /// The filter to run: DAC-KF with the model file's fit when the config names one, the
-    /// file's text got from `read`.
+    /// The filter to run, with the model file's fit when the config names one (the file's
+    /// text got from `read`).
     pub fn spec(
         &self,
         read: impl FnOnce(&Path) -> std::io::Result<String>,
     ) -> Result<FilterSpec, ModelFileError> {
-        match &self.error_model_file {
-            Some(path) => Ok(FilterSpec::DacKf {
-                model: ErrorModel::from_file(path, read)?,
+        let Some(path) = &self.error_model_file else {
+            return Ok(self.filter);
+        };
+        let model = ErrorModel::from_file(path, read)?;
+        Ok(match self.filter {
+            FilterSpec::DacKf { adaptation, .. } => FilterSpec::DacKf { model, adaptation },
+            FilterSpec::DacCv(c) => FilterSpec::DacCv(DacCvConfig { model, ..c }),
+            FilterSpec::DacImm(c) => FilterSpec::DacImm(DacImmConfig { model, ..c }),
+            _ => FilterSpec::DacKf {
+                model,
                 adaptation: AdaptiveNoise::default(),
-            }),
-            None => Ok(self.filter),
-        }
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_model_file(filter: FilterSpec) -> FilterSpec {
+        let fitted = ErrorModel::constant(0.7);
+        let config = FusionConfig {
+            filter,
+            error_model_file: Some(PathBuf::from("model.json")),
+            ..Default::default()
+        };
+        config
+            .spec(|_| Ok(serde_json::to_string(&fitted).unwrap()))
+            .unwrap()
+    }
+
+    #[test]
+    fn a_model_file_is_the_model_of_a_filter_that_takes_one_and_makes_any_other_dac_kf() {
+        let tuned = DacCvConfig {
+            measurement_scale: 3.0,
+            ..Default::default()
+        };
+        let FilterSpec::DacCv(c) = with_model_file(FilterSpec::DacCv(tuned)) else {
+            panic!("not DAC-CV");
+        };
+        assert_eq!(c.model, ErrorModel::constant(0.7));
+        assert_eq!(c.measurement_scale, 3.0);
+        let FilterSpec::DacImm(c) = with_model_file(FilterSpec::DacImm(DacImmConfig::default()))
+        else {
+            panic!("not DAC-IMM");
+        };
+        assert_eq!(c.model, ErrorModel::constant(0.7));
+        assert!(matches!(
+            with_model_file(FusionConfig::default().filter),
+            FilterSpec::DacKf { model, .. } if model == ErrorModel::constant(0.7)
+        ));
     }
 }

@@ -13,7 +13,7 @@ use trackdrop_authorization::{sign_authorization, Authorizer, OperatorKey};
 use trackdrop_ballistics::dispersion::Dispersion;
 use trackdrop_control::Rates;
 use trackdrop_fusion::tracker::{Tracker, TrackerConfig};
-use trackdrop_fusion::FilterSpec;
+use trackdrop_fusion::{FilterSpec, FusionConfig};
 use trackdrop_mavlink::engagement::{Engagement, EngagementConfig};
 use trackdrop_mavlink::profile::Autopilot as AutopilotProfile;
 use trackdrop_mavlink::state::heading_rad;
@@ -124,11 +124,13 @@ fn fly(
 }
 
 /// How a campaign runs: the planner's config (its wind and drag aside, which each run's
-/// inputs give), what the planner and the hardware get, what the camera renders, and over how
-/// many threads (of which only the planner and the inputs change a run's figures).
+/// inputs give), the fusion's filter and tracker, what the planner and the hardware get, what
+/// the camera renders, and over how many threads (of which only the planner, the fusion and
+/// the inputs change a run's figures).
 #[derive(Debug, Clone)]
 pub struct Options {
     pub planner: PlannerConfig,
+    pub fusion: Fusion,
     pub inputs: InputErrors,
     pub frames: Frames,
     pub threads: Threads,
@@ -138,7 +140,43 @@ pub struct Options {
 /// (those of `PlannerConfig`: not `rate_hz` nor `operators`), range-checked; the defaults the
 /// deploy flies without one.
 pub fn planner_config(path: Option<&Path>) -> Result<PlannerConfig, LabError> {
-    Ok(trackdrop_config::load_config(path)?)
+    trackdrop_config::load_config(path).map_err(|source| LabError::Config {
+        service: "planner",
+        source,
+    })
+}
+
+/// The filter and the tracker rules the fusion service runs.
+#[derive(Debug, Clone)]
+pub struct Fusion {
+    pub filter: FilterSpec,
+    pub tracker: TrackerConfig,
+}
+
+impl Default for Fusion {
+    /// The fusion service's defaults.
+    fn default() -> Self {
+        let config = FusionConfig::default();
+        Self {
+            filter: config.filter,
+            tracker: config.tracker,
+        }
+    }
+}
+
+impl Fusion {
+    /// From a fusion service's config file (the deploy's), its error model file read.
+    pub fn load(path: &Path) -> Result<Self, LabError> {
+        let config: FusionConfig =
+            trackdrop_config::load_config(Some(path)).map_err(|source| LabError::Config {
+                service: "fusion",
+                source,
+            })?;
+        Ok(Self {
+            filter: config.spec(trackdrop_config::read_text)?,
+            tracker: config.tracker,
+        })
+    }
 }
 
 impl Options {
@@ -208,13 +246,8 @@ pub(crate) fn engagement(campaign: &Campaign, seed: u64) -> Result<Ending, LabEr
         campaign.options.frames,
         &campaign.options.inputs,
     )?;
-    let mut tracker = Tracker::new(
-        TrackerConfig::default(),
-        FilterSpec::Kf {
-            measurement_m2: 0.25,
-            process_m2: 0.05,
-        },
-    );
+    let fusion = &campaign.options.fusion;
+    let mut tracker = Tracker::new(fusion.tracker, fusion.filter);
     let mut pointing = Pointing::new(PointingConfig::default());
     let mut engagement = Engagement::new(
         EngagementConfig::default(),
@@ -370,6 +403,27 @@ mod tests {
         let mut seen = Vec::new();
         sense(&s, 1.5, |_, observations| seen.extend(observations));
         seen
+    }
+
+    #[test]
+    fn the_sil_deploys_fusion_is_what_a_campaign_flies_by_default() {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/sil/fusion.toml"
+        ));
+        let fusion = Fusion::load(path).unwrap();
+        assert!(fusion.filter.validate().is_ok());
+        let missing = Fusion::load(&path.with_file_name("no-such-fusion.toml")).unwrap_err();
+        assert!(
+            matches!(
+                missing,
+                LabError::Config {
+                    service: "fusion",
+                    ..
+                }
+            ),
+            "{missing}"
+        );
     }
 
     #[test]

@@ -26,6 +26,8 @@ pub struct DropsReport {
     pub runs: u64,
     pub inputs: InputErrors,
     pub frames: Frames,
+    /// The fusion's filter, by name.
+    pub filter: &'static str,
     /// The threads the runs were spread over; the figures do not depend on it.
     pub threads: usize,
     /// The planner's, which scales its prediction's main term (the target fit's spread).
@@ -90,6 +92,7 @@ pub fn evaluate(
         inputs: options.inputs,
         frames: options.frames,
         threads: options.threads.count(),
+        filter: options.fusion.filter.name(),
         fit_variance_inflation: options.planner.fit_variance_inflation,
         summary: outcomes.summary(),
         wall_s,
@@ -212,6 +215,7 @@ impl fmt::Display for DropsReport {
             if i.camera_jitter { "the scenario's" } else { "none" }
         )?;
         writeln!(f, "frames            {:?}", self.frames)?;
+        writeln!(f, "fusion            {}", self.filter)?;
         writeln!(
             f,
             "released          {} ({} runs without a release)",
@@ -264,7 +268,7 @@ mod tests {
     use trackdrop_planning::decision::PlannerConfig;
 
     use super::*;
-    use crate::campaign::Options;
+    use crate::campaign::{Fusion, Options};
     use crate::parallel::Threads;
     use crate::sensing::tests::drop_20m;
     use crate::sensing::Frames;
@@ -275,6 +279,7 @@ mod tests {
         let out = tempfile::tempdir().unwrap();
         let options = Options {
             planner: PlannerConfig::default(),
+            fusion: Fusion::default(),
             inputs: InputErrors::REALISTIC,
             frames: Frames::AroundPatches,
             threads: Threads::ONE,

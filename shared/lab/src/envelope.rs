@@ -221,6 +221,8 @@ pub struct EnvelopeReport {
     pub runs_per_cell: u64,
     pub inputs: InputErrors,
     pub frames: Frames,
+    /// The fusion's filter, by name.
+    pub filter: &'static str,
     pub threads: usize,
     pub fit_variance_inflation: f64,
     pub cells: Vec<CellReport>,
@@ -288,6 +290,7 @@ pub fn evaluate(
         inputs: options.inputs,
         frames: options.frames,
         threads: options.threads.count(),
+        filter: options.fusion.filter.name(),
         fit_variance_inflation: options.planner.fit_variance_inflation,
         cells: reports,
         wall_s: started.elapsed().as_secs_f64(),
@@ -355,11 +358,12 @@ impl fmt::Display for EnvelopeReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} cells of {}, {} runs each, inputs {}, the planner's fit variance inflation {}",
+            "{} cells of {}, {} runs each, inputs {}, fusion {}, the planner's fit variance inflation {}",
             self.cells.len(),
             self.scenario,
             self.runs_per_cell,
             self.inputs.name,
+            self.filter,
             self.fit_variance_inflation
         )?;
         writeln!(
@@ -402,6 +406,7 @@ mod tests {
     use trackdrop_config::ServiceConfig;
 
     use super::*;
+    use crate::campaign::Fusion;
     use crate::parallel::Threads;
     use crate::sensing::tests::drop_20m;
 
@@ -455,6 +460,7 @@ mod tests {
         let out = tempfile::tempdir().unwrap();
         let options = Options {
             planner: PlannerConfig::default(),
+            fusion: Fusion::default(),
             inputs: InputErrors::REALISTIC,
             frames: Frames::AroundPatches,
             threads: Threads::ONE,

@@ -31,8 +31,14 @@ pub enum LabError {
         #[source]
         source: Box<trackdrop_sim::scenario::ScenarioError>,
     },
-    #[error("the planner's config: {0}")]
-    PlannerConfig(#[from] trackdrop_config::ConfigError),
+    #[error("the {service}'s config: {source}")]
+    Config {
+        service: &'static str,
+        #[source]
+        source: trackdrop_config::ConfigError,
+    },
+    #[error("the fusion's error model: {0}")]
+    ErrorModel(#[from] trackdrop_fusion::error_model::ModelFileError),
     #[error("an evaluation needs at least one run")]
     NoRuns,
     #[error("run {run}: {source}")]

@@ -15,6 +15,7 @@ use trackdrop_fusion::filter::AdaptiveNoise;
 use trackdrop_fusion::records::{self, Record};
 use trackdrop_fusion::tracker::{Outcome, Tracker, TrackerConfig};
 use trackdrop_fusion::{FilterSpec, TargetFilter};
+use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_messages::{topics, SimTruth};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -40,8 +41,13 @@ type Numbered = (usize, anyhow::Result<Record>);
 
 /// The observations of a flight log (MCAP from the recorder), numbered in the geolocator's
 /// order; with the simulator's truth in the log (SIL), each carries the target's true position
-/// at its time, interpolated between truth samples, so the log feeds the error-model fit.
-fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
+/// at its time, interpolated between truth samples, so the log feeds the error-model fit. Over
+/// a `surveyed` stationary target (a real flight, the paper's static-target runs), each carries
+/// its error instead: the ground distance from its fix to the surveyed point.
+fn mcap_lines(
+    path: &Path,
+    surveyed: Option<Wgs84>,
+) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
     let reader = trackdrop_record::LogReader::open(path)?;
     let mut observations: Vec<(usize, anyhow::Result<trackdrop_messages::Observation>)> =
         Vec::new();
@@ -75,8 +81,11 @@ fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>>
                     stamp_ns: Some(fused.stamp_ns),
                     point_ned_m: Some(fused.point_ned_m.into()),
                     camera_ned_m: fused.camera_ned_m.map(Into::into),
-                    truth_ned_m: truth_at(fused.stamp_ns),
-                    error_m: None,
+                    truth_ned_m: surveyed
+                        .is_none()
+                        .then(|| truth_at(fused.stamp_ns))
+                        .flatten(),
+                    error_m: surveyed.map(|target| ground_distance_m(&o, target)),
                     features: fused.features,
                 }
             });
@@ -85,14 +94,26 @@ fn mcap_lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>>
     )))
 }
 
+/// The ground distance from an observation's fix to `target` (its height aside).
+fn ground_distance_m(o: &trackdrop_messages::Observation, target: Wgs84) -> f64 {
+    let fix = Wgs84 {
+        latitude_deg: o.latitude_deg,
+        longitude_deg: o.longitude_deg,
+        altitude_m: target.altitude_m,
+    };
+    Home(target).to_ned(&fix).xy().norm()
+}
+
+fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
 /// The records of a log: JSON lines, CSV with a header row (by the `.csv` extension) or a
 /// flight log (`.mcap`), each with its number; a bad record is an error for that record only.
 fn lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
-    if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
-    {
-        return mcap_lines(path);
+    if is_mcap(path) {
+        return mcap_lines(path, None);
     }
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
@@ -109,9 +130,44 @@ fn lines(path: &Path) -> anyhow::Result<Box<dyn Iterator<Item = Numbered>>> {
     ))
 }
 
-pub fn fit(input: &Path, out: &Path, form: ModelForm) -> anyhow::Result<()> {
+/// `LAT,LON` in degrees, as `--surveyed-target` takes them.
+pub fn latitude_longitude(text: &str) -> Result<[f64; 2], String> {
+    let parsed: Option<Vec<f64>> = text.split(',').map(|v| v.trim().parse().ok()).collect();
+    match parsed.as_deref() {
+        Some(&[lat, lon]) if lat.abs() <= 90.0 && lon.abs() <= 180.0 => Ok([lat, lon]),
+        _ => Err(format!(
+            "`{text}` is not LAT,LON in degrees (-90..90, -180..180)"
+        )),
+    }
+}
+
+/// Fits a model to `input`'s observations, scored against the truth it holds or, in a flight
+/// log, against a `surveyed` stationary target's latitude and longitude.
+pub fn fit(
+    input: &Path,
+    out: &Path,
+    form: ModelForm,
+    surveyed: Option<[f64; 2]>,
+) -> anyhow::Result<()> {
+    let records = match surveyed {
+        None => lines(input)?,
+        Some(_) if !is_mcap(input) => {
+            anyhow::bail!(
+                "--surveyed-target scores a flight log (.mcap); {} is not one",
+                input.display()
+            )
+        }
+        Some([latitude_deg, longitude_deg]) => {
+            let target = Wgs84 {
+                latitude_deg,
+                longitude_deg,
+                altitude_m: 0.0,
+            };
+            mcap_lines(input, Some(target))?
+        }
+    };
     let mut samples = Vec::new();
-    for (number, line) in lines(input)? {
+    for (number, line) in records {
         let sample = line.and_then(|line| Ok(line.error_sample()?));
         samples.push(sample.with_context(|| format!("{}:{number}", input.display()))?);
     }

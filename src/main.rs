@@ -78,6 +78,11 @@ enum Command {
         /// Use eq 16 as printed instead of eq 15 made linear.
         #[arg(long)]
         eq16: bool,
+        /// A real flight's log over a stationary target surveyed at this latitude and
+        /// longitude (degrees, `LAT,LON`): each observation is scored by its ground distance
+        /// from it, as the paper fitted its model on static-target runs.
+        #[arg(long, value_parser = fusion_cli::latitude_longitude, value_name = "LAT,LON")]
+        surveyed_target: Option<[f64; 2]>,
     },
     #[cfg(feature = "vehicle")]
     /// Run a filter and the Algorithm 1 tracker over recorded observations (JSON lines, CSV or
@@ -195,13 +200,18 @@ fn main() -> ExitCode {
         #[cfg(feature = "vehicle")]
         Command::Geolocate { input } => report(geolocate::run(input)),
         #[cfg(feature = "vehicle")]
-        Command::FitErrorModel { input, out, eq16 } => {
+        Command::FitErrorModel {
+            input,
+            out,
+            eq16,
+            surveyed_target,
+        } => {
             let form = if eq16 {
                 trackdrop_fusion::error_model::ModelForm::Eq16
             } else {
                 trackdrop_fusion::error_model::ModelForm::Eq15
             };
-            report(fusion_cli::fit(&input, &out, form))
+            report(fusion_cli::fit(&input, &out, form, surveyed_target))
         }
         #[cfg(feature = "vehicle")]
         Command::Fuse {

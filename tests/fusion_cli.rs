@@ -215,3 +215,89 @@ fn a_csv_log_fits_the_same_model_as_json_lines_and_a_bad_row_is_named() {
         String::from_utf8_lossy(&output.stderr)
     );
 }
+
+#[test]
+fn a_flight_log_over_a_surveyed_target_fits_the_model_its_errors_follow() {
+    use trackdrop_geometry::geodesy::{Home, Wgs84};
+    use trackdrop_messages::{topics, Header, Observation, PlatformFeatures};
+
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = dir.path().join("flight.mcap");
+    let target = Wgs84 {
+        latitude_deg: 47.397742,
+        longitude_deg: 8.545594,
+        altitude_m: 488.0,
+    };
+    let truth = [0.02, 0.01, 0.03, 0.2];
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut log = trackdrop_record::LogWriter::create(&log_path, 1 << 16).unwrap();
+    for seq in 0..400u64 {
+        let f = PlatformFeatures {
+            pitch_rate_rad_s: rng.gen_range(0.0..0.3),
+            gimbal_rate_rad_s: rng.gen_range(0.0..0.5),
+            height_m: 80.0,
+            los_elevation_rad: rng.gen_range(0.6..1.5),
+            ground_speed_m_s: rng.gen_range(0.0..5.0),
+        };
+        let per_tan = 1.0 / f.los_elevation_rad.tan();
+        let error_m = truth[0] * f.pitch_rate_rad_s * f.height_m * per_tan
+            + truth[1] * f.gimbal_rate_rad_s * f.height_m * per_tan
+            + truth[2] * f.ground_speed_m_s
+            + truth[3];
+        // The fix that far from the surveyed point, in any direction.
+        let bearing: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+        let offset = nalgebra::Vector3::new(bearing.cos(), bearing.sin(), 0.0) * error_m;
+        let fix = Home(target).to_wgs84(&offset);
+        let observation = Observation {
+            header: Header {
+                stamp_ns: 1_000_000_000 + seq * 66_000_000,
+                seq,
+                ..Default::default()
+            },
+            latitude_deg: fix.latitude_deg,
+            longitude_deg: fix.longitude_deg,
+            altitude_amsl_m: fix.altitude_m,
+            features: f,
+            ..Default::default()
+        };
+        log.message(
+            topics::OBSERVATIONS.name(),
+            observation.header.stamp_ns,
+            &observation,
+        )
+        .unwrap();
+    }
+    log.finish().unwrap();
+    let model = dir.path().join("model.json");
+    let output = Command::new(bin("trackdrop"))
+        .args(["fit-error-model", "--input"])
+        .arg(&log_path)
+        .arg("--out")
+        .arg(&model)
+        .args(["--surveyed-target", "47.397742,8.545594"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let fitted: Value = serde_json::from_slice(&std::fs::read(&model).unwrap()).unwrap();
+    for (k, want) in truth.iter().enumerate() {
+        let got = fitted["coefficients"][k].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-4, "A[{k}] = {got}, wanted {want}");
+    }
+    // The flag is for flight logs: a JSON lines log is refused, and says why.
+    let jsonl = dir.path().join("obs.jsonl");
+    std::fs::write(&jsonl, "").unwrap();
+    let refused = Command::new(bin("trackdrop"))
+        .args(["fit-error-model", "--input"])
+        .arg(&jsonl)
+        .arg("--out")
+        .arg(&model)
+        .args(["--surveyed-target", "47.397742,8.545594"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("flight log"));
+}

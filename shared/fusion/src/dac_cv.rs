@@ -21,6 +21,8 @@ use crate::Observation;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DacCvConfig {
+    /// Inline, or given by the fusion config's `error_model_file`.
+    #[serde(default = "ErrorModel::unfitted")]
     pub model: ErrorModel,
     /// s in R_k = s (2/pi) Ê_k^2: 1 trusts the model's estimate as it is.
     pub measurement_scale: f64,
@@ -35,7 +37,7 @@ impl Default for DacCvConfig {
     /// `eval fusion`'s tuning (docs/results.md), with a model that needs fitting for real use.
     fn default() -> Self {
         Self {
-            model: ErrorModel::constant(0.3),
+            model: ErrorModel::unfitted(),
             measurement_scale: 2.0,
             acceleration_psd: 0.1,
             robust_nis: Some(9.21),

@@ -18,6 +18,8 @@ use crate::Observation;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DacImmConfig {
+    /// Inline, or given by the fusion config's `error_model_file`.
+    #[serde(default = "ErrorModel::unfitted")]
     pub model: ErrorModel,
     /// s in R_k = s (2/pi) Ê_k^2, as DAC-CV.
     pub measurement_scale: f64,
@@ -34,7 +36,7 @@ impl Default for DacImmConfig {
     /// `eval fusion`'s tuning (docs/results.md), with a model that needs fitting for real use.
     fn default() -> Self {
         Self {
-            model: ErrorModel::constant(0.3),
+            model: ErrorModel::unfitted(),
             measurement_scale: 2.0,
             quiet_psd: 0.02,
             manoeuvre_psd: 2.0,

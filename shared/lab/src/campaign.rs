@@ -413,6 +413,15 @@ mod tests {
         ));
         let fusion = Fusion::load(path).unwrap();
         assert!(fusion.filter.validate().is_ok());
+        // The adaptive alternative takes the fitted model from the file beside it.
+        let dac_cv = Fusion::load(&path.with_file_name("fusion-dac-cv.toml")).unwrap();
+        let FilterSpec::DacCv(c) = dac_cv.filter else {
+            panic!("{:?}", dac_cv.filter);
+        };
+        assert_ne!(
+            c.model,
+            trackdrop_fusion::error_model::ErrorModel::unfitted()
+        );
         let missing = Fusion::load(&path.with_file_name("no-such-fusion.toml")).unwrap_err();
         assert!(
             matches!(

@@ -36,7 +36,10 @@ pub struct PlannerConfig {
     pub wind_ned_m_s: [f64; 3],
     /// From the release command to the payload leaving the hook.
     pub release_latency_s: f64,
-    /// Largest predicted miss (eq 3) that counts as on target.
+    /// Largest predicted miss (eq 3) that counts as on target: the most a release may be
+    /// planned to miss by. A plan that cannot do better is a vehicle off the target's line
+    /// (the slow turn of the envelope, planned 0.4-0.7 m off, landed at CEP50 0.8-1.6 m); the
+    /// course-holding targets' plans stay within 0.3 m.
     pub hit_radius_m: f64,
     /// Largest predicted R95 (the radius around the target holding 95% of the predicted
     /// impacts) allowed to release: the campaign's goal, so that a release goes only when the
@@ -84,7 +87,7 @@ impl Default for PlannerConfig {
             drag: Drag::Linear { k_per_s: 0.05 },
             wind_ned_m_s: [0.0; 3],
             release_latency_s: 0.05,
-            hit_radius_m: 1.0,
+            hit_radius_m: 0.35,
             max_r95_m: 1.0,
             // Calibrated on the simulator (docs/results.md): each the size of its error source
             // there, the UAV's velocity known from the line's residuals alone.

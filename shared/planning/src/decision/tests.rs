@@ -188,6 +188,32 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
 }
 
 #[test]
+fn a_release_planned_to_miss_by_more_than_the_hit_radius_is_not_made() {
+    // The scene's UAV flies the target's line whatever it is told, so a crosswind the planner
+    // knows of carries the payload off it by the drift: 0.098 s x the wind at 20 m (linear
+    // drag's closed form), 0.39 m in 4 m/s, beyond the 0.35 m hit radius; 0.20 m in 2 m/s.
+    let released = |wind_m_s: f64| {
+        let mut planner = Planner::new(PlannerConfig {
+            wind_ned_m_s: [0.0, wind_m_s, 0.0],
+            ..Default::default()
+        });
+        let (plans, releases) = fly(&mut planner, &authorized(), 15.0, None);
+        let closest = plans
+            .iter()
+            .map(|p| p.predicted_miss_m)
+            .filter(|m| m.is_finite())
+            .fold(f64::INFINITY, f64::min);
+        (releases.len(), closest)
+    };
+    let (count, closest) = released(4.0);
+    assert_eq!(count, 0);
+    assert!((closest - 0.39).abs() < 0.02, "{closest}");
+    let (count, closest) = released(2.0);
+    assert_eq!(count, 1);
+    assert!((closest - 0.20).abs() < 0.02, "{closest}");
+}
+
+#[test]
 fn without_authorization_it_refuses_and_says_so() {
     let (_, key) = operator();
     let unauthorized = Authorizer::new("uav1", &[key]).unwrap();

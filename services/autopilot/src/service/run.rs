@@ -331,7 +331,9 @@ impl<'a> Pass<'a> {
         let mut release: Option<ReleaseCommand> = None;
         node.drain(&mut ports.releases, |r| release = Some(r))?;
         if let Some(r) = release {
-            bridge.release(&r, now, counters);
+            // Sent now, not at the top of this turn: the command may have been stamped after
+            // it, and its status would say it was sent before it was asked for.
+            bridge.release(&r, node.now_ns(), counters);
         }
         bridge.retry_commands(now, counters);
         for ack in bridge.acks.drain(..) {

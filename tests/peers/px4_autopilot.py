@@ -179,9 +179,10 @@ def statustext(text, severity=mav.MAV_SEVERITY_CRITICAL):
 
 
 def send(msg_id):
-    # Stamped with the time the state describes, as PX4 stamps a uORB sample, not the time it
-    # is sent: a loaded machine delays the send, and the bridge derives the gimbal's rates
-    # from successive stamps.
+    # Stamped with the time the state describes, not the time it is sent, as PX4 does: its
+    # streams copy the uORB sample's own timestamp (mavlink/streams/
+    # GIMBAL_DEVICE_ATTITUDE_STATUS.hpp: `time_boot_ms = ....timestamp / 1000`). A loaded
+    # machine delays the send, and the bridge derives the gimbal's rates from successive stamps.
     t = int((s["stepped_at"] - start) * 1000)
     (n, e, d), (vn, ve, vd) = s["pos"], s["vel"]
     lat, lon = (int(v * 1e7) for v in latlon())

@@ -19,11 +19,20 @@ fn features(rng: &mut ChaCha8Rng) -> Value {
 }
 
 fn fit_error_model(input: &std::path::Path, out: &std::path::Path) -> std::process::Output {
+    fit_error_model_with(input, out, &[])
+}
+
+fn fit_error_model_with(
+    input: &std::path::Path,
+    out: &std::path::Path,
+    args: &[&str],
+) -> std::process::Output {
     Command::new(bin("trackdrop"))
         .args(["fit-error-model", "--input"])
         .arg(input)
         .arg("--out")
         .arg(out)
+        .args(args)
         .output()
         .unwrap()
 }
@@ -269,14 +278,8 @@ fn a_flight_log_over_a_surveyed_target_fits_the_model_its_errors_follow() {
     }
     log.finish().unwrap();
     let model = dir.path().join("model.json");
-    let output = Command::new(bin("trackdrop"))
-        .args(["fit-error-model", "--input"])
-        .arg(&log_path)
-        .arg("--out")
-        .arg(&model)
-        .args(["--surveyed-target", "47.397742,8.545594"])
-        .output()
-        .unwrap();
+    let surveyed = ["--surveyed-target", "47.397742,8.545594"];
+    let output = fit_error_model_with(&log_path, &model, &surveyed);
     assert!(
         output.status.success(),
         "{}",
@@ -290,14 +293,7 @@ fn a_flight_log_over_a_surveyed_target_fits_the_model_its_errors_follow() {
     // The flag is for flight logs: a JSON lines log is refused, and says why.
     let jsonl = dir.path().join("obs.jsonl");
     std::fs::write(&jsonl, "").unwrap();
-    let refused = Command::new(bin("trackdrop"))
-        .args(["fit-error-model", "--input"])
-        .arg(&jsonl)
-        .arg("--out")
-        .arg(&model)
-        .args(["--surveyed-target", "47.397742,8.545594"])
-        .output()
-        .unwrap();
+    let refused = fit_error_model_with(&jsonl, &model, &surveyed);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("flight log"));
 }

@@ -102,6 +102,10 @@ fn a_pymavlink_ground_station_flies_the_simulator_and_the_camera_streams_frames(
         stdout.contains("ok: a command over UDP answered over UDP"),
         "{stdout}"
     );
+    assert!(
+        stdout.contains("ok: the companion's CAMERA_TRACKING_GEO_STATUS routed"),
+        "{stdout}"
+    );
 
     // The truth agrees with what the ground station was told and did.
     let mut latest = None;

@@ -132,4 +132,31 @@ check(
     "a command over UDP answered over UDP",
 )
 
+# A companion computer on another TCP link, as the bridge is: what it broadcasts for the ground
+# station reaches the UDP side, as ArduPilot routes between its links (MAVLink_routing.cpp);
+# what it sends the autopilot alone does not.
+companion = mavutil.mavlink_connection(
+    f"tcp:127.0.0.1:{tcp_port}", source_system=1, source_component=mav.MAV_COMP_ID_ONBOARD_COMPUTER
+)
+lat, lon = 473977420, 85455940
+deadline = time.time() + 5.0
+seen = None
+while seen is None and time.time() < deadline:
+    companion.mav.camera_tracking_geo_status_send(
+        mav.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE, lat, lon, 488.0,
+        1.0, 1.0, 2.0, 0.0, 0.0, 0.5, 12.0, 0.0, 0.1,
+    )
+    companion.mav.command_long_send(
+        1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 33, 0, 0, 0, 0, 0, 0
+    )
+    m = udp.recv_match(type=["CAMERA_TRACKING_GEO_STATUS", "COMMAND_LONG"], blocking=True, timeout=0.3)
+    check(m is None or m.get_type() != "COMMAND_LONG", "a command for the autopilot is not routed on")
+    if m is not None:
+        seen = m
+check(
+    seen is not None and seen.get_srcComponent() == mav.MAV_COMP_ID_ONBOARD_COMPUTER
+    and (seen.lat, seen.lon) == (lat, lon),
+    "the companion's CAMERA_TRACKING_GEO_STATUS routed to the ground station on UDP",
+)
+
 print(json.dumps(summary), flush=True)

@@ -30,14 +30,23 @@ pub enum LinkError {
     },
 }
 
+/// Which link a message came in on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// A TCP client, by the number it was given when it connected.
+    Client(u64),
+    Udp,
+}
+
 pub struct Incoming {
     pub header: MavHeader,
     pub message: MavMessage,
+    pub origin: Origin,
 }
 
 struct Port {
     listener: TcpListener,
-    clients: Vec<TcpStream>,
+    clients: Vec<(u64, TcpStream)>,
     /// SITL's serial port: one client at a time.
     one_client: bool,
 }
@@ -47,6 +56,7 @@ pub struct Links {
     udp: Option<(UdpSocket, SocketAddr)>,
     inbox: Receiver<Incoming>,
     inbox_sender: Sender<Incoming>,
+    connected: u64,
     /// Bytes that were not a valid MAVLink message (bad CRC, unknown id, noise).
     pub garbage: Arc<AtomicU64>,
 }
@@ -105,6 +115,7 @@ impl Links {
             udp,
             inbox,
             inbox_sender,
+            connected: 0,
             garbage: Arc::new(AtomicU64::new(0)),
         })
     }
@@ -126,10 +137,12 @@ impl Links {
                 let Ok((stream, peer)) = self.ports[i].listener.accept() else {
                     break;
                 };
-                match self.spawn_reader(&stream) {
+                self.connected += 1;
+                let id = self.connected;
+                match self.spawn_reader(&stream, Origin::Client(id)) {
                     Ok(()) => {
                         tracing::info!(%peer, "MAVLink client connected");
-                        self.ports[i].clients.push(stream);
+                        self.ports[i].clients.push((id, stream));
                     }
                     Err(e) => tracing::warn!(%peer, error = %e, "cannot serve MAVLink client"),
                 }
@@ -138,13 +151,18 @@ impl Links {
         if let Some((socket, _)) = &self.udp {
             let mut datagram = [0u8; 65536];
             while let Ok(n) = socket.recv(&mut datagram) {
-                read_all(&datagram[..n], &self.inbox_sender, &self.garbage);
+                read_all(
+                    &datagram[..n],
+                    &self.inbox_sender,
+                    &self.garbage,
+                    Origin::Udp,
+                );
             }
         }
         self.inbox.try_iter().collect()
     }
 
-    fn spawn_reader(&self, stream: &TcpStream) -> std::io::Result<()> {
+    fn spawn_reader(&self, stream: &TcpStream, origin: Origin) -> std::io::Result<()> {
         stream.set_nonblocking(false)?;
         stream.set_nodelay(true)?;
         // A GCS that stops reading must not stall the simulation.
@@ -154,15 +172,29 @@ impl Links {
         let garbage = self.garbage.clone();
         std::thread::Builder::new()
             .name("mavlink-tcp".into())
-            .spawn(move || read_all(reader, &sender, &garbage))?;
+            .spawn(move || read_all(reader, &sender, &garbage, origin))?;
         Ok(())
     }
 
     /// Sends one serialized message to every client and to the UDP output.
     pub fn send(&mut self, bytes: &[u8]) {
+        self.send_except(bytes, None);
+    }
+
+    /// Passes a message that came in on `origin` on to every other link, as ArduPilot routes
+    /// between its channels (`GCS_MAVLink/MAVLink_routing.cpp`): what a companion computer
+    /// sends for the ground station reaches it.
+    pub fn forward(&mut self, bytes: &[u8], origin: Origin) {
+        self.send_except(bytes, Some(origin));
+    }
+
+    fn send_except(&mut self, bytes: &[u8], except: Option<Origin>) {
         for port in &mut self.ports {
-            port.clients
-                .retain_mut(|client| match client.write_all(bytes) {
+            port.clients.retain_mut(|(id, client)| {
+                if except == Some(Origin::Client(*id)) {
+                    return true;
+                }
+                match client.write_all(bytes) {
                     Ok(()) => true,
                     Err(e) => {
                         tracing::info!(error = %e, "MAVLink client gone");
@@ -170,9 +202,10 @@ impl Links {
                         let _ = client.shutdown(std::net::Shutdown::Both);
                         false
                     }
-                });
+                }
+            });
         }
-        if let Some((socket, target)) = &self.udp {
+        if let Some((socket, target)) = self.udp.as_ref().filter(|_| except != Some(Origin::Udp)) {
             // Nobody listening on the GCS port is normal (ECONNREFUSED comes back on loopback).
             let _ = socket.send_to(bytes, target);
         }
@@ -181,19 +214,29 @@ impl Links {
 
 impl Drop for Links {
     fn drop(&mut self) {
-        for client in self.ports.iter().flat_map(|p| &p.clients) {
+        for (_, client) in self.ports.iter().flat_map(|p| &p.clients) {
             let _ = client.shutdown(std::net::Shutdown::Both);
         }
     }
 }
 
 /// Reads messages until the source ends, skipping what does not parse.
-fn read_all(source: impl std::io::Read, sender: &Sender<Incoming>, garbage: &AtomicU64) {
+fn read_all(
+    source: impl std::io::Read,
+    sender: &Sender<Incoming>,
+    garbage: &AtomicU64,
+    origin: Origin,
+) {
     let mut reader = MavlinkReader::new(source);
     loop {
         match reader.read_any_message::<MavMessage>() {
             Ok((header, message)) => {
-                if sender.send(Incoming { header, message }).is_err() {
+                let incoming = Incoming {
+                    header,
+                    message,
+                    origin,
+                };
+                if sender.send(incoming).is_err() {
                     return;
                 }
             }

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use mavlink::MavHeader;
+use mavlink::{MavHeader, Message};
 use serde::{Deserialize, Serialize};
 use trackdrop_bus::Transport;
 use trackdrop_messages::{topics, ServiceState};
@@ -19,7 +19,7 @@ use trackdrop_sim::world::World;
 
 use crate::camera_out::CameraOut;
 use crate::follow::ExternalConfig;
-use crate::link::Links;
+use crate::link::{Incoming, Links};
 use crate::mav::{MavlinkFace, Outgoing, AUTOPILOT_COMPONENT};
 use crate::truth::truth_message;
 
@@ -151,6 +151,19 @@ impl Sender {
         }
     }
 
+    /// A message not for this autopilot alone (a broadcast, or for another system) goes on to
+    /// the other links as it came, as ArduPilot routes it (`MAVLink_routing.cpp`,
+    /// `check_and_forward`): the bridge's CAMERA_TRACKING_GEO_STATUS reaches the ground station.
+    fn route_onward(&mut self, incoming: &Incoming) {
+        if incoming.message.target_system_id() == Some(self.system_id) {
+            return;
+        }
+        let mut bytes = Vec::with_capacity(300);
+        if mavlink::write_v2_msg(&mut bytes, incoming.header, &incoming.message).is_ok() {
+            self.links.forward(&bytes, incoming.origin);
+        }
+    }
+
     fn flush(&mut self, now_s: f64) {
         while self.delayed.front().is_some_and(|(t, _)| *t <= now_s) {
             let (_, out) = self.delayed.pop_front().expect("checked above");
@@ -208,6 +221,7 @@ pub fn run<T: Transport>(
     while !node.should_stop() {
         let wall_s = node.now_ns().saturating_sub(start_ns) as f64 * 1e-9;
         for incoming in sender.links.receive() {
+            sender.route_onward(&incoming);
             let replies = sender.face.handle(
                 incoming.header,
                 &incoming.message,

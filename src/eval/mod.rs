@@ -33,8 +33,9 @@ pub enum EvalCommand {
         #[arg(long, num_args = 0..=1, default_missing_value = "deploy/scenarios")]
         rendered: Option<PathBuf>,
         /// With --rendered: write the error model fitted on the rendered static run (the
-        /// simulator's default sensors) here, as `fit-error-model` writes one: the model the
-        /// SIL deploy's fusion flies (deploy/sil/error-model.json).
+        /// simulator's default sensors) here, as `fit-error-model` writes one: the model of
+        /// the SIL's DAC-CV alternative (deploy/sil/error-model.json, which
+        /// deploy/sil/fusion-dac-cv.toml names).
         #[arg(long, requires = "rendered")]
         model_out: Option<PathBuf>,
         /// Print the tables as JSON.

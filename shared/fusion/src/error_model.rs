@@ -149,8 +149,6 @@ impl ErrorModel {
         Ok((model, quality))
     }
 
-    /// The same estimate `error_m` for every observation: what a filter that needs a model
-    /// runs with before one is fitted.
     /// The model of a DAC filter configured without one (neither inline nor by the fusion
     /// config's `error_model_file`): 0.3 m whatever the conditions, a placeholder that needs
     /// fitting for real use.
@@ -158,6 +156,8 @@ impl ErrorModel {
         Self::constant(0.3)
     }
 
+    /// The same estimate `error_m` for every observation: what a filter that needs a model
+    /// runs with before one is fitted.
     pub fn constant(error_m: f64) -> Self {
         Self {
             form: ModelForm::Eq15,

@@ -260,7 +260,8 @@ pub fn evaluate(
         .collect();
     options.prepare()?;
     let n = runs_per_cell as usize;
-    let seed_of = |cell: usize, run: usize| seeds_from(base, &cells[cell]) + run as u64;
+    let firsts: Vec<u64> = cells.iter().map(|cell| seeds_from(base, cell)).collect();
+    let seed_of = |cell: usize, run: usize| firsts[cell] + run as u64;
     let endings = map_runs(
         cells.len() * n,
         options.threads,
@@ -279,7 +280,7 @@ pub fn evaluate(
         }
         reports.push(CellReport {
             cell: *cell,
-            seeds_from: seeds_from(base, cell),
+            seeds_from: firsts[c],
             summary: outcomes.summary(),
         });
     }

@@ -1,7 +1,48 @@
-//! The least-squares straight line through stamped samples of a vector, which both the
-//! target's positions and the UAV's velocities are fitted with.
+//! The least-squares straight line through stamped samples of a vector, and the sliding
+//! window of samples it is fitted to: the target's positions and the UAV's velocities alike.
+
+use std::collections::VecDeque;
 
 use nalgebra::Vector3;
+
+/// The samples of the last `span`, oldest first, each stamped (ns).
+pub(crate) struct Window {
+    span_ns: u64,
+    samples: VecDeque<(u64, Vector3<f64>)>,
+}
+
+impl Window {
+    pub fn new(span_s: f64) -> Self {
+        Self {
+            span_ns: (span_s.max(0.0) * 1e9) as u64,
+            samples: VecDeque::new(),
+        }
+    }
+
+    /// Takes a sample newer than the newest (the same one seen again, or an older one, adds
+    /// nothing) and forgets those more than the span older than it.
+    pub fn push(&mut self, stamp_ns: u64, value: Vector3<f64>) {
+        if self.samples.back().is_some_and(|(t, _)| *t >= stamp_ns) {
+            return;
+        }
+        self.samples.push_back((stamp_ns, value));
+        while self
+            .samples
+            .front()
+            .is_some_and(|(t, _)| stamp_ns - t > self.span_ns)
+        {
+            self.samples.pop_front();
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.samples.clear();
+    }
+
+    pub fn samples(&self) -> &VecDeque<(u64, Vector3<f64>)> {
+        &self.samples
+    }
+}
 
 pub(crate) struct Line {
     /// The first sample's stamp, from which `ts` count.

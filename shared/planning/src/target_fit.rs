@@ -4,12 +4,10 @@
 //! straight line to the primary track's positions over a longer window: the slope is the
 //! velocity, the residuals say how well it is known.
 
-use std::collections::VecDeque;
-
 use nalgebra::{Matrix3, Vector3};
 use trackdrop_messages::Track;
 
-use crate::line::Line;
+use crate::line::{Line, Window};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -26,58 +24,42 @@ pub struct Fit {
 }
 
 pub struct TargetFit {
-    window_ns: u64,
     /// Filtered positions are correlated from sample to sample, so the textbook variance of a
     /// fit to them is too small; this scales it up.
     inflation: f64,
     track_id: Option<u32>,
-    samples: VecDeque<(u64, Vector3<f64>)>,
+    window: Window,
 }
 
 impl TargetFit {
     pub fn new(window_s: f64, inflation: f64) -> Self {
         Self {
-            window_ns: (window_s * 1e9) as u64,
             inflation,
             track_id: None,
-            samples: VecDeque::new(),
+            window: Window::new(window_s),
         }
     }
 
     pub fn push(&mut self, track: &Track) {
         if self.track_id != Some(track.id) {
-            self.samples.clear();
+            self.window.clear();
             self.track_id = Some(track.id);
         }
-        if self
-            .samples
-            .back()
-            .is_some_and(|(t, _)| *t >= track.last_update_ns)
-        {
-            return;
-        }
-        self.samples
-            .push_back((track.last_update_ns, track.position_ned_m.into()));
-        while self
-            .samples
-            .front()
-            .is_some_and(|(t, _)| track.last_update_ns - t > self.window_ns)
-        {
-            self.samples.pop_front();
-        }
+        self.window
+            .push(track.last_update_ns, track.position_ned_m.into());
     }
 
     /// The line through the samples, evaluated at `now_ns`; `None` with fewer than 5 samples.
     pub fn at(&self, now_ns: u64) -> Option<Fit> {
-        let n = self.samples.len();
+        let samples = self.window.samples();
+        let n = samples.len();
         if n < 5 {
             return None;
         }
-        let line = Line::through(self.samples.iter())?;
+        let line = Line::through(samples.iter())?;
         let (ts, mean_t, mean_p, velocity, stt) =
             (&line.ts, line.mean_t, line.mean, line.slope, line.stt);
-        let residual = self
-            .samples
+        let residual = samples
             .iter()
             .zip(ts)
             .map(|((_, p), t)| {
@@ -117,13 +99,13 @@ impl TargetFit {
         };
         let moments: Matrix3<f64> = rows
             .iter()
-            .zip(&self.samples)
+            .zip(self.window.samples())
             .map(|(r, (_, p))| r * p.transpose())
             .sum();
         let coefficients = inverse * moments;
         let residual_var = rows
             .iter()
-            .zip(&self.samples)
+            .zip(self.window.samples())
             .map(|(r, (_, p))| (p - coefficients.transpose() * r).map(|e| e * e))
             .sum::<Vector3<f64>>()
             / (n - 3) as f64

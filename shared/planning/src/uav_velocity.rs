@@ -5,12 +5,10 @@
 //! does not show. A line rather than a mean, because a mean lags a vehicle that speeds up or
 //! brakes (1.1 m/s behind one braking at the release, a 2.9 m miss, in the envelope at 30 m).
 
-use std::collections::VecDeque;
-
 use nalgebra::Vector3;
 use trackdrop_messages::UavState;
 
-use crate::line::Line;
+use crate::line::{Line, Window};
 
 /// The velocity at the newest reading, and how well the line knows it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,16 +22,14 @@ pub struct Estimate {
 }
 
 pub struct UavVelocity {
-    window_ns: u64,
-    samples: VecDeque<(u64, Vector3<f64>)>,
+    window: Window,
 }
 
 impl UavVelocity {
     /// Over the readings of the last `window_s`; 0 keeps the newest reading alone.
     pub fn new(window_s: f64) -> Self {
         Self {
-            window_ns: (window_s.max(0.0) * 1e9) as u64,
-            samples: VecDeque::new(),
+            window: Window::new(window_s),
         }
     }
 
@@ -42,19 +38,10 @@ impl UavVelocity {
     /// than three.
     pub fn push(&mut self, uav: &UavState) -> Estimate {
         let stamp = uav.header.stamp_ns;
-        if self.samples.back().is_none_or(|(t, _)| *t < stamp) {
-            self.samples
-                .push_back((stamp, Vector3::from(uav.velocity_ned_m_s)));
-        }
-        while self
-            .samples
-            .front()
-            .is_some_and(|(t, _)| stamp.saturating_sub(*t) > self.window_ns)
-        {
-            self.samples.pop_front();
-        }
-        let n = self.samples.len();
-        let Some(line) = Some(&self.samples)
+        self.window.push(stamp, Vector3::from(uav.velocity_ned_m_s));
+        let samples = self.window.samples();
+        let n = samples.len();
+        let Some(line) = Some(samples)
             .filter(|_| n >= 3)
             .and_then(|s| Line::through(s.iter()))
         else {
@@ -63,8 +50,7 @@ impl UavVelocity {
                 sigma_m_s: 0.0,
             };
         };
-        let squares: f64 = self
-            .samples
+        let squares: f64 = samples
             .iter()
             .map(|(t, v)| (v - line.at(*t)).xy().norm_squared())
             .sum();
@@ -123,7 +109,7 @@ mod tests {
         assert!((steady_v.sigma_m_s - 0.0145).abs() < 0.002, "{steady_v:?}");
         assert!(braking_v.sigma_m_s < 1e-9);
         // The readings of the last second alone: 21 of them.
-        assert_eq!(steady.samples.len(), 21);
+        assert_eq!(steady.window.samples().len(), 21);
     }
 
     #[test]

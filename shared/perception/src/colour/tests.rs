@@ -29,22 +29,22 @@ fn footprint(centre: Vector3<f64>, bgr: [u8; 3]) -> Patch {
     }
 }
 
+/// The simulator's renderer on a level mount, with an 8 ms exposure.
+fn simulator_renderer(camera: CameraModel, noise_sigma: f64, seed: u64) -> Renderer {
+    let settings = RenderSettings {
+        exposure_s: 0.008,
+        noise_sigma,
+        seed,
+    };
+    Renderer::new(camera, Mount::default(), 0.0, settings).unwrap()
+}
+
 /// The simulator's renderer, an independent image source, with the target and a teal
 /// distractor in view.
 #[test]
 fn the_red_target_is_found_where_it_projects_and_the_distractor_is_not() {
     let camera = CameraModel::ideal(500.0, 640, 480).unwrap();
-    let mut renderer = Renderer::new(
-        camera,
-        Mount::default(),
-        0.0,
-        RenderSettings {
-            exposure_s: 0.008,
-            noise_sigma: 3.0,
-            seed: 3,
-        },
-    )
-    .unwrap();
+    let mut renderer = simulator_renderer(camera, 3.0, 3);
     let geolocator = trackdrop_geometry::Geolocator {
         camera,
         mount: Mount::default(),
@@ -216,17 +216,7 @@ fn the_simulators_bare_ground_and_sky_hold_nothing_red() {
     let camera = CameraModel::ideal(500.0, 640, 480).unwrap();
     let detector = ColourDetector::default();
     for seed in [1, 20, 77, 1234, 99_999] {
-        let mut renderer = Renderer::new(
-            camera,
-            Mount::default(),
-            0.0,
-            RenderSettings {
-                exposure_s: 0.008,
-                noise_sigma: 6.0,
-                seed,
-            },
-        )
-        .unwrap();
+        let mut renderer = simulator_renderer(camera, 6.0, seed);
         // Steep down, and shallow enough for the sky to show.
         for (tilt_rad, frame) in [(1.2, 0), (0.6, 1), (0.15, 2)] {
             let mut view = pose();

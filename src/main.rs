@@ -24,6 +24,7 @@ mod fusion_cli;
 mod geolocate;
 #[cfg(feature = "vehicle")]
 mod replay;
+mod schema_cli;
 #[cfg(feature = "vehicle")]
 mod sim;
 #[cfg(feature = "ground")]
@@ -150,6 +151,9 @@ enum Command {
     #[cfg(feature = "vehicle")]
     /// Play a scenario: in real time as the simulator service, or --fast in-process.
     Sim(sim::SimArgs),
+    /// The layout of every message as the vehicle serves it on Zenoh (JSON), or the
+    /// catalogue's generated tables rewritten (`--docs docs/messages.md`).
+    Schema(schema_cli::SchemaArgs),
     #[cfg(feature = "vehicle")]
     /// Benchmarks.
     Bench {
@@ -248,6 +252,7 @@ fn main() -> ExitCode {
         }
         #[cfg(feature = "ground")]
         Command::Tail(args) => report(tail::run(&args)),
+        Command::Schema(args) => report(schema_cli::run(&args)),
         #[cfg(feature = "ground")]
         Command::Keygen { out } => report(authorize::keygen(&out)),
         #[cfg(feature = "ground")]

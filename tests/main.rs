@@ -23,6 +23,7 @@ mod pipeline;
 mod planner;
 mod recorder;
 mod replay;
+mod schema_client;
 mod sim_cli;
 mod sim_service;
 mod stand_in;

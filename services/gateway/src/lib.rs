@@ -5,6 +5,9 @@
 //! iceoryx2 events, the uplink (from the ground) on Zenoh deliveries, each in its own thread.
 //! Bytes from Zenoh that do not decode as the topic's message are counted as rejected and
 //! dropped. Frames never pass: the frame topic is not routable.
+//!
+//! Beside the topics it serves the schema of every message (`trackdrop schema`) on a Zenoh
+//! queryable, `trackdrop/<vehicle>/schema`, so that a client decodes them without our code.
 
 use std::time::Duration;
 
@@ -68,6 +71,9 @@ impl Default for GatewayConfig {
         }
     }
 }
+
+/// The key under the vehicle's prefix where the message schema is served.
+pub const SCHEMA_KEY: &str = "schema";
 
 /// What the ground may put on the vehicle's bus: operator commands (checked by the planner)
 /// and diagnostics. Anything else from outside (release commands, gimbal rates, heartbeats

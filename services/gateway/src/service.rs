@@ -6,7 +6,9 @@ use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_messages::ServiceState;
 use trackdrop_runtime::{RunError, ServiceNode};
 
-use crate::{pump, Direction, GatewayConfig};
+use trackdrop_schema::Schema;
+
+use crate::{pump, Direction, GatewayConfig, SCHEMA_KEY};
 
 /// Runs both directions: the downlink on this thread (with the node's heartbeat), the uplink
 /// on a second thread with its own iceoryx2 node, as iceoryx2 ports stay on their thread.
@@ -24,6 +26,9 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
         .map(|t| t.to_string())
         .collect();
     tracing::info!(?to_ground, ?from_ground, zenoh = ?config.zenoh, "gateway routes");
+    // What a client needs to decode the topics without our code, for as long as we route.
+    let schema = Schema::traced().map_err(|e| RunError::Failed(e.to_string()))?;
+    let _schema = zenoh.serve(SCHEMA_KEY, schema.to_json(), "application/json")?;
 
     let uplink = {
         let zenoh = zenoh.clone();

@@ -1,5 +1,7 @@
 //! Zenoh: the link off the vehicle (ground station, other vehicles). Messages travel in the
-//! [`trackdrop_messages::wire`] encoding under `trackdrop/<vehicle>/<topic>`.
+//! [`trackdrop_messages::wire`] encoding under `trackdrop/<vehicle>/<topic>`, each sample's
+//! encoding naming its type and schema version (`trackdrop/bincode;Tracks;v5`), which the
+//! schema the gateway serves describes.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -39,10 +41,11 @@ impl ZenohBus {
         &self.session
     }
 
-    fn publisher_for(&self, key: &str) -> Result<ZenohPublisherCore, OpenError> {
+    fn publisher_for(&self, key: &str, encoding: String) -> Result<ZenohPublisherCore, OpenError> {
         let publisher = self
             .session
             .declare_publisher(key.to_owned())
+            .encoding(encoding)
             .wait()
             .map_err(|e| OpenError::Port {
                 topic: key.to_owned(),
@@ -67,6 +70,35 @@ impl ZenohBus {
                 reason: e.to_string(),
             })?;
         Ok((inbox, ZenohKeepalive(subscriber)))
+    }
+}
+
+/// Answers queries on one key with a fixed document until dropped.
+pub struct Served(#[allow(dead_code)] zenoh::query::Queryable<()>);
+
+impl ZenohBus {
+    /// Answers every query on `trackdrop/<vehicle>/<name>` with `body` (of `encoding`), as
+    /// the gateway serves the message schema.
+    pub fn serve(&self, name: &str, body: String, encoding: &str) -> Result<Served, OpenError> {
+        let key = topic_key(&self.vehicle, name);
+        let reply_key = key.clone();
+        let encoding = zenoh::bytes::Encoding::from(encoding);
+        let queryable = self
+            .session
+            .declare_queryable(key.clone())
+            .callback(move |query| {
+                // A querier that went away is no fault of ours.
+                let _ = query
+                    .reply(reply_key.clone(), body.clone())
+                    .encoding(encoding.clone())
+                    .wait();
+            })
+            .wait()
+            .map_err(|e| OpenError::Port {
+                topic: key,
+                reason: e.to_string(),
+            })?;
+        Ok(Served(queryable))
     }
 }
 
@@ -129,7 +161,10 @@ impl Transport for ZenohBus {
 
     fn publisher<M: Message>(&self, topic: Topic<M>) -> Result<Self::Publisher<M>, OpenError> {
         Ok(ZenohPublisher {
-            core: self.publisher_for(&topic_key(&self.vehicle, topic.name()))?,
+            core: self.publisher_for(
+                &topic_key(&self.vehicle, topic.name()),
+                wire::encoding_of::<M>(),
+            )?,
             _message: core::marker::PhantomData,
         })
     }
@@ -151,7 +186,10 @@ impl Transport for ZenohBus {
         _max_frame_bytes: usize,
     ) -> Result<Self::FramePublisher, OpenError> {
         Ok(ZenohFramePublisher {
-            core: self.publisher_for(&topic_key(&self.vehicle, topic.name()))?,
+            core: self.publisher_for(
+                &topic_key(&self.vehicle, topic.name()),
+                wire::frame_encoding(),
+            )?,
         })
     }
 

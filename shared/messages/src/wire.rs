@@ -84,6 +84,27 @@ pub struct EncodeError {
     pub reason: String,
 }
 
+/// What a payload of this encoding is, as a Zenoh sample's encoding says it (its MIME type,
+/// then the schema's name for the type and the schema version): a client that has the schema
+/// the vehicle serves needs nothing else to decode it.
+pub const ENCODING: &str = "trackdrop/bincode";
+
+/// `trackdrop/bincode;<Type>;v<SCHEMA_VERSION>`, `<Type>` as the schema names it (the type's
+/// name without the `trackdrop::` of its fingerprint).
+pub fn encoding_of<M: Message>() -> String {
+    format!("{ENCODING};{};v{SCHEMA_VERSION}", schema_name(M::TYPE_NAME))
+}
+
+/// A camera frame's ([`encode_frame`]): the header's type, as for a message.
+pub fn frame_encoding() -> String {
+    format!("{ENCODING}-frame;FrameHeader;v{SCHEMA_VERSION}")
+}
+
+/// A message type's name in the schema: `Tracks` for `trackdrop::Tracks`.
+pub fn schema_name(type_name: &str) -> &str {
+    type_name.strip_prefix("trackdrop::").unwrap_or(type_name)
+}
+
 /// FNV-1a, 32 bits: a stable fingerprint of a type name.
 pub const fn type_fingerprint(type_name: &str) -> u32 {
     let bytes = type_name.as_bytes();

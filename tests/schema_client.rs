@@ -1,7 +1,9 @@
-//! The vehicle's topics read by a client with nothing of trackdrop's but the schema the
-//! gateway serves: a running SIL under the supervisor, and tests/peers/schema_client.py
-//! (eclipse-zenoh from PyPI, a decoder driven by the schema alone) subscribed to everything
-//! the vehicle puts on Zenoh. Every routed topic must decode to its last byte.
+//! A running SIL read by tools that know nothing of trackdrop but the schemas it publishes:
+//! live, tests/peers/schema_client.py (eclipse-zenoh from PyPI, a decoder driven by the schema
+//! the gateway serves) subscribed to everything the vehicle puts on Zenoh, where every routed
+//! topic must decode to its last byte; then the recorder's flight log, read by
+//! tests/peers/mcap_check.py (the mcap package, jsonschema and protobuf from PyPI), where every
+//! channel must have a schema that says something and every message must validate.
 
 use std::process::{Command, Stdio};
 
@@ -25,12 +27,23 @@ const TOPICS: &[&str] = &[
 ];
 
 #[test]
-fn a_client_with_only_the_served_schema_decodes_every_routed_topic_of_a_live_sil() {
+fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
     let _serial = serial();
     let vehicle = unique_vehicle("schema");
     let dir = tempfile::tempdir().unwrap();
-    let (deploy, zenoh) = sil_deploy(dir.path(), &vehicle, "");
-    let _stack = Running::spawn(
+    let logs = dir.path().join("logs");
+    let recorder = dir.path().join("recorder.toml");
+    std::fs::write(
+        &recorder,
+        format!("dir = \"{}\"\nflush_s = 0.2\n", logs.display()),
+    )
+    .unwrap();
+    let recorder_service = format!(
+        "[[service]]\nname = \"recorder\"\nbinary = \"trackdrop-recorder\"\nrestart = \"always\"\nconfig = \"{}\"\n",
+        recorder.display()
+    );
+    let (deploy, zenoh) = sil_deploy(dir.path(), &vehicle, &recorder_service);
+    let mut stack = Running::spawn(
         Command::new(bin("trackdrop"))
             .args(["run", "--duration-s", "90"])
             .arg(&deploy),
@@ -82,4 +95,41 @@ fn a_client_with_only_the_served_schema_decodes_every_routed_topic_of_a_live_sil
     );
     let thumbnail = on("camera/thumbnail");
     assert_eq!(thumbnail["width_px"], 320, "{thumbnail}");
+
+    // Stopped as an operator stops it, so that the recorder closes its log.
+    stack.signal(libc::SIGTERM);
+    assert!(stack.wait_exit(GIVE_UP).is_some(), "the stack did not stop");
+    let log = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a flight log");
+    let check = Command::new(python())
+        .arg(peer_script("mcap_check.py"))
+        .arg(&log)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&check.stdout);
+    let summary: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(check.status.success(), "{summary:#}");
+    let channels = &summary["channels"];
+    for topic in [
+        "autopilot/uav_state",
+        "fusion/tracks",
+        "planner/release_plan",
+        "camera/frame",
+    ] {
+        assert!(
+            channels[topic]["messages"].as_u64() > Some(0),
+            "{topic}: {summary:#}"
+        );
+        assert_eq!(channels[topic]["encoding"], "json", "{topic}");
+    }
+    assert!(
+        summary["metadata"]["trackdrop.schema"]["json"]
+            .as_str()
+            .is_some_and(|s| s.contains(r#""encoding": "trackdrop/bincode""#)),
+        "{summary:#}"
+    );
 }

@@ -1,5 +1,7 @@
 //! Flight logs in MCAP. Every bus message is a JSON record on a channel named after its topic,
-//! with a JSON schema titled after its type, so Foxglove and Lichtblick show the fields;
+//! with the JSON Schema of its type generated from the type (`trackdrop-schema`: every
+//! property typed, every one required), so Foxglove and Lichtblick show and complete the
+//! fields; the wire schema itself is the metadata record `trackdrop.schema`;
 //! camera frames are logged as their header on `camera/frame` and, at a lower rate, as JPEG on
 //! `camera/image` (`foxglove.CompressedImage`). Log time is UTC (so viewers show the flight's
 //! date); publish time is the message's own stamp on the stack's monotonic clock. JSON has no
@@ -20,7 +22,7 @@ pub use decode::decode;
 #[cfg(feature = "jpeg")]
 pub use jpeg::{frame_jpeg, Jpeg};
 pub use read::{LogReader, ReadSummary};
-pub use write::LogWriter;
+pub use write::{LogWriter, SCHEMA_METADATA};
 
 /// The channel of every camera frame's header.
 pub const FRAME_TOPIC: &str = "camera/frame";
@@ -38,6 +40,8 @@ pub enum RecordError {
     Mcap(#[from] mcap::McapError),
     #[error("not an MCAP file (no MCAP magic at its start)")]
     NotMcap,
+    #[error(transparent)]
+    Schema(#[from] trackdrop_schema::SchemaError),
     #[error("cannot encode a {type_name} as JSON: {source}")]
     Encode {
         type_name: &'static str,

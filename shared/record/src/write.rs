@@ -10,10 +10,15 @@ use trackdrop_messages::{FrameHeader, Message, SCHEMA_VERSION};
 use crate::{RecordError, FRAME_TOPIC, IMAGE_TOPIC};
 
 /// Foxglove's schema for a compressed image, as JSON schema (its `data` is base64 in JSON).
-const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}}}"#;
+const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}},"required":["sec","nsec"]},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}},"required":["timestamp","frame_id","data","format"]}"#;
+
+/// The metadata record holding the wire schema (`trackdrop schema`), under the key `json`.
+pub const SCHEMA_METADATA: &str = "trackdrop.schema";
 
 pub struct LogWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
+    /// Each message type's JSON Schema, by its name in the wire schema.
+    json_schemas: BTreeMap<String, String>,
     /// Channel id and next sequence number per topic.
     channels: HashMap<String, (u16, u32)>,
     written_bytes: u64,
@@ -51,11 +56,25 @@ impl<W: Write + Seek> LogWriter<W> {
             .profile("")
             .library(concat!("trackdrop-record ", env!("CARGO_PKG_VERSION")))
             .create(out)?;
-        Ok(Self {
+        let schema = trackdrop_schema::Schema::traced()?;
+        let mut log = Self {
+            json_schemas: trackdrop_schema::json_schema::all(&schema),
             mcap,
             channels: HashMap::new(),
             written_bytes: 0,
-        })
+        };
+        log.mcap.write_metadata(&mcap::records::Metadata {
+            name: SCHEMA_METADATA.to_owned(),
+            metadata: BTreeMap::from([("json".to_owned(), schema.to_json())]),
+        })?;
+        Ok(log)
+    }
+
+    /// The JSON Schema of a message type, by its Rust name (`trackdrop::Tracks`).
+    fn json_schema(&self, type_name: &str) -> &str {
+        self.json_schemas
+            .get(trackdrop_messages::wire::schema_name(type_name))
+            .map_or(r#"{"type":"object"}"#, String::as_str)
     }
 
     /// Roughly the bytes handed to the file so far (before compression), for rotation.
@@ -63,15 +82,20 @@ impl<W: Write + Seek> LogWriter<W> {
         self.written_bytes
     }
 
+    /// The channel of `topic`, added on its first message with `schema`, or without one with
+    /// the generated schema of the type called `schema_name`.
     fn channel(
         &mut self,
         topic: &str,
         schema_name: &str,
-        schema: &str,
+        schema: Option<&str>,
     ) -> Result<u16, RecordError> {
         if let Some((id, _)) = self.channels.get(topic) {
             return Ok(*id);
         }
+        let schema = schema
+            .unwrap_or_else(|| self.json_schema(schema_name))
+            .to_owned();
         let schema_id = self
             .mcap
             .add_schema(schema_name, "jsonschema", schema.as_bytes())?;
@@ -88,7 +112,7 @@ impl<W: Write + Seek> LogWriter<W> {
         &mut self,
         topic: &str,
         schema_name: &str,
-        schema: &str,
+        schema: Option<&str>,
         log_time_ns: u64,
         publish_time_ns: u64,
         data: &[u8],
@@ -122,11 +146,10 @@ impl<W: Write + Seek> LogWriter<W> {
             type_name: M::TYPE_NAME,
             source,
         })?;
-        let schema = format!(r#"{{"title":"{}","type":"object"}}"#, M::TYPE_NAME);
         self.write(
             topic,
             M::TYPE_NAME,
-            &schema,
+            None,
             log_time_ns,
             message.header().stamp_ns,
             &data,
@@ -142,7 +165,7 @@ impl<W: Write + Seek> LogWriter<W> {
         self.write(
             FRAME_TOPIC,
             "trackdrop::FrameHeader",
-            r#"{"title":"trackdrop::FrameHeader","type":"object"}"#,
+            None,
             log_time_ns,
             header.header.stamp_ns,
             &data,
@@ -172,7 +195,7 @@ impl<W: Write + Seek> LogWriter<W> {
         self.write(
             IMAGE_TOPIC,
             "foxglove.CompressedImage",
-            COMPRESSED_IMAGE_SCHEMA,
+            Some(COMPRESSED_IMAGE_SCHEMA),
             log_time_ns,
             stamp_ns,
             &data,

@@ -27,6 +27,19 @@ pub fn of_type(schema: &Schema, name: &str, title: &str) -> Option<Value> {
     Some(out)
 }
 
+/// Every type's schema, rendered, by its name in the schema; each titled `trackdrop::<name>`,
+/// as the message types' own names are.
+pub fn all(schema: &Schema) -> std::collections::BTreeMap<String, String> {
+    schema
+        .types
+        .keys()
+        .filter_map(|name| {
+            let value = of_type(schema, name, &format!("trackdrop::{name}"))?;
+            Some((name.clone(), value.to_string()))
+        })
+        .collect()
+}
+
 fn container(c: &ContainerFormat) -> Value {
     match c {
         ContainerFormat::Struct(fields) => {

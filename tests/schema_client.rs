@@ -126,8 +126,29 @@ fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
         );
         assert_eq!(channels[topic]["encoding"], "json", "{topic}");
     }
+    // What flew: the build, the deploy, each service's config and the scenario it played.
+    let metadata = &summary["metadata"];
     assert!(
-        summary["metadata"]["trackdrop.schema"]["json"]
+        metadata["trackdrop.deploy"]["toml"]
+            .as_str()
+            .is_some_and(|t| t.contains(&vehicle)),
+        "{metadata:#}"
+    );
+    assert!(
+        metadata["trackdrop.config.planner"]["toml"]
+            .as_str()
+            .is_some_and(|t| t.contains("hit_radius_m")),
+        "{metadata:#}"
+    );
+    assert!(
+        metadata["trackdrop.scenario"]["path"]
+            .as_str()
+            .is_some_and(|p| p.ends_with("drop-20m.toml")),
+        "{metadata:#}"
+    );
+    assert_ne!(metadata["trackdrop.build"]["revision"], "", "{metadata:#}");
+    assert!(
+        metadata["trackdrop.schema"]["json"]
             .as_str()
             .is_some_and(|s| s.contains(r#""encoding": "trackdrop/bincode""#)),
         "{summary:#}"

@@ -40,7 +40,7 @@ def main(path):
         reader = make_reader(f)
         # Values cut short: the summary says what is there, the test reads a few.
         metadata = {
-            m.name: {k: v[:400] for k, v in m.metadata.items()} for m in reader.iter_metadata()
+            m.name: {k: v[:4000] for k, v in m.metadata.items()} for m in reader.iter_metadata()
         }
         for schema, channel, message in reader.iter_messages():
             entry = channels.setdefault(

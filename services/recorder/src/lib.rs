@@ -3,6 +3,7 @@
 //! loses at most the last `flush_s` and no file grows without bound.
 
 mod file_name;
+mod flight;
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -143,8 +144,12 @@ struct Rotating {
 impl Rotating {
     fn open(dir: &Path, vehicle: &str, index: u32, chunk_bytes: u64) -> Result<Self, RunError> {
         let path = dir.join(log_name(vehicle, SystemTime::now(), index));
-        let log = LogWriter::create(&path, chunk_bytes)
+        let mut log = LogWriter::create(&path, chunk_bytes)
             .map_err(|e| RunError::Unavailable(e.to_string()))?;
+        // Every file says what flew, so that any one of a rotated flight stands alone.
+        for (name, keys) in flight::records() {
+            log.metadata(&name, keys).map_err(failed)?;
+        }
         tracing::info!(path = %path.display(), "recording");
         Ok(Self {
             log: Some(log),

@@ -63,11 +63,23 @@ impl<W: Write + Seek> LogWriter<W> {
             channels: HashMap::new(),
             written_bytes: 0,
         };
-        log.mcap.write_metadata(&mcap::records::Metadata {
-            name: SCHEMA_METADATA.to_owned(),
-            metadata: BTreeMap::from([("json".to_owned(), schema.to_json())]),
-        })?;
+        log.metadata(
+            SCHEMA_METADATA,
+            BTreeMap::from([("json".to_owned(), schema.to_json())]),
+        )?;
         Ok(log)
+    }
+
+    /// A metadata record (what flew: the deploy, the configs, the build).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        Ok(self.mcap.write_metadata(&mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata,
+        })?)
     }
 
     /// The JSON Schema of a message type, by its Rust name (`trackdrop::Tracks`).

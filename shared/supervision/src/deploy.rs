@@ -123,8 +123,13 @@ fn in_range(key: &str, value: u64, range: std::ops::RangeInclusive<u64>) -> Resu
     )
 }
 
+/// Each service is told the deploy file it runs under in this variable (an absolute path), so
+/// that the recorder can write what flew into the flight log.
+pub const DEPLOY_ENV: &str = "TRACKDROP_DEPLOY";
+
 impl DeployFile {
-    /// Reads, checks and resolves a deploy file: config paths become relative to its folder.
+    /// Reads, checks and resolves a deploy file: config paths become relative to its folder,
+    /// and each service's environment names the file ([`DEPLOY_ENV`]) unless it names one.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             path: path.to_owned(),
@@ -147,10 +152,15 @@ impl DeployFile {
         if let Some(zenoh) = &mut deploy.supervisor.zenoh {
             zenoh.resolve(base);
         }
+        let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_owned());
         for service in &mut deploy.services {
             if let Some(config) = &service.config {
                 service.config = Some(base.join(config));
             }
+            service
+                .env
+                .entry(DEPLOY_ENV.to_owned())
+                .or_insert_with(|| absolute.display().to_string());
         }
         Ok(deploy)
     }

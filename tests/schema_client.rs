@@ -126,6 +126,19 @@ fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
         );
         assert_eq!(channels[topic]["encoding"], "json", "{topic}");
     }
+    // Foxglove's well-known channels beside them: the map's UAV, the frame tree, the scene.
+    for topic in ["foxglove/uav", "foxglove/tf", "foxglove/geofence"] {
+        assert_eq!(
+            channels[topic]["encoding"], "protobuf",
+            "{topic}: {summary:#}"
+        );
+        assert!(channels[topic]["messages"].as_u64() > Some(0), "{topic}");
+    }
+    assert_eq!(channels["foxglove/uav"]["schema"], "foxglove.LocationFix");
+    assert_eq!(
+        channels["foxglove/tf"]["schema"],
+        "foxglove.FrameTransforms"
+    );
     // What flew: the build, the deploy, each service's config and the scenario it played.
     let metadata = &summary["metadata"];
     assert!(

@@ -1,7 +1,8 @@
 //! What flew, as metadata records at the head of every log: the build, the deploy file the
 //! supervisor ran (named in `TRACKDROP_DEPLOY`), every service's config it names, and the
-//! scenario a config plays. A file that cannot be read is recorded with the reason instead:
-//! the flight is logged whatever its paperwork says.
+//! scenario a config plays; and the planner's geofence, which the log's scene draws. A file
+//! that cannot be read is recorded with the reason instead: the flight is logged whatever its
+//! paperwork says.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -14,32 +15,55 @@ pub type Record = (String, BTreeMap<String, String>);
 /// The build's revision, from `git` at build time ("unknown" outside a checkout).
 const REVISION: &str = env!("TRACKDROP_REVISION");
 
-pub fn records() -> Vec<Record> {
-    let build = BTreeMap::from([
-        ("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
-        ("revision".to_owned(), REVISION.to_owned()),
-    ]);
-    let mut out = vec![("trackdrop.build".to_owned(), build)];
-    match std::env::var_os(DEPLOY_ENV) {
-        Some(path) => out.extend(deploy(Path::new(&path))),
-        None => out.push(unreadable(
-            "trackdrop.deploy",
-            Path::new(""),
-            &format!("not run by the supervisor ({DEPLOY_ENV} unset)"),
-        )),
-    }
-    out
+/// What the recorder learns of the flight it records.
+#[derive(Debug, Default)]
+pub struct Flight {
+    pub records: Vec<Record>,
+    /// The planner's `geofence_ned_m`, if its config gives one.
+    pub geofence_ned_m: Vec<[f64; 2]>,
 }
 
-fn deploy(path: &Path) -> Vec<Record> {
+impl Flight {
+    pub fn read() -> Self {
+        let build = BTreeMap::from([
+            ("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
+            ("revision".to_owned(), REVISION.to_owned()),
+        ]);
+        let mut flight = match std::env::var_os(DEPLOY_ENV) {
+            Some(path) => deploy(Path::new(&path)),
+            None => Self {
+                records: vec![unreadable(
+                    "trackdrop.deploy",
+                    Path::new(""),
+                    &format!("not run by the supervisor ({DEPLOY_ENV} unset)"),
+                )],
+                ..Default::default()
+            },
+        };
+        flight
+            .records
+            .insert(0, ("trackdrop.build".to_owned(), build));
+        flight
+    }
+}
+
+fn deploy(path: &Path) -> Flight {
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
-        Err(e) => return vec![unreadable("trackdrop.deploy", path, &e.to_string())],
+        Err(e) => {
+            return Flight {
+                records: vec![unreadable("trackdrop.deploy", path, &e.to_string())],
+                ..Default::default()
+            }
+        }
     };
-    let mut out = vec![file("trackdrop.deploy", path, text.clone())];
+    let mut flight = Flight {
+        records: vec![file("trackdrop.deploy", path, text.clone())],
+        ..Default::default()
+    };
     let Ok(parsed) = DeployFile::parse(&text, path) else {
         // The supervisor ran it, so it parsed then; it changed on disk since.
-        return out;
+        return flight;
     };
     for service in &parsed.services {
         let Some(config) = &service.config else {
@@ -48,18 +72,39 @@ fn deploy(path: &Path) -> Vec<Record> {
         let name = format!("trackdrop.config.{}", service.name);
         match std::fs::read_to_string(config) {
             Ok(text) => {
-                out.extend(scenario(config, &text));
-                out.push(file(&name, config, text));
+                let table: Option<toml::Table> = text.parse().ok();
+                if let Some(table) = &table {
+                    flight.records.extend(scenario(config, table));
+                    if service.binary.ends_with("trackdrop-planner") {
+                        flight.geofence_ned_m = geofence(table);
+                    }
+                }
+                flight.records.push(file(&name, config, text));
             }
-            Err(e) => out.push(unreadable(&name, config, &e.to_string())),
+            Err(e) => flight
+                .records
+                .push(unreadable(&name, config, &e.to_string())),
         }
     }
-    out
+    flight
+}
+
+/// The corners of a planner config's `geofence_ned_m`; none if it gives none.
+fn geofence(planner: &toml::Table) -> Vec<[f64; 2]> {
+    let corner = |v: &toml::Value| -> Option<[f64; 2]> {
+        let pair = v.as_array()?;
+        let number = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+        Some([number(pair.first()?)?, number(pair.get(1)?)?])
+    };
+    planner
+        .get("geofence_ned_m")
+        .and_then(toml::Value::as_array)
+        .and_then(|corners| corners.iter().map(corner).collect())
+        .unwrap_or_default()
 }
 
 /// The scenario a config names (the simulator's `scenario`), relative to the config.
-fn scenario(config: &Path, text: &str) -> Option<Record> {
-    let table: toml::Table = text.parse().ok()?;
+fn scenario(config: &Path, table: &toml::Table) -> Option<Record> {
     let relative = table.get("scenario")?.as_str()?;
     let path = config.parent().unwrap_or(Path::new(".")).join(relative);
     Some(match std::fs::read_to_string(&path) {
@@ -101,10 +146,21 @@ mod tests {
         )
         .unwrap();
         let deploy = dir.path().join("deploy.toml");
-        let text = "vehicle = \"uav1\"\n[[service]]\nname = \"sim\"\nbinary = \"trackdrop-sim\"\nconfig = \"sim.toml\"\n[[service]]\nname = \"planner\"\nbinary = \"trackdrop-planner\"\nconfig = \"missing.toml\"\n";
+        std::fs::write(
+            dir.path().join("planner.toml"),
+            "geofence_ned_m = [[-10.0, -5], [20.0, -5.0], [20.0, 5.0]]\n",
+        )
+        .unwrap();
+        let text = "vehicle = \"uav1\"\n[[service]]\nname = \"sim\"\nbinary = \"trackdrop-sim\"\nconfig = \"sim.toml\"\n[[service]]\nname = \"gimbal\"\nbinary = \"trackdrop-gimbal\"\nconfig = \"missing.toml\"\n[[service]]\nname = \"plan\"\nbinary = \"trackdrop-planner\"\nconfig = \"planner.toml\"\n";
         std::fs::write(&deploy, text).unwrap();
+        let flight = super::deploy(&deploy);
+        // The planner's geofence, whatever its instance is called, integers and all.
+        assert_eq!(
+            flight.geofence_ned_m,
+            [[-10.0, -5.0], [20.0, -5.0], [20.0, 5.0]]
+        );
         let records: BTreeMap<String, BTreeMap<String, String>> =
-            super::deploy(&deploy).into_iter().collect();
+            flight.records.into_iter().collect();
         assert_eq!(records["trackdrop.deploy"]["toml"], text);
         assert_eq!(
             records["trackdrop.config.sim"]["toml"],
@@ -112,7 +168,7 @@ mod tests {
         );
         assert_eq!(records["trackdrop.scenario"]["toml"], "duration_s = 30.0\n");
         // A config that went missing is recorded as missing, with the path it was looked for at.
-        let missing = &records["trackdrop.config.planner"];
+        let missing = &records["trackdrop.config.gimbal"];
         assert!(missing["path"].ends_with("missing.toml"), "{missing:?}");
         assert!(missing.contains_key("error"), "{missing:?}");
     }

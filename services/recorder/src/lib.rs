@@ -1,9 +1,13 @@
 //! The recorder service: every message topic (or the configured ones) and the camera frames
 //! into MCAP logs in `dir`, flushed every `flush_s` and rotated by size or age, so a crash
-//! loses at most the last `flush_s` and no file grows without bound.
+//! loses at most the last `flush_s` and no file grows without bound. Beside trackdrop's own
+//! channels each log holds what Foxglove draws of them (`trackdrop-view`: the map's locations,
+//! the frame tree, the scene), and opens with what flew (`flight`).
 
 mod file_name;
 mod flight;
+
+use flight::Flight;
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -15,11 +19,12 @@ use trackdrop_bus::{drain, FrameSubscriber, OpenError, Subscriber, Transport};
 use trackdrop_messages::{
     topics, visit_topic, Message, ServiceState, Topic, TopicVisitor, MESSAGE_TOPIC_NAMES,
 };
-use trackdrop_record::{frame_jpeg, LogWriter, RecordError};
+use trackdrop_record::{frame_jpeg, ChannelSchema, LogWriter, RecordError};
 use trackdrop_runtime::{
     require, require_non_negative, require_positive, unix_ns, Invalid, RunError, ServiceConfig,
     ServiceNode, SharedCounters,
 };
+use trackdrop_view::View;
 
 pub use file_name::log_name;
 
@@ -91,9 +96,14 @@ impl ServiceConfig for RecorderConfig {
 
 type Log = LogWriter<BufWriter<File>>;
 
-/// One subscription whose messages go into the log.
+/// One subscription whose messages go into the log, with what the view draws of them.
 trait Tap {
-    fn drain(&mut self, log: &mut Log, counters: &SharedCounters) -> Result<(), RunError>;
+    fn drain(
+        &mut self,
+        log: &mut Log,
+        view: &mut View,
+        counters: &SharedCounters,
+    ) -> Result<(), RunError>;
 }
 
 struct TapOf<S> {
@@ -102,11 +112,29 @@ struct TapOf<S> {
 }
 
 impl<M: Message, S: Subscriber<M>> Tap for (TapOf<S>, std::marker::PhantomData<M>) {
-    fn drain(&mut self, log: &mut Log, counters: &SharedCounters) -> Result<(), RunError> {
+    fn drain(
+        &mut self,
+        log: &mut Log,
+        view: &mut View,
+        counters: &SharedCounters,
+    ) -> Result<(), RunError> {
         let name = self.0.name;
         let record = |message: M| {
             counters.received();
-            log.message(name, unix_ns(), &message).map_err(failed)
+            let now = unix_ns();
+            log.message(name, now, &message).map_err(failed)?;
+            for update in view.take(&message, now) {
+                let schema = update.shown.schema();
+                let channel = ChannelSchema {
+                    name: &schema.name,
+                    encoding: &schema.encoding,
+                    data: &schema.data,
+                    message_encoding: "protobuf",
+                };
+                log.foreign(update.topic, &channel, now, &update.shown.encode())
+                    .map_err(failed)?;
+            }
+            Ok(())
         };
         drain(&mut self.0.subscriber, record, |e| counters.reject(e)).map(|_| ())
     }
@@ -142,13 +170,19 @@ struct Rotating {
 }
 
 impl Rotating {
-    fn open(dir: &Path, vehicle: &str, index: u32, chunk_bytes: u64) -> Result<Self, RunError> {
+    fn open(
+        dir: &Path,
+        vehicle: &str,
+        index: u32,
+        chunk_bytes: u64,
+        flight: &Flight,
+    ) -> Result<Self, RunError> {
         let path = dir.join(log_name(vehicle, SystemTime::now(), index));
         let mut log = LogWriter::create(&path, chunk_bytes)
             .map_err(|e| RunError::Unavailable(e.to_string()))?;
         // Every file says what flew, so that any one of a rotated flight stands alone.
-        for (name, keys) in flight::records() {
-            log.metadata(&name, keys).map_err(failed)?;
+        for (name, keys) in &flight.records {
+            log.metadata(name, keys.clone()).map_err(failed)?;
         }
         tracing::info!(path = %path.display(), "recording");
         Ok(Self {
@@ -196,14 +230,16 @@ pub fn run<T: Transport>(
     let mut frames = node.bus().frame_subscriber(topics::CAMERA_FRAME)?;
     let chunk_bytes = config.chunk_kib * 1024;
     let vehicle = node.vehicle().to_owned();
-    let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes)?;
+    let flight = Flight::read();
+    let mut view = View::with_geofence(flight.geofence_ned_m.clone());
+    let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes, &flight)?;
     let period = Duration::from_secs_f64(1.0 / config.poll_hz);
     let mut frame_count = 0u64;
     node.set_state(ServiceState::Running)?;
     while !node.should_stop() {
         let counters = node.counters().clone();
         for tap in &mut taps {
-            tap.drain(file.log(), &counters)?;
+            tap.drain(file.log(), &mut view, &counters)?;
         }
         loop {
             let log = file.log();
@@ -238,7 +274,7 @@ pub fn run<T: Transport>(
             config.rotate_s > 0.0 && file.opened.elapsed().as_secs_f64() >= config.rotate_s;
         if too_big || too_old {
             file.close()?;
-            file = Rotating::open(&config.dir, &vehicle, file.index + 1, chunk_bytes)?;
+            file = Rotating::open(&config.dir, &vehicle, file.index + 1, chunk_bytes, &flight)?;
         }
         node.keep_alive()?;
         node.wait(&[], period)?;

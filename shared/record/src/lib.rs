@@ -22,7 +22,7 @@ pub use decode::decode;
 #[cfg(feature = "jpeg")]
 pub use jpeg::{frame_jpeg, Jpeg};
 pub use read::{LogReader, ReadSummary};
-pub use write::{LogWriter, SCHEMA_METADATA};
+pub use write::{ChannelSchema, LogWriter, SCHEMA_METADATA};
 
 /// The channel of every camera frame's header.
 pub const FRAME_TOPIC: &str = "camera/frame";

@@ -12,6 +12,16 @@ use crate::{RecordError, FRAME_TOPIC, IMAGE_TOPIC};
 /// Foxglove's schema for a compressed image, as JSON schema (its `data` is base64 in JSON).
 const COMPRESSED_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}},"required":["sec","nsec"]},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}},"required":["timestamp","frame_id","data","format"]}"#;
 
+/// What a channel's messages are: its schema (name, encoding, data) and the messages' own
+/// encoding.
+#[derive(Debug, Clone, Copy)]
+pub struct ChannelSchema<'a> {
+    pub name: &'a str,
+    pub encoding: &'a str,
+    pub data: &'a [u8],
+    pub message_encoding: &'a str,
+}
+
 /// The metadata record holding the wire schema (`trackdrop schema`), under the key `json`.
 pub const SCHEMA_METADATA: &str = "trackdrop.schema";
 
@@ -108,16 +118,43 @@ impl<W: Write + Seek> LogWriter<W> {
         let schema = schema
             .unwrap_or_else(|| self.json_schema(schema_name))
             .to_owned();
+        let json = ChannelSchema {
+            name: schema_name,
+            encoding: "jsonschema",
+            data: schema.as_bytes(),
+            message_encoding: "json",
+        };
+        self.add_channel(topic, &json)
+    }
+
+    fn add_channel(&mut self, topic: &str, schema: &ChannelSchema) -> Result<u16, RecordError> {
         let schema_id = self
             .mcap
-            .add_schema(schema_name, "jsonschema", schema.as_bytes())?;
+            .add_schema(schema.name, schema.encoding, schema.data)?;
         let metadata = BTreeMap::from([(
             "trackdrop_schema_version".to_owned(),
             SCHEMA_VERSION.to_string(),
         )]);
-        let id = self.mcap.add_channel(schema_id, topic, "json", &metadata)?;
+        let id = self
+            .mcap
+            .add_channel(schema_id, topic, schema.message_encoding, &metadata)?;
         self.channels.insert(topic.to_owned(), (id, 0));
         Ok(id)
+    }
+
+    /// A message of another schema than trackdrop's own (Foxglove's well-known ones, in
+    /// protobuf): its channel is added with `schema` on its first message.
+    pub fn foreign(
+        &mut self,
+        topic: &str,
+        schema: &ChannelSchema,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        if !self.channels.contains_key(topic) {
+            self.add_channel(topic, schema)?;
+        }
+        self.write(topic, schema.name, None, log_time_ns, log_time_ns, data)
     }
 
     fn write(

@@ -1,0 +1,180 @@
+use trackdrop_messages::{BoundedVec, Track, TrackStatus};
+
+use super::*;
+
+const LAT: f64 = 47.397742;
+const LON: f64 = 8.545594;
+/// Metres per degree of latitude there, on the WGS84 ellipsoid: its meridian radius of
+/// curvature at that latitude, `a (1 - e^2) / (1 - e^2 sin^2 lat)^1.5` = 6,370,064.3 m,
+/// computed apart from the geodesy the view uses.
+const M_PER_DEG_LAT: f64 = 6_370_064.3 * std::f64::consts::PI / 180.0;
+
+fn uav_at(position_ned_m: [f64; 3]) -> UavState {
+    UavState {
+        position_ned_m,
+        latitude_deg: LAT,
+        longitude_deg: LON,
+        altitude_amsl_m: 500.0,
+        ned_from_body_wxyz: [1.0, 0.0, 0.0, 0.0],
+        ..Default::default()
+    }
+}
+
+fn tracks_with(position_ned_m: [f64; 3], cov_diag: [f64; 3]) -> Tracks {
+    let mut cov = [0.0; 9];
+    cov[0] = cov_diag[0];
+    cov[4] = cov_diag[1];
+    cov[8] = cov_diag[2];
+    let track = Track {
+        id: 3,
+        status: TrackStatus::Confirmed,
+        position_ned_m,
+        position_cov_m2: cov,
+        ..Default::default()
+    };
+    let mut list = BoundedVec::new();
+    list.push(track).unwrap();
+    Tracks {
+        primary_id: 3,
+        has_primary: true,
+        tracks: list,
+        ..Default::default()
+    }
+}
+
+fn only<'a>(updates: &'a [Update], topic: &str) -> &'a Shown {
+    let found: Vec<&Update> = updates.iter().filter(|u| u.topic == topic).collect();
+    assert_eq!(found.len(), 1, "{topic}: {updates:?}");
+    &found[0].shown
+}
+
+fn rotate(q: &Quaternion, v: Vector3<f64>) -> Vector3<f64> {
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)) * v
+}
+
+#[test]
+fn the_target_is_placed_on_the_map_from_the_uavs_own_fix_with_its_covariance_east_north_up() {
+    let mut view = View::default();
+    // The UAV 30 m north of the NED origin; the target 40 m north of it, so 10 m north of the
+    // UAV: 10 m of latitude.
+    assert!(view
+        .take(&tracks_with([40.0, 0.0, 0.0], [1.0, 1.0, 1.0]), 1)
+        .is_empty());
+    view.take(&uav_at([30.0, 0.0, -20.0]), 1);
+    let updates = view.take(&tracks_with([40.0, 0.0, 0.0], [4.0, 1.0, 9.0]), 2);
+    let Shown::Location(fix) = only(&updates, TARGET_LOCATION) else {
+        panic!()
+    };
+    let north_m = (fix.latitude - LAT) * M_PER_DEG_LAT;
+    assert!((north_m - 10.0).abs() < 0.001, "{north_m}");
+    assert!((fix.longitude - LON).abs() < 1e-9);
+    // North's variance 4 is the second of east-north-up, down's 9 the third (up).
+    assert_eq!(
+        fix.position_covariance,
+        [1.0, 0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 9.0]
+    );
+    let Shown::Scene(scene) = only(&updates, TARGET_ELLIPSE) else {
+        panic!()
+    };
+    let disc = &scene.entities[0].cylinders[0];
+    // 2 sigma each way: 8 m along north, 4 m across.
+    let size = disc.size.unwrap();
+    assert!(
+        (size.x - 8.0).abs() < 1e-9 && (size.y - 4.0).abs() < 1e-9,
+        "{size:?}"
+    );
+    let along = rotate(&disc.pose.unwrap().orientation.unwrap(), Vector3::x());
+    assert!(along.y.abs() < 1e-9, "{along}");
+    assert_eq!(scene.entities[0].frame_id, "ned");
+}
+
+#[test]
+fn the_frame_tree_puts_north_on_north_and_the_resting_camera_looking_down() {
+    let mut view = View::default();
+    let updates = view.take(&uav_at([0.0, 0.0, -20.0]), 5_000_000_123);
+    let Shown::Transforms(tf) = only(&updates, TRANSFORMS) else {
+        panic!()
+    };
+    let world_to_ned = &tf.transforms[0];
+    assert_eq!(
+        (
+            world_to_ned.parent_frame_id.as_str(),
+            world_to_ned.child_frame_id.as_str()
+        ),
+        ("world", "ned")
+    );
+    // NED's north is ENU's y, its down ENU's -z.
+    let rotation = world_to_ned.rotation.unwrap();
+    assert!((rotate(&rotation, Vector3::x()) - Vector3::y()).norm() < 1e-12);
+    assert!((rotate(&rotation, Vector3::z()) + Vector3::z()).norm() < 1e-12);
+    let body = &tf.transforms[1];
+    assert_eq!(body.translation.unwrap().z, -20.0);
+    let stamp = body.timestamp.unwrap();
+    assert_eq!((stamp.sec(), stamp.nsec()), (5, 123));
+    let camera = view.take(&GimbalState::default(), 6);
+    let Shown::Transforms(tf) = only(&camera, TRANSFORMS) else {
+        panic!()
+    };
+    // At rest the optical axis (the camera's z) is the body's down.
+    let axis = rotate(&tf.transforms[0].rotation.unwrap(), Vector3::z());
+    assert!((axis - Vector3::z()).norm() < 1e-12, "{axis}");
+}
+
+#[test]
+fn the_impact_and_its_cep_are_drawn_only_once_the_planner_plans() {
+    let mut view = View::default();
+    view.take(&uav_at([0.0, 0.0, -20.0]), 1);
+    let idle = ReleasePlan {
+        predicted_impact_ned_m: [f64::NAN; 3],
+        ..Default::default()
+    };
+    assert!(view.take(&idle, 2).is_empty());
+    let plan = ReleasePlan {
+        track_id: 3,
+        state: PlannerState::Approaching,
+        predicted_impact_ned_m: [5.0, 0.0, 0.0],
+        predicted_cep_m: 0.25,
+        ..Default::default()
+    };
+    let updates = view.take(&plan, 3);
+    let Shown::Scene(cep) = only(&updates, IMPACT_CEP) else {
+        panic!()
+    };
+    assert_eq!(cep.entities[0].cylinders[0].size.unwrap().x, 0.5);
+    assert!(matches!(
+        only(&updates, IMPACT_LOCATION),
+        Shown::Location(_)
+    ));
+}
+
+#[test]
+fn the_geofence_is_drawn_once_a_second_and_other_messages_draw_nothing() {
+    let square = vec![[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]];
+    let mut view = View::with_geofence(square);
+    let count = |view: &mut View, t: u64| {
+        view.take(&uav_at([0.0; 3]), t)
+            .iter()
+            .filter(|u| u.topic == GEOFENCE)
+            .count()
+    };
+    assert_eq!(count(&mut view, 0), 1);
+    assert_eq!(count(&mut view, 500_000_000), 0);
+    assert_eq!(count(&mut view, 1_000_000_000), 1);
+    assert!(view
+        .take(&trackdrop_messages::Heartbeat::default(), 1)
+        .is_empty());
+}
+
+#[test]
+fn each_message_encodes_under_its_well_known_schema() {
+    let mut view = View::default();
+    let updates = view.take(&uav_at([0.0; 3]), 1);
+    let Shown::Location(fix) = only(&updates, UAV_LOCATION) else {
+        panic!()
+    };
+    let shown = Shown::Location(fix.clone());
+    assert_eq!(shown.schema().name, "foxglove.LocationFix");
+    assert_eq!(shown.schema().encoding, "protobuf");
+    let decoded = <LocationFix as foxglove::Decode>::decode(shown.encode().as_slice()).unwrap();
+    assert_eq!(&decoded, fix);
+}

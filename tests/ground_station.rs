@@ -2,6 +2,9 @@
 //! vehicle and Zenoh port), `trackdrop ground` connected to it, and headless Chromium driven by
 //! Selenium (tests/peers/dashboard_check.py) on the page. Live data must appear, and the
 //! Authorize click must reach the vehicle's bus as a command the planner's own check accepts.
+//! Beside the page, Foxglove live: a client written from the Foxglove WebSocket protocol's
+//! specification (tests/peers/foxglove_client.py, `websockets` from PyPI) must be offered the
+//! vehicle's channels and decode messages of each kind with the advertised schemas.
 
 use std::process::{Command, Stdio};
 
@@ -20,6 +23,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
     let vehicle = unique_vehicle("ground");
     let dir = tempfile::tempdir().unwrap();
     let http = free_port();
+    let foxglove = free_port();
     let (deploy, zenoh) = sil_deploy(dir.path(), &vehicle, "");
     let bus = IpcBus::open(&vehicle, "test").unwrap();
     let mut commands = bus.subscriber(topics::OPERATOR_COMMAND).unwrap();
@@ -33,6 +37,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
             .args(["ground", "--vehicle", &vehicle])
             .args(["--connect", &format!("tcp/127.0.0.1:{zenoh}")])
             .args(["--listen", &format!("127.0.0.1:{http}")])
+            .args(["--foxglove", &format!("127.0.0.1:{foxglove}")])
             .arg("--key")
             .arg(demo_operator_key()),
     );
@@ -65,6 +70,48 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
     );
     assert_eq!(summary["drawn"]["target"], 1, "{summary}");
     assert!(std::fs::metadata(&screenshot).unwrap().len() > 10_000);
+
+    // Foxglove live, while the engagement goes on: each kind of channel, decoded by its schema.
+    let prefix = format!("/{vehicle}");
+    let wanted = [
+        "autopilot/uav_state",
+        "system/health",
+        "foxglove/uav",
+        "foxglove/target",
+        "foxglove/tf",
+        "foxglove/target_ellipse",
+        "foxglove/camera",
+    ]
+    .map(|t| format!("{prefix}/{t}"));
+    let client = Command::new(python())
+        .arg(peer_script("foxglove_client.py"))
+        .arg(format!("ws://127.0.0.1:{foxglove}"))
+        .arg("30")
+        .args(&wanted)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&client.stdout);
+    let live: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(client.status.success(), "{live:#}");
+    assert_eq!(live["subprotocol"], "foxglove.sdk.v1", "{live}");
+    let channels = &live["channels"];
+    assert_eq!(channels[&wanted[0]], "trackdrop::UavState");
+    assert_eq!(channels[&wanted[2]], "foxglove.LocationFix");
+    assert_eq!(channels[&wanted[4]], "foxglove.FrameTransforms");
+    assert_eq!(channels[&wanted[5]], "foxglove.SceneUpdate");
+    assert_eq!(channels[&wanted[6]], "foxglove.CompressedImage");
+    let decoded = &live["decoded"];
+    let height = decoded[&wanted[0]]["height_above_ground_m"]
+        .as_f64()
+        .unwrap();
+    assert!((10.0..40.0).contains(&height), "{live}");
+    // The target on the map near the UAV (the SIL flies within 100 m of it).
+    let (uav, target) = (&decoded[&wanted[2]], &decoded[&wanted[3]]);
+    let apart_deg = (uav["latitude"].as_f64().unwrap() - target["latitude"].as_f64().unwrap())
+        .hypot(uav["longitude"].as_f64().unwrap() - target["longitude"].as_f64().unwrap());
+    assert!(apart_deg < 0.002, "{live}");
+    assert_eq!(decoded[&wanted[6]]["format"], "jpeg", "{live}");
 
     // The click, through the station and the gateway, on the vehicle's bus: signed, fresh, and
     // accepted by the planner's own check.

@@ -31,6 +31,8 @@ pub enum GroundError {
         #[source]
         source: std::io::Error,
     },
+    #[error("Foxglove live: {0}")]
+    Foxglove(String),
     #[error("the dashboard server failed: {0}")]
     Serve(#[source] std::io::Error),
 }

@@ -7,6 +7,7 @@
 pub mod certs;
 mod error;
 pub mod link;
+pub mod live;
 pub mod operator;
 pub mod snapshot;
 pub mod station;
@@ -21,14 +22,16 @@ use std::time::{Duration, Instant};
 use ed25519_dalek::SigningKey;
 use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_bus::{drain, ReceiveError, Subscriber, Transport};
-use trackdrop_messages::{topics, Message};
+use trackdrop_messages::{topics, Message, Topic};
 use trackdrop_runtime::{ConfigError, ServiceConfig};
 
 pub use error::GroundError;
 pub use link::{connect, connect_until, LinkArgs, VehicleLink};
 pub use operator::{read_key, Operator};
 pub use snapshot::{Link, Snapshot};
-pub use station::{StationConfig, VehicleEntry};
+pub use station::{FoxgloveListen, StationConfig, VehicleEntry};
+
+use live::{Live, LiveVehicle};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct GroundArgs {
@@ -50,6 +53,10 @@ pub struct GroundArgs {
     /// How long an authorization from the page holds [default: 120].
     #[arg(long)]
     pub authorize_s: Option<f64>,
+    /// Where Foxglove live is served (its WebSocket protocol; `off` for none) [default: the
+    /// station file's `foxglove`, else 127.0.0.1:8765, Foxglove's own default].
+    #[arg(long, value_name = "HOST:PORT|off")]
+    pub foxglove: Option<FoxgloveListen>,
 }
 
 impl GroundArgs {
@@ -62,6 +69,7 @@ impl GroundArgs {
                 StationConfig {
                     listen: ([127, 0, 0, 1], 8080).into(),
                     authorize_s: 120.0,
+                    foxglove: StationConfig::default().foxglove,
                     vehicles: vec![VehicleEntry {
                         name: link.vehicle,
                         connect: link.connect,
@@ -74,6 +82,7 @@ impl GroundArgs {
         };
         station.listen = self.listen.unwrap_or(station.listen);
         station.authorize_s = self.authorize_s.unwrap_or(station.authorize_s);
+        station.foxglove = self.foxglove.unwrap_or(station.foxglove);
         station.validate().map_err(|source| ConfigError::Invalid {
             path: self.config.clone(),
             source,
@@ -82,44 +91,56 @@ impl GroundArgs {
     }
 }
 
-/// Applies every waiting message; one that does not decode is skipped (logged), and only a
-/// broken session ends the follow.
+/// Applies every waiting message of `topic` (and shows it live); one that does not decode is
+/// skipped (logged), and only a broken session ends the follow.
 fn fold<M: Message, S: Subscriber<M>>(
     subscriber: &mut S,
+    topic: Topic<M>,
+    live: &mut Option<LiveVehicle>,
     mut apply: impl FnMut(&M),
 ) -> Result<usize, ReceiveError> {
     let skip = |e: &ReceiveError| tracing::warn!(error = %e, "skipped a message");
     let applied = |m: M| {
         apply(&m);
+        if let Some(live) = live.as_mut() {
+            live.message(topic.name(), &m);
+        }
         Ok::<_, ReceiveError>(())
     };
     drain(subscriber, applied, skip)
 }
 
-/// Folds every message the vehicle routes to the ground into its snapshot, until `stop`.
-fn follow(bus: &ZenohBus, vehicle: &Vehicle, stop: &AtomicBool) -> Result<(), GroundError> {
-    let mut uav = bus.subscriber(topics::UAV_STATE)?;
-    let mut gimbal = bus.subscriber(topics::GIMBAL_STATE)?;
-    let mut tracks = bus.subscriber(topics::TRACKS)?;
-    let mut plans = bus.subscriber(topics::RELEASE_PLAN)?;
-    let mut statuses = bus.subscriber(topics::VEHICLE_STATUS)?;
-    let mut payloads = bus.subscriber(topics::PAYLOAD)?;
-    let mut health = bus.subscriber(topics::HEALTH)?;
-    let mut events = bus.subscriber(topics::SERVICE_EVENT)?;
-    let mut truth = bus.subscriber(topics::SIM_TRUTH)?;
-    let mut thumbnails = bus.subscriber(topics::CAMERA_THUMBNAIL)?;
+/// Folds every message the vehicle routes to the ground into its snapshot (and Foxglove
+/// live), until `stop`.
+fn follow(
+    bus: &ZenohBus,
+    vehicle: &Vehicle,
+    live: &mut Option<LiveVehicle>,
+    stop: &AtomicBool,
+) -> Result<(), GroundError> {
+    use topics::*;
+    let mut uav = bus.subscriber(UAV_STATE)?;
+    let mut gimbal = bus.subscriber(GIMBAL_STATE)?;
+    let mut tracks = bus.subscriber(TRACKS)?;
+    let mut plans = bus.subscriber(RELEASE_PLAN)?;
+    let mut statuses = bus.subscriber(VEHICLE_STATUS)?;
+    let mut payloads = bus.subscriber(PAYLOAD)?;
+    let mut health = bus.subscriber(HEALTH)?;
+    let mut events = bus.subscriber(SERVICE_EVENT)?;
+    let mut truth = bus.subscriber(SIM_TRUTH)?;
+    let mut thumbnails = bus.subscriber(CAMERA_THUMBNAIL)?;
     while !stop.load(Ordering::Relaxed) {
         let mut s = vehicle.snapshot();
-        let applied = fold(&mut uav, |m| s.uav(m))?
-            + fold(&mut gimbal, |m| s.gimbal(m))?
-            + fold(&mut tracks, |m| s.tracks(m))?
-            + fold(&mut plans, |m| s.plan(m))?
-            + fold(&mut statuses, |m| s.vehicle_status(m))?
-            + fold(&mut payloads, |m| s.payload(m))?
-            + fold(&mut health, |m| s.health(m))?
-            + fold(&mut events, |m| s.event(m))?
-            + fold(&mut truth, |m| s.truth(m))?
-            + fold(&mut thumbnails, |m| s.thumbnail(m))?;
+        let applied = fold(&mut uav, UAV_STATE, live, |m| s.uav(m))?
+            + fold(&mut gimbal, GIMBAL_STATE, live, |m| s.gimbal(m))?
+            + fold(&mut tracks, TRACKS, live, |m| s.tracks(m))?
+            + fold(&mut plans, RELEASE_PLAN, live, |m| s.plan(m))?
+            + fold(&mut statuses, VEHICLE_STATUS, live, |m| s.vehicle_status(m))?
+            + fold(&mut payloads, PAYLOAD, live, |m| s.payload(m))?
+            + fold(&mut health, HEALTH, live, |m| s.health(m))?
+            + fold(&mut events, SERVICE_EVENT, live, |m| s.event(m))?
+            + fold(&mut truth, SIM_TRUTH, live, |m| s.truth(m))?
+            + fold(&mut thumbnails, CAMERA_THUMBNAIL, live, |m| s.thumbnail(m))?;
         drop(s);
         if applied > 0 {
             *vehicle.heard.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
@@ -165,6 +186,7 @@ fn serve_vehicle(
     vehicle: &Vehicle,
     link: &VehicleLink,
     key: Option<(SigningKey, u32)>,
+    mut live: Option<LiveVehicle>,
     stop: &AtomicBool,
 ) {
     let mut last_error = String::new();
@@ -191,7 +213,7 @@ fn serve_vehicle(
         }
         tracing::info!(vehicle = %link.vehicle, endpoints = %link.endpoints(), "connected");
         vehicle.set_link(Link::Connected);
-        if let Err(e) = follow(&bus, vehicle, stop) {
+        if let Err(e) = follow(&bus, vehicle, &mut live, stop) {
             let error = trackdrop_runtime::one_line(&e);
             tracing::warn!(vehicle = %link.vehicle, "lost the vehicle: {error}");
             vehicle.set_link(Link::Unreachable { error });
@@ -209,6 +231,26 @@ pub fn run(args: &GroundArgs) -> Result<(), GroundError> {
         .iter()
         .map(|entry| entry.key.as_deref().map(read_key).transpose())
         .collect::<Result<Vec<_>, _>>()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(GroundError::Runtime)?;
+    // The dashboard is the station's job; Foxglove live is a view beside it, and a port
+    // already taken costs only that view.
+    let live = match station.foxglove {
+        FoxgloveListen::Off => None,
+        FoxgloveListen::On(listen) => match runtime.block_on(Live::start(listen)) {
+            Ok(live) => {
+                println!("foxglove: ws://{}", live.address);
+                Some(live)
+            }
+            Err(e) => {
+                tracing::error!("{e}; the dashboard goes on without it");
+                None
+            }
+        },
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let mut vehicles = Vec::new();
     let mut followers = Vec::new();
@@ -224,13 +266,15 @@ pub fn run(args: &GroundArgs) -> Result<(), GroundError> {
             has_key: key.is_some(),
             heard: Mutex::new(None),
         });
+        // The planner's geofence lives in the vehicle's config, which the ground does not see.
+        let shown = live.as_ref().map(|l| l.vehicle(&entry.name, Vec::new()));
         let (follower, stop, key) = (
             vehicle.clone(),
             stop.clone(),
             key.map(|k| (k, entry.key_id)),
         );
         followers.push(std::thread::spawn(move || {
-            serve_vehicle(&follower, &link, key, &stop)
+            serve_vehicle(&follower, &link, key, shown, &stop)
         }));
         vehicles.push(vehicle);
     }
@@ -238,11 +282,6 @@ pub fn run(args: &GroundArgs) -> Result<(), GroundError> {
         vehicles: Arc::new(vehicles),
         authorize_s: station.authorize_s,
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(GroundError::Runtime)?;
     let listen = station.listen;
     let served = runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(listen)

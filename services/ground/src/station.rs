@@ -47,6 +47,47 @@ mod defaults {
     pub fn authorize_s() -> f64 {
         120.0
     }
+    /// Foxglove's own default, so that its "Open connection" finds the station as it is.
+    pub fn foxglove() -> super::FoxgloveListen {
+        super::FoxgloveListen::On(([127, 0, 0, 1], 8765).into())
+    }
+}
+
+/// Where Foxglove live is served, or `off`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum FoxgloveListen {
+    On(SocketAddr),
+    Off,
+}
+
+impl std::str::FromStr for FoxgloveListen {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "off" => Ok(Self::Off),
+            address => address.parse().map(Self::On).map_err(|e| {
+                format!("`{address}` is neither `off` nor an address (HOST:PORT): {e}")
+            }),
+        }
+    }
+}
+
+impl TryFrom<String> for FoxgloveListen {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<FoxgloveListen> for String {
+    fn from(listen: FoxgloveListen) -> String {
+        match listen {
+            FoxgloveListen::On(address) => address.to_string(),
+            FoxgloveListen::Off => "off".into(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,6 +99,9 @@ pub struct StationConfig {
     /// How long an authorization from the page holds.
     #[serde(default = "defaults::authorize_s")]
     pub authorize_s: f64,
+    /// Where Foxglove's WebSocket protocol is served (`off`: not at all).
+    #[serde(default = "defaults::foxglove")]
+    pub foxglove: FoxgloveListen,
     #[serde(rename = "vehicle")]
     pub vehicles: Vec<VehicleEntry>,
 }
@@ -71,6 +115,7 @@ impl Default for StationConfig {
         Self {
             listen: defaults::listen(),
             authorize_s: defaults::authorize_s(),
+            foxglove: defaults::foxglove(),
             vehicles: Vec::new(),
         }
     }

@@ -6,6 +6,8 @@
 //! - `foxglove/tf`: `foxglove.FrameTransforms`, the tree `world` (east-north-up, so that the 3D
 //!   panel's up is up) -> `ned` (the stack's local frame) -> `body` (FRD) -> `camera` (the
 //!   optical frame: x right, y down, z out of the lens), the gimbal's joints in the last;
+//! - `foxglove/camera`: the ground's camera thumbnails as `foxglove.CompressedImage` (frame
+//!   `camera`, so the 3D panel can lay the image in the camera's frustum);
 //! - `foxglove/target_ellipse`, `foxglove/impact_cep`, `foxglove/geofence`:
 //!   `foxglove.SceneUpdate` in `ned`, the target's 2-sigma covariance ellipse, the predicted
 //!   CEP50 circle around the predicted impact, and the geofence when known (once a second), each
@@ -17,14 +19,17 @@
 use std::any::Any;
 
 use foxglove::schemas::{
-    Color, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, LocationFix, Point3,
-    Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3 as FoxVector3,
+    Color, CompressedImage, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
+    LocationFix, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp,
+    Vector3 as FoxVector3,
 };
 use foxglove::Encode;
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
 use trackdrop_geometry::frames::{base_from_cam_rolled, GimbalJoints};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
-use trackdrop_messages::{GimbalState, Message, PlannerState, ReleasePlan, Tracks, UavState};
+use trackdrop_messages::{
+    CameraThumbnail, GimbalState, Message, PlannerState, ReleasePlan, Tracks, UavState,
+};
 
 pub const UAV_LOCATION: &str = "foxglove/uav";
 pub const TARGET_LOCATION: &str = "foxglove/target";
@@ -33,9 +38,11 @@ pub const TRANSFORMS: &str = "foxglove/tf";
 pub const TARGET_ELLIPSE: &str = "foxglove/target_ellipse";
 pub const IMPACT_CEP: &str = "foxglove/impact_cep";
 pub const GEOFENCE: &str = "foxglove/geofence";
+pub const CAMERA_IMAGE: &str = "foxglove/camera";
 
 /// Every topic this view makes.
-pub const TOPICS: [&str; 7] = [
+pub const TOPICS: [&str; 8] = [
+    CAMERA_IMAGE,
     UAV_LOCATION,
     TARGET_LOCATION,
     IMPACT_LOCATION,
@@ -54,6 +61,7 @@ pub enum Shown {
     Location(LocationFix),
     Transforms(FrameTransforms),
     Scene(SceneUpdate),
+    Image(CompressedImage),
 }
 
 impl Shown {
@@ -63,6 +71,7 @@ impl Shown {
             Self::Location(_) => LocationFix::get_schema(),
             Self::Transforms(_) => FrameTransforms::get_schema(),
             Self::Scene(_) => SceneUpdate::get_schema(),
+            Self::Image(_) => CompressedImage::get_schema(),
         };
         schema.expect("every well-known schema ships its descriptor")
     }
@@ -75,6 +84,7 @@ impl Shown {
             Self::Location(m) => m.encode(&mut out),
             Self::Transforms(m) => m.encode(&mut out),
             Self::Scene(m) => m.encode(&mut out),
+            Self::Image(m) => m.encode(&mut out),
         };
         out
     }
@@ -125,6 +135,16 @@ impl View {
             self.target(tracks, stamp)
         } else if let Some(plan) = any.downcast_ref::<ReleasePlan>() {
             self.impact(plan, stamp)
+        } else if let Some(thumbnail) = any.downcast_ref::<CameraThumbnail>() {
+            vec![Update {
+                topic: CAMERA_IMAGE,
+                shown: Shown::Image(CompressedImage {
+                    timestamp: Some(stamp),
+                    frame_id: "camera".into(),
+                    data: thumbnail.jpeg.as_slice().to_vec().into(),
+                    format: "jpeg".into(),
+                }),
+            }]
         } else {
             Vec::new()
         }

@@ -178,3 +178,24 @@ fn each_message_encodes_under_its_well_known_schema() {
     let decoded = <LocationFix as foxglove::Decode>::decode(shown.encode().as_slice()).unwrap();
     assert_eq!(&decoded, fix);
 }
+
+#[test]
+fn a_thumbnail_is_the_cameras_compressed_image_byte_for_byte() {
+    let mut jpeg = BoundedVec::new();
+    for b in [0xFF, 0xD8, 0xFF, 0xD9] {
+        jpeg.push(b).unwrap();
+    }
+    let thumbnail = trackdrop_messages::CameraThumbnail {
+        jpeg,
+        ..Default::default()
+    };
+    let updates = View::default().take(&thumbnail, 1);
+    let Shown::Image(image) = only(&updates, CAMERA_IMAGE) else {
+        panic!()
+    };
+    assert_eq!(image.data.as_ref(), [0xFF, 0xD8, 0xFF, 0xD9]);
+    assert_eq!(
+        (image.format.as_str(), image.frame_id.as_str()),
+        ("jpeg", "camera")
+    );
+}

@@ -1,0 +1,130 @@
+//! Foxglove live: the station serves Foxglove's WebSocket protocol (the `foxglove` SDK's
+//! server), so that Foxglove opens a vehicle as it opens a robot. For each vehicle it follows,
+//! under `/<vehicle>/`: every topic the vehicle routes, as JSON with the JSON Schema generated
+//! from its type (`trackdrop-schema`), and what Foxglove draws of them in its well-known
+//! schemas (`trackdrop-view`: the map's locations, the frame tree, the scene, the camera).
+
+use std::collections::{BTreeMap, HashMap};
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+
+use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};
+use trackdrop_messages::{wire, Message};
+use trackdrop_view::{Shown, View};
+
+use crate::GroundError;
+
+/// The server and the channels it has advertised, one per topic, made on first use.
+pub struct Live {
+    context: Arc<Context>,
+    channels: Mutex<HashMap<String, Arc<RawChannel>>>,
+    /// Each message type's JSON Schema, by its name in the wire schema.
+    json_schemas: BTreeMap<String, String>,
+    pub address: SocketAddr,
+    _server: WebSocketServerHandle,
+}
+
+impl Live {
+    /// Listens on `listen` (port 0: any free one; [`Live::address`] says which).
+    pub async fn start(listen: SocketAddr) -> Result<Arc<Self>, GroundError> {
+        let schema =
+            trackdrop_schema::Schema::traced().map_err(|e| GroundError::Foxglove(e.to_string()))?;
+        let context = Context::new();
+        let server = context
+            .websocket_server()
+            .name("trackdrop ground station")
+            .bind(listen.ip().to_string(), listen.port())
+            .start()
+            .await
+            .map_err(|e| GroundError::Foxglove(format!("cannot listen on {listen}: {e}")))?;
+        let address = SocketAddr::new(listen.ip(), server.port());
+        Ok(Arc::new(Self {
+            context,
+            channels: Mutex::new(HashMap::new()),
+            json_schemas: trackdrop_schema::json_schema::all(&schema),
+            address,
+            _server: server,
+        }))
+    }
+
+    /// The side of the server for one vehicle: its topics under `/<name>/`.
+    pub fn vehicle(self: &Arc<Self>, name: &str, geofence_ned_m: Vec<[f64; 2]>) -> LiveVehicle {
+        LiveVehicle {
+            live: self.clone(),
+            prefix: format!("/{name}/"),
+            view: View::with_geofence(geofence_ned_m),
+        }
+    }
+
+    fn channel(
+        &self,
+        topic: &str,
+        make: impl FnOnce() -> (Schema, &'static str),
+    ) -> Option<Arc<RawChannel>> {
+        let mut channels = self.channels.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(channel) = channels.get(topic) {
+            return Some(channel.clone());
+        }
+        let (schema, encoding) = make();
+        match self
+            .context
+            .channel_builder(topic)
+            .message_encoding(encoding)
+            .schema(schema)
+            .build_raw()
+        {
+            Ok(channel) => {
+                channels.insert(topic.to_owned(), channel.clone());
+                Some(channel)
+            }
+            Err(e) => {
+                tracing::warn!(topic, error = %e, "no Foxglove channel");
+                None
+            }
+        }
+    }
+}
+
+/// What one vehicle shows live.
+pub struct LiveVehicle {
+    live: Arc<Live>,
+    prefix: String,
+    view: View,
+}
+
+impl LiveVehicle {
+    /// One message the vehicle routed on `topic`, and what the view draws of it, stamped now.
+    pub fn message<M: Message>(&mut self, topic: &str, message: &M) {
+        let now = trackdrop_runtime::unix_ns();
+        let meta = PartialMetadata::with_log_time(now);
+        let name = wire::schema_name(M::TYPE_NAME);
+        let own = self.live.channel(&format!("{}{topic}", self.prefix), || {
+            let json = self
+                .live
+                .json_schemas
+                .get(name)
+                .cloned()
+                .unwrap_or_default();
+            (
+                Schema::new(M::TYPE_NAME, "jsonschema", json.into_bytes()),
+                "json",
+            )
+        });
+        // Nobody watching: nothing to encode.
+        if let Some(channel) = own.filter(|c| c.has_sinks()) {
+            if let Ok(json) = serde_json::to_vec(message) {
+                channel.log_with_meta(&json, meta);
+            }
+        }
+        for update in self.view.take(message, now) {
+            let topic = format!("{}{}", self.prefix, update.topic);
+            let shown = &update.shown;
+            let channel = self
+                .live
+                .channel(&topic, || (Shown::schema(shown), "protobuf"));
+            if let Some(channel) = channel.filter(|c| c.has_sinks()) {
+                channel.log_with_meta(&shown.encode(), meta);
+            }
+        }
+    }
+}

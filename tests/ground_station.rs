@@ -81,6 +81,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         "foxglove/tf",
         "foxglove/target_ellipse",
         "foxglove/camera",
+        "foxglove/log",
     ]
     .map(|t| format!("{prefix}/{t}"));
     let client = Command::new(python())
@@ -112,6 +113,8 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         .hypot(uav["longitude"].as_f64().unwrap() - target["longitude"].as_f64().unwrap());
     assert!(apart_deg < 0.002, "{live}");
     assert_eq!(decoded[&wanted[6]]["format"], "jpeg", "{live}");
+    assert_eq!(channels[&wanted[7]], "foxglove.Log");
+    assert!(decoded[&wanted[7]]["name"].is_string(), "{live}");
 
     // The click, through the station and the gateway, on the vehicle's bus: signed, fresh, and
     // accepted by the planner's own check.

@@ -23,6 +23,7 @@ const TOPICS: &[&str] = &[
     "planner/release_plan",
     "sim/truth",
     "system/health",
+    "system/log",
     "camera/thumbnail",
 ];
 
@@ -127,7 +128,12 @@ fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
         assert_eq!(channels[topic]["encoding"], "json", "{topic}");
     }
     // Foxglove's well-known channels beside them: the map's UAV, the frame tree, the scene.
-    for topic in ["foxglove/uav", "foxglove/tf", "foxglove/geofence"] {
+    for topic in [
+        "foxglove/uav",
+        "foxglove/tf",
+        "foxglove/geofence",
+        "foxglove/log",
+    ] {
         assert_eq!(
             channels[topic]["encoding"], "protobuf",
             "{topic}: {summary:#}"

@@ -61,6 +61,7 @@ impl Default for GatewayConfig {
                 route("system/health", ToGround),
                 route("system/service_event", ToGround),
                 route("system/heartbeat", ToGround),
+                route("system/log", ToGround),
                 route("autopilot/uav_state", ToGround),
                 route("autopilot/gimbal_state", ToGround),
                 route("fusion/tracks", ToGround),

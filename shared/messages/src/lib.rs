@@ -15,6 +15,7 @@ mod diagnostics;
 mod fixed_str;
 mod header;
 mod health;
+mod log;
 mod operator;
 mod payload;
 mod perception;
@@ -37,6 +38,7 @@ pub use health::{
     Counters, EventKind, Health, Heartbeat, Reason, RejectionCount, ServiceEvent, ServiceHealth,
     ServiceState, SupervisedState, MAX_REJECTION_REASONS, MAX_SUPERVISED_SERVICES,
 };
+pub use log::{LogLevel, LogLine};
 pub use operator::{
     BenchTakeover, CredentialScheme, Credentials, OperatorAction, OperatorCommand, BENCH_GIMBAL,
 };

@@ -80,6 +80,8 @@ pub mod topics {
     pub const HEARTBEAT: Topic<Heartbeat> = Topic::new("system/heartbeat");
     pub const HEALTH: Topic<Health> = Topic::new("system/health");
     pub const SERVICE_EVENT: Topic<ServiceEvent> = Topic::new("system/service_event");
+    /// Every service's log lines at `info` and above.
+    pub const LOG: Topic<LogLine> = Topic::new("system/log");
     pub const PING: Topic<Ping> = Topic::new("diagnostics/ping");
     pub const PONG: Topic<Ping> = Topic::new("diagnostics/pong");
     /// The simulator's ground truth, for evaluation and tests only.
@@ -136,6 +138,7 @@ message_topics!(
     HEARTBEAT,
     HEALTH,
     SERVICE_EVENT,
+    LOG,
     PING,
     PONG,
     SIM_TRUTH,

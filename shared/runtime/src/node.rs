@@ -3,7 +3,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use trackdrop_bus::{OpenError, ReceiveError, SendError, Subscriber, Transport, WaitError, Wake};
-use trackdrop_messages::{topics, Heartbeat, Message, Name, Reason, ServiceState, Topic};
+use trackdrop_messages::{
+    topics, FixedStr, Heartbeat, LogLevel, LogLine, Message, Name, Reason, ServiceState, Topic,
+};
 
 use crate::{Clock, Outbox, RunError, SharedCounters, StopFlag};
 
@@ -20,6 +22,8 @@ pub struct ServiceNode<T: Transport> {
     counters: SharedCounters,
     /// Behind a `RefCell` so that a loop can beat while it holds borrows of the bus.
     heart: RefCell<Heart<T::Publisher<Heartbeat>>>,
+    /// The service's log lines go out with each heartbeat (`logging`).
+    log: RefCell<Outbox<T::Publisher<LogLine>, LogLine>>,
 }
 
 struct Heart<P> {
@@ -40,6 +44,7 @@ impl<T: Transport> ServiceNode<T> {
     ) -> Result<Self, RunError> {
         let name = Name::new(name).map_err(|e| RunError::Failed(e.to_string()))?;
         let counters = SharedCounters::default();
+        let log = Outbox::new(bus.publisher(topics::LOG)?, name, counters.clone());
         let heart = Heart {
             outbox: Outbox::new(bus.publisher(topics::HEARTBEAT)?, name, counters.clone()),
             period_ns: DEFAULT_HEARTBEAT_PERIOD.as_nanos() as u64,
@@ -55,6 +60,7 @@ impl<T: Transport> ServiceNode<T> {
             stop,
             counters,
             heart: RefCell::new(heart),
+            log: RefCell::new(log),
         })
     }
 
@@ -152,7 +158,27 @@ impl<T: Transport> ServiceNode<T> {
             rejections: self.counters.rejections(),
             ..Default::default()
         };
-        heart.outbox.publish(now, beat)
+        heart.outbox.publish(now, beat)?;
+        self.publish_log(now)
+    }
+
+    /// The lines logged since the last beat, and a word on those a flood pushed out.
+    fn publish_log(&self, now: u64) -> Result<(), SendError> {
+        let (lines, dropped) = crate::logging::take_lines();
+        let mut log = self.log.borrow_mut();
+        for line in lines {
+            log.publish(now, line)?;
+        }
+        if dropped > 0 {
+            let line = LogLine {
+                level: LogLevel::Warn,
+                target: FixedStr::truncated(module_path!()),
+                message: FixedStr::truncated(&format!("{dropped} log lines dropped (a flood)")),
+                ..Default::default()
+            };
+            log.publish(now, line)?;
+        }
+        Ok(())
     }
 
     /// Time left until the next heartbeat is due.

@@ -14,7 +14,7 @@ use serde::Serialize;
 use serde_reflection::{Registry, Tracer, TracerConfig};
 use trackdrop_messages::{
     visit_topic, wire, AltitudeSource, AutopilotKind, CommandOutcome, CredentialScheme, EventKind,
-    FrameHeader, GimbalMode, GpsFix, LandedState, Message, OperatorAction, PayloadPhase,
+    FrameHeader, GimbalMode, GpsFix, LandedState, LogLevel, Message, OperatorAction, PayloadPhase,
     PayloadState, PixelEncoding, PlannerState, RefusalReason, ReleaseEvidence, ServiceState,
     SetpointKind, SupervisedState, Topic, TopicVisitor, TrackStatus, MESSAGE_TOPIC_NAMES,
     SCHEMA_VERSION,
@@ -153,6 +153,7 @@ fn trace_enums(tracer: &mut Tracer) -> Result<(), SchemaError> {
     tracer.trace_simple_type::<GpsFix>()?;
     tracer.trace_simple_type::<TrackStatus>()?;
     tracer.trace_simple_type::<PayloadPhase>()?;
+    tracer.trace_simple_type::<LogLevel>()?;
     Ok(())
 }
 

@@ -8,6 +8,8 @@
 //!   optical frame: x right, y down, z out of the lens), the gimbal's joints in the last;
 //! - `foxglove/camera`: the ground's camera thumbnails as `foxglove.CompressedImage` (frame
 //!   `camera`, so the 3D panel can lay the image in the camera's frustum);
+//! - `foxglove/log`: every service's log lines as `foxglove.Log` (the Log panel), the service
+//!   as its name, the module as its file;
 //! - `foxglove/target_ellipse`, `foxglove/impact_cep`, `foxglove/geofence`:
 //!   `foxglove.SceneUpdate` in `ned`, the target's 2-sigma covariance ellipse, the predicted
 //!   CEP50 circle around the predicted impact, and the geofence when known (once a second), each
@@ -20,7 +22,7 @@ use std::any::Any;
 
 use foxglove::schemas::{
     Color, CompressedImage, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
-    LocationFix, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp,
+    LocationFix, Log, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp,
     Vector3 as FoxVector3,
 };
 use foxglove::Encode;
@@ -28,7 +30,8 @@ use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
 use trackdrop_geometry::frames::{base_from_cam_rolled, GimbalJoints};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_messages::{
-    CameraThumbnail, GimbalState, Message, PlannerState, ReleasePlan, Tracks, UavState,
+    CameraThumbnail, GimbalState, LogLevel, LogLine, Message, PlannerState, ReleasePlan, Tracks,
+    UavState,
 };
 
 pub const UAV_LOCATION: &str = "foxglove/uav";
@@ -39,10 +42,12 @@ pub const TARGET_ELLIPSE: &str = "foxglove/target_ellipse";
 pub const IMPACT_CEP: &str = "foxglove/impact_cep";
 pub const GEOFENCE: &str = "foxglove/geofence";
 pub const CAMERA_IMAGE: &str = "foxglove/camera";
+pub const LOG: &str = "foxglove/log";
 
 /// Every topic this view makes.
-pub const TOPICS: [&str; 8] = [
+pub const TOPICS: [&str; 9] = [
     CAMERA_IMAGE,
+    LOG,
     UAV_LOCATION,
     TARGET_LOCATION,
     IMPACT_LOCATION,
@@ -62,6 +67,7 @@ pub enum Shown {
     Transforms(FrameTransforms),
     Scene(SceneUpdate),
     Image(CompressedImage),
+    Log(Log),
 }
 
 impl Shown {
@@ -72,6 +78,7 @@ impl Shown {
             Self::Transforms(_) => FrameTransforms::get_schema(),
             Self::Scene(_) => SceneUpdate::get_schema(),
             Self::Image(_) => CompressedImage::get_schema(),
+            Self::Log(_) => Log::get_schema(),
         };
         schema.expect("every well-known schema ships its descriptor")
     }
@@ -85,6 +92,7 @@ impl Shown {
             Self::Transforms(m) => m.encode(&mut out),
             Self::Scene(m) => m.encode(&mut out),
             Self::Image(m) => m.encode(&mut out),
+            Self::Log(m) => m.encode(&mut out),
         };
         out
     }
@@ -135,6 +143,11 @@ impl View {
             self.target(tracks, stamp)
         } else if let Some(plan) = any.downcast_ref::<ReleasePlan>() {
             self.impact(plan, stamp)
+        } else if let Some(line) = any.downcast_ref::<LogLine>() {
+            vec![Update {
+                topic: LOG,
+                shown: Shown::Log(log(line, stamp)),
+            }]
         } else if let Some(thumbnail) = any.downcast_ref::<CameraThumbnail>() {
             vec![Update {
                 topic: CAMERA_IMAGE,
@@ -415,6 +428,24 @@ fn two_sigma_ellipse(centre: &Vector3<f64>, cov_ned: &Matrix3<f64>) -> CylinderP
         axis.y.atan2(axis.x),
         RED,
     )
+}
+
+fn log(line: &LogLine, stamp: Timestamp) -> Log {
+    // Foxglove's levels: 1 debug, 2 info, 3 warning, 4 error.
+    let level = match line.level {
+        LogLevel::Debug => 1,
+        LogLevel::Info => 2,
+        LogLevel::Warn => 3,
+        LogLevel::Error => 4,
+    };
+    Log {
+        timestamp: Some(stamp),
+        level,
+        message: line.message.as_str().into(),
+        name: line.header.source.as_str().into(),
+        file: line.target.as_str().into(),
+        line: 0,
+    }
 }
 
 /// One entity on its topic, named after it.

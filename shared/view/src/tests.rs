@@ -199,3 +199,27 @@ fn a_thumbnail_is_the_cameras_compressed_image_byte_for_byte() {
         ("jpeg", "camera")
     );
 }
+
+#[test]
+fn a_log_line_is_a_foxglove_log_of_its_service_at_its_level() {
+    let mut line = trackdrop_messages::LogLine {
+        level: trackdrop_messages::LogLevel::Warn,
+        message: trackdrop_messages::FixedStr::truncated("degraded: no gimbal"),
+        target: trackdrop_messages::FixedStr::truncated("trackdrop_gimbal"),
+        ..Default::default()
+    };
+    line.header.source = trackdrop_messages::Name::truncated("gimbal");
+    let updates = View::default().take(&line, 1);
+    let Shown::Log(log) = only(&updates, LOG) else {
+        panic!()
+    };
+    assert_eq!(
+        (
+            log.level,
+            log.name.as_str(),
+            log.message.as_str(),
+            log.file.as_str()
+        ),
+        (3, "gimbal", "degraded: no gimbal", "trackdrop_gimbal")
+    );
+}

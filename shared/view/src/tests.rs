@@ -1,5 +1,7 @@
 use trackdrop_messages::{BoundedVec, Track, TrackStatus};
 
+use trackdrop_schema::ContainerFormat;
+
 use super::*;
 
 const LAT: f64 = 47.397742;
@@ -222,4 +224,56 @@ fn a_log_line_is_a_foxglove_log_of_its_service_at_its_level() {
         ),
         (3, "gimbal", "degraded: no gimbal", "trackdrop_gimbal")
     );
+}
+
+/// Every string of a layout's panel configs that names a topic, or a message path on one.
+fn layout_topics(layout: &serde_json::Value) -> Vec<String> {
+    let mut found = Vec::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for key in ["followTopic", "topicToRender", "topicPath"] {
+            found.extend(panel[key].as_str().map(str::to_owned));
+        }
+        found.extend(panel["imageMode"]["imageTopic"].as_str().map(str::to_owned));
+        if let Some(topics) = panel["topics"].as_object() {
+            found.extend(topics.keys().cloned());
+        }
+        for path in panel["paths"].as_array().into_iter().flatten() {
+            found.extend(path["value"].as_str().map(str::to_owned));
+        }
+    }
+    found
+}
+
+#[test]
+fn the_deploys_foxglove_layouts_name_only_topics_and_fields_that_exist() {
+    let schema = trackdrop_schema::Schema::traced().unwrap();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy/foxglove");
+    for (file, prefix) in [("flight-log.json", ""), ("live-uav1.json", "/uav1/")] {
+        let text = std::fs::read_to_string(format!("{dir}/{file}")).unwrap();
+        let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let named = layout_topics(&layout);
+        assert!(named.len() >= 10, "{file}: {named:?}");
+        for name in named {
+            let unprefixed = name
+                .strip_prefix(prefix)
+                .unwrap_or_else(|| panic!("{file}: {name} is not under {prefix}"));
+            let (topic, field) = match unprefixed.split_once('.') {
+                Some((topic, field)) => (topic, Some(field)),
+                None => (unprefixed, None),
+            };
+            // The full frames are in the log only; live has the thumbnails.
+            let image = topic == "camera/image" && prefix.is_empty();
+            let known = TOPICS.contains(&topic) || schema.topics.contains_key(topic) || image;
+            assert!(known, "{file}: no topic {topic}");
+            if let Some(field) = field {
+                let ContainerFormat::Struct(fields) = &schema.types[&schema.topics[topic]] else {
+                    panic!("{topic}")
+                };
+                assert!(
+                    fields.iter().any(|f| f.name == field),
+                    "{file}: {topic} has no field {field}"
+                );
+            }
+        }
+    }
 }

@@ -1,9 +1,12 @@
-//! A running SIL read by tools that know nothing of trackdrop but the schemas it publishes:
-//! live, tests/peers/schema_client.py (eclipse-zenoh from PyPI, a decoder driven by the schema
-//! the gateway serves) subscribed to everything the vehicle puts on Zenoh, where every routed
-//! topic must decode to its last byte; then the recorder's flight log, read by
-//! tests/peers/mcap_check.py (the mcap package, jsonschema and protobuf from PyPI), where every
-//! channel must have a schema that says something and every message must validate.
+//! A running SIL as the tools its users already run see it, none of them knowing trackdrop but
+//! by what it publishes: live, tests/peers/schema_client.py (eclipse-zenoh from PyPI, a decoder
+//! driven by the schema the gateway serves) subscribed to everything the vehicle puts on Zenoh,
+//! where every routed topic must decode to its last byte, and a pymavlink GCS on the
+//! simulator's UDP side (tests/peers/gcs_listen.py, where QGroundControl listens), which must see
+//! the bridge's CAMERA_TRACKING_GEO_STATUS routed to it as ArduPilot routes; then the recorder's
+//! flight log, read by tests/peers/mcap_check.py (the mcap package, jsonschema and protobuf from
+//! PyPI), where every channel must have a schema that says something and every message must
+//! validate.
 
 use std::process::{Command, Stdio};
 
@@ -28,7 +31,7 @@ const TOPICS: &[&str] = &[
 ];
 
 #[test]
-fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
+fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what_it_publishes() {
     let _serial = serial();
     let vehicle = unique_vehicle("schema");
     let dir = tempfile::tempdir().unwrap();
@@ -44,6 +47,28 @@ fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
         recorder.display()
     );
     let (deploy, zenoh) = sil_deploy(dir.path(), &vehicle, &recorder_service);
+    // The simulator's UDP side, as ArduPilot SITL's goes to a GCS on 14550.
+    let gcs_port = free_port();
+    let sim = dir.path().join("sim.toml");
+    let sim_config = std::fs::read_to_string(&sim).unwrap();
+    std::fs::write(
+        &sim,
+        sim_config.replace(
+            "udp_send = \"\"",
+            &format!("udp_send = \"127.0.0.1:{gcs_port}\""),
+        ),
+    )
+    .unwrap();
+    let gcs = Command::new(python())
+        .arg(peer_script("gcs_listen.py"))
+        .arg(gcs_port.to_string())
+        .arg("80")
+        // An active track's (CAMERA_TRACKING_STATUS_FLAGS_ACTIVE), not the idle ones before it.
+        .args(["HEARTBEAT", "CAMERA_TRACKING_GEO_STATUS:tracking_status=1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
     let mut stack = Running::spawn(
         Command::new(bin("trackdrop"))
             .args(["run", "--duration-s", "90"])
@@ -96,6 +121,23 @@ fn a_live_sil_and_its_flight_log_are_read_with_nothing_but_their_schemas() {
     );
     let thumbnail = on("camera/thumbnail");
     assert_eq!(thumbnail["width_px"], 320, "{thumbnail}");
+
+    // The GCS saw the vehicle, and the target the bridge sent it, routed past the autopilot.
+    let gcs = gcs.wait_with_output().unwrap();
+    let seen = String::from_utf8_lossy(&gcs.stdout);
+    assert!(
+        gcs.status.success(),
+        "the GCS did not see the target: {seen}"
+    );
+    let geo: serde_json::Value = seen
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|m| m["mavpackettype"] == "CAMERA_TRACKING_GEO_STATUS")
+        .unwrap();
+    let lat_deg = geo["lat"].as_f64().unwrap() * 1e-7;
+    assert!((-90.0..=90.0).contains(&lat_deg) && lat_deg != 0.0, "{geo}");
+    // From the bridge (the companion's component), not from the simulated autopilot.
+    assert_ne!(geo["src"][1], 1, "{geo}");
 
     // Stopped as an operator stops it, so that the recorder closes its log.
     stack.signal(libc::SIGTERM);

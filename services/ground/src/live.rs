@@ -52,7 +52,7 @@ impl Live {
         LiveVehicle {
             live: self.clone(),
             prefix: format!("/{name}/"),
-            view: View::with_geofence(geofence_ned_m),
+            view: View::default().with_geofence(geofence_ned_m),
         }
     }
 

@@ -1,12 +1,15 @@
 //! What flew, as metadata records at the head of every log: the build, the deploy file the
 //! supervisor ran (named in `TRACKDROP_DEPLOY`), every service's config it names, and the
-//! scenario a config plays; and the planner's geofence, which the log's scene draws. A file
+//! scenario a config plays; and the planner's geofence and the geolocator's camera, which the
+//! log's scene and frame tree draw. A file
 //! that cannot be read is recorded with the reason instead: the flight is logged whatever its
 //! paperwork says.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use trackdrop_geolocation::LocateConfig;
+use trackdrop_geometry::{CameraModel, Mount};
 use trackdrop_supervision::deploy::{DeployFile, DEPLOY_ENV};
 
 /// One metadata record: its name and its keys.
@@ -21,6 +24,8 @@ pub struct Flight {
     pub records: Vec<Record>,
     /// The planner's `geofence_ned_m`, if its config gives one.
     pub geofence_ned_m: Vec<[f64; 2]>,
+    /// The camera the geolocator models and its mount, for the frustum and the frame tree.
+    pub camera: Option<(CameraModel, Mount)>,
 }
 
 impl Flight {
@@ -66,6 +71,9 @@ fn deploy(path: &Path) -> Flight {
         return flight;
     };
     for service in &parsed.services {
+        if service.binary.ends_with("trackdrop-geolocator") {
+            flight.camera = camera(service.config.as_deref());
+        }
         let Some(config) = &service.config else {
             continue;
         };
@@ -87,6 +95,22 @@ fn deploy(path: &Path) -> Flight {
         }
     }
     flight
+}
+
+/// The geolocator's camera and mount, as it reads its config (its defaults without one).
+fn camera(config: Option<&Path>) -> Option<(CameraModel, Mount)> {
+    let located = trackdrop_config::load_config::<LocateConfig>(config)
+        .map_err(|e| e.to_string())
+        .and_then(|c| {
+            let model = c
+                .camera
+                .model(trackdrop_config::read_text)
+                .map_err(|e| e.to_string())?;
+            Ok((model, c.mount))
+        });
+    located
+        .inspect_err(|why| tracing::warn!(why, "no camera in the log's frame tree"))
+        .ok()
 }
 
 /// The corners of a planner config's `geofence_ned_m`; none if it gives none.
@@ -151,7 +175,7 @@ mod tests {
             "geofence_ned_m = [[-10.0, -5], [20.0, -5.0], [20.0, 5.0]]\n",
         )
         .unwrap();
-        let text = "vehicle = \"uav1\"\n[[service]]\nname = \"sim\"\nbinary = \"trackdrop-sim\"\nconfig = \"sim.toml\"\n[[service]]\nname = \"gimbal\"\nbinary = \"trackdrop-gimbal\"\nconfig = \"missing.toml\"\n[[service]]\nname = \"plan\"\nbinary = \"trackdrop-planner\"\nconfig = \"planner.toml\"\n";
+        let text = "vehicle = \"uav1\"\n[[service]]\nname = \"sim\"\nbinary = \"trackdrop-sim\"\nconfig = \"sim.toml\"\n[[service]]\nname = \"gimbal\"\nbinary = \"trackdrop-gimbal\"\nconfig = \"missing.toml\"\n[[service]]\nname = \"plan\"\nbinary = \"trackdrop-planner\"\nconfig = \"planner.toml\"\n[[service]]\nname = \"geolocator\"\nbinary = \"trackdrop-geolocator\"\n";
         std::fs::write(&deploy, text).unwrap();
         let flight = super::deploy(&deploy);
         // The planner's geofence, whatever its instance is called, integers and all.
@@ -159,6 +183,9 @@ mod tests {
             flight.geofence_ned_m,
             [[-10.0, -5.0], [20.0, -5.0], [20.0, 5.0]]
         );
+        // The geolocator without a config: its default camera.
+        let (camera, _) = flight.camera.unwrap();
+        assert_eq!((camera.width_px, camera.fx_px), (640, 500.0));
         let records: BTreeMap<String, BTreeMap<String, String>> =
             flight.records.into_iter().collect();
         assert_eq!(records["trackdrop.deploy"]["toml"], text);

@@ -231,7 +231,10 @@ pub fn run<T: Transport>(
     let chunk_bytes = config.chunk_kib * 1024;
     let vehicle = node.vehicle().to_owned();
     let flight = Flight::read();
-    let mut view = View::with_geofence(flight.geofence_ned_m.clone());
+    let mut view = View::default().with_geofence(flight.geofence_ned_m.clone());
+    if let Some((camera, mount)) = flight.camera {
+        view = view.with_camera(camera, mount);
+    }
     let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes, &flight)?;
     let period = Duration::from_secs_f64(1.0 / config.poll_hz);
     let mut frame_count = 0u64;

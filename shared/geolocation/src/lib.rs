@@ -27,6 +27,22 @@ pub struct CameraConfig {
     pub focal_px: f64,
 }
 
+impl CameraConfig {
+    /// The camera this describes, the text of the calibration file it names (if any) got from
+    /// `read`.
+    pub fn model(
+        &self,
+        read: impl FnOnce(&Path) -> std::io::Result<String>,
+    ) -> Result<CameraModel, LocateError> {
+        match &self.calibration {
+            Some(path) => calibration::from_file(path, Some((self.width_px, self.height_px)), read)
+                .map_err(|e| LocateError::Camera(e.to_string())),
+            None => CameraModel::ideal(self.focal_px, self.width_px, self.height_px)
+                .map_err(|e| LocateError::Camera(e.to_string())),
+        }
+    }
+}
+
 impl Default for CameraConfig {
     fn default() -> Self {
         Self {
@@ -185,13 +201,7 @@ impl Locator {
         config: &LocateConfig,
         read: impl FnOnce(&Path) -> std::io::Result<String>,
     ) -> Result<Self, LocateError> {
-        let c = &config.camera;
-        let camera = match &c.calibration {
-            Some(path) => calibration::from_file(path, Some((c.width_px, c.height_px)), read)
-                .map_err(|e| LocateError::Camera(e.to_string()))?,
-            None => CameraModel::ideal(c.focal_px, c.width_px, c.height_px)
-                .map_err(|e| LocateError::Camera(e.to_string()))?,
-        };
+        let camera = config.camera.model(read)?;
         // States come at up to 100 Hz.
         let capacity = (config.history_s * 100.0).ceil() as usize + 2;
         Ok(Self {

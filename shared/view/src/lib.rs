@@ -8,6 +8,12 @@
 //!   optical frame: x right, y down, z out of the lens), the gimbal's joints in the last;
 //! - `foxglove/camera`: the ground's camera thumbnails as `foxglove.CompressedImage` (frame
 //!   `camera`, so the 3D panel can lay the image in the camera's frustum);
+//! - `foxglove/camera_calibration`: the camera's intrinsics as `foxglove.CameraCalibration`
+//!   (once a second, when the view is given the camera), which the 3D panel draws as the
+//!   camera's frustum reaching the ground;
+//! - `foxglove/detections`: each frame's detections as `foxglove.ImageAnnotations` (boxes and
+//!   confidences), stamped with the frame's capture time as the log's `camera/image` is, so the
+//!   Image panel lays them on their frame;
 //! - `foxglove/log`: every service's log lines as `foxglove.Log` (the Log panel), the service
 //!   as its name, the module as its file;
 //! - `foxglove/target_ellipse`, `foxglove/impact_cep`, `foxglove/geofence`:
@@ -21,17 +27,19 @@
 use std::any::Any;
 
 use foxglove::schemas::{
-    Color, CompressedImage, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
-    LocationFix, Log, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp,
-    Vector3 as FoxVector3,
+    points_annotation, CameraCalibration, Color, CompressedImage, CylinderPrimitive,
+    FrameTransform, FrameTransforms, ImageAnnotations, LinePrimitive, LocationFix, Log, Point2,
+    Point3, PointsAnnotation, Pose, Quaternion, SceneEntity, SceneUpdate, TextAnnotation,
+    Timestamp, Vector3 as FoxVector3,
 };
 use foxglove::Encode;
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
-use trackdrop_geometry::frames::{base_from_cam_rolled, GimbalJoints};
+use trackdrop_geometry::frames::{base_from_cam_rolled, GimbalJoints, Mount};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
+use trackdrop_geometry::CameraModel;
 use trackdrop_messages::{
-    CameraThumbnail, GimbalState, LogLevel, LogLine, Message, PlannerState, ReleasePlan, Tracks,
-    UavState,
+    CameraThumbnail, Detections, GimbalState, LogLevel, LogLine, Message, PlannerState,
+    ReleasePlan, Tracks, UavState,
 };
 
 pub const UAV_LOCATION: &str = "foxglove/uav";
@@ -43,9 +51,13 @@ pub const IMPACT_CEP: &str = "foxglove/impact_cep";
 pub const GEOFENCE: &str = "foxglove/geofence";
 pub const CAMERA_IMAGE: &str = "foxglove/camera";
 pub const LOG: &str = "foxglove/log";
+pub const CAMERA_CALIBRATION: &str = "foxglove/camera_calibration";
+pub const DETECTIONS: &str = "foxglove/detections";
 
 /// Every topic this view makes.
-pub const TOPICS: [&str; 9] = [
+pub const TOPICS: [&str; 11] = [
+    CAMERA_CALIBRATION,
+    DETECTIONS,
     CAMERA_IMAGE,
     LOG,
     UAV_LOCATION,
@@ -57,8 +69,8 @@ pub const TOPICS: [&str; 9] = [
     GEOFENCE,
 ];
 
-/// How often the geofence, which never moves, is drawn again.
-const GEOFENCE_EVERY_NS: u64 = 1_000_000_000;
+/// How often what never moves (the geofence, the camera's intrinsics) is sent again.
+const STILL_EVERY_NS: u64 = 1_000_000_000;
 
 /// A message in one of Foxglove's well-known schemas.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,6 +80,8 @@ pub enum Shown {
     Scene(SceneUpdate),
     Image(CompressedImage),
     Log(Log),
+    Calibration(CameraCalibration),
+    Annotations(ImageAnnotations),
 }
 
 impl Shown {
@@ -79,6 +93,8 @@ impl Shown {
             Self::Scene(_) => SceneUpdate::get_schema(),
             Self::Image(_) => CompressedImage::get_schema(),
             Self::Log(_) => Log::get_schema(),
+            Self::Calibration(_) => CameraCalibration::get_schema(),
+            Self::Annotations(_) => ImageAnnotations::get_schema(),
         };
         schema.expect("every well-known schema ships its descriptor")
     }
@@ -93,6 +109,8 @@ impl Shown {
             Self::Scene(m) => m.encode(&mut out),
             Self::Image(m) => m.encode(&mut out),
             Self::Log(m) => m.encode(&mut out),
+            Self::Calibration(m) => m.encode(&mut out),
+            Self::Annotations(m) => m.encode(&mut out),
         };
         out
     }
@@ -105,21 +123,31 @@ pub struct Update {
     pub shown: Shown,
 }
 
-/// What the view has seen so far: where the NED origin is, and the geofence.
+/// What the view knows of the vehicle (the geofence, the camera and its mount) and has seen
+/// so far (where the NED origin is).
 #[derive(Debug, Clone, Default)]
 pub struct View {
     home: Option<Home>,
     geofence_ned_m: Vec<[f64; 2]>,
-    geofence_drawn_ns: Option<u64>,
+    geofence_sent_ns: Option<u64>,
+    camera: Option<CameraModel>,
+    mount: Mount,
+    calibration_sent_ns: Option<u64>,
 }
 
 impl View {
     /// With the planner's geofence (north, east corners), drawn in the scene.
-    pub fn with_geofence(geofence_ned_m: Vec<[f64; 2]>) -> Self {
-        Self {
-            geofence_ned_m,
-            ..Default::default()
-        }
+    pub fn with_geofence(mut self, geofence_ned_m: Vec<[f64; 2]>) -> Self {
+        self.geofence_ned_m = geofence_ned_m;
+        self
+    }
+
+    /// With the camera the geolocator models and how its gimbal sits on the body: the frustum,
+    /// and the camera where it is (without them, an ideal camera's frame on a square mount).
+    pub fn with_camera(mut self, camera: CameraModel, mount: Mount) -> Self {
+        self.camera = Some(camera);
+        self.mount = mount;
+        self
     }
 
     /// What `message` shows, stamped `time_ns` (ns since the Unix epoch, as the log's time);
@@ -129,16 +157,26 @@ impl View {
         let stamp = timestamp(time_ns);
         if let Some(uav) = any.downcast_ref::<UavState>() {
             let mut out = self.uav(uav, stamp);
-            let due = self
-                .geofence_drawn_ns
-                .is_none_or(|at| time_ns >= at + GEOFENCE_EVERY_NS);
-            if due && self.geofence_ned_m.len() >= 3 {
-                self.geofence_drawn_ns = Some(time_ns);
+            if self.geofence_ned_m.len() >= 3 && due(&mut self.geofence_sent_ns, time_ns) {
                 out.push(self.geofence(stamp));
             }
             out
         } else if let Some(gimbal) = any.downcast_ref::<GimbalState>() {
-            vec![camera(gimbal, stamp)]
+            let mut out = vec![camera(gimbal, &self.mount, stamp)];
+            if let Some(model) = self.camera {
+                if due(&mut self.calibration_sent_ns, time_ns) {
+                    out.push(calibration(&model, stamp));
+                }
+            }
+            out
+        } else if let Some(detections) = any.downcast_ref::<Detections>() {
+            // A frame without a detection has nothing to draw: the Image panel matches
+            // annotations to their frame by time, so no box outlives its frame.
+            if detections.detections.is_empty() {
+                Vec::new()
+            } else {
+                vec![annotations(detections)]
+            }
         } else if let Some(tracks) = any.downcast_ref::<Tracks>() {
             self.target(tracks, stamp)
         } else if let Some(plan) = any.downcast_ref::<ReleasePlan>() {
@@ -361,13 +399,23 @@ fn world_to_ned(stamp: Timestamp) -> FrameTransform {
     }
 }
 
-/// The camera on the body, through the gimbal's joints (its base square on the body).
-fn camera(gimbal: &GimbalState, stamp: Timestamp) -> Update {
+/// Whether something sent at `sent_ns` is due again at `now_ns`; if so, it is sent now.
+fn due(sent_ns: &mut Option<u64>, now_ns: u64) -> bool {
+    let due = sent_ns.is_none_or(|at| now_ns >= at + STILL_EVERY_NS);
+    if due {
+        *sent_ns = Some(now_ns);
+    }
+    due
+}
+
+/// The camera on the body: the mount, then the gimbal's joints.
+fn camera(gimbal: &GimbalState, mount: &Mount, stamp: Timestamp) -> Update {
     let joints = GimbalJoints {
         yaw_rad: gimbal.yaw_rad,
         tilt_rad: gimbal.tilt_rad,
     };
-    let body_from_cam = base_from_cam_rolled(joints, gimbal.roll_rad);
+    let body_from_cam =
+        mount.body_from_base.to_rotation_matrix() * base_from_cam_rolled(joints, gimbal.roll_rad);
     Update {
         topic: TRANSFORMS,
         shown: Shown::Transforms(FrameTransforms {
@@ -375,7 +423,7 @@ fn camera(gimbal: &GimbalState, stamp: Timestamp) -> Update {
                 timestamp: Some(stamp),
                 parent_frame_id: "body".into(),
                 child_frame_id: "camera".into(),
-                translation: Some(FoxVector3::default()),
+                translation: Some(vector(&mount.lever_arm_in_body_m)),
                 rotation: Some(quaternion(&UnitQuaternion::from_rotation_matrix(
                     &body_from_cam,
                 ))),
@@ -428,6 +476,63 @@ fn two_sigma_ellipse(centre: &Vector3<f64>, cov_ned: &Matrix3<f64>) -> CylinderP
         axis.y.atan2(axis.x),
         RED,
     )
+}
+
+/// The pinhole and its distortion as ROS's `plumb_bob` (k1, k2, p1, p2, k3), which the
+/// schema's frustum needs.
+fn calibration(model: &CameraModel, stamp: Timestamp) -> Update {
+    let (fx, fy, cx, cy) = (model.fx_px, model.fy_px, model.cx_px, model.cy_px);
+    let d = &model.distortion;
+    Update {
+        topic: CAMERA_CALIBRATION,
+        shown: Shown::Calibration(CameraCalibration {
+            timestamp: Some(stamp),
+            frame_id: "camera".into(),
+            width: model.width_px,
+            height: model.height_px,
+            distortion_model: "plumb_bob".into(),
+            d: vec![d.k1, d.k2, d.p1, d.p2, d.k3],
+            k: vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }),
+    }
+}
+
+/// Each detection's box and confidence, at its frame's capture time.
+fn annotations(detections: &Detections) -> Update {
+    let stamp = timestamp(detections.header.stamp_ns);
+    let green = Color {
+        r: 0.1,
+        g: 1.0,
+        b: 0.3,
+        a: 1.0,
+    };
+    let mut shown = ImageAnnotations::default();
+    for d in detections.detections.as_slice() {
+        let ([x0, y0], [x1, y1]) = (d.min_px.map(f64::from), d.max_px.map(f64::from));
+        let corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
+        shown.points.push(PointsAnnotation {
+            timestamp: Some(stamp),
+            r#type: points_annotation::Type::LineLoop as i32,
+            points: corners.iter().map(|&(x, y)| Point2 { x, y }).collect(),
+            outline_color: Some(green),
+            thickness: 2.0,
+            ..Default::default()
+        });
+        shown.texts.push(TextAnnotation {
+            timestamp: Some(stamp),
+            position: Some(Point2 { x: x0, y: y0 - 4.0 }),
+            text: format!("{:.2}", d.confidence),
+            font_size: 14.0,
+            text_color: Some(green),
+            ..Default::default()
+        });
+    }
+    Update {
+        topic: DETECTIONS,
+        shown: Shown::Annotations(shown),
+    }
 }
 
 fn log(line: &LogLine, stamp: Timestamp) -> Log {

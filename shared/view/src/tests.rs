@@ -152,7 +152,7 @@ fn the_impact_and_its_cep_are_drawn_only_once_the_planner_plans() {
 #[test]
 fn the_geofence_is_drawn_once_a_second_and_other_messages_draw_nothing() {
     let square = vec![[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]];
-    let mut view = View::with_geofence(square);
+    let mut view = View::default().with_geofence(square);
     let count = |view: &mut View, t: u64| {
         view.take(&uav_at([0.0; 3]), t)
             .iter()
@@ -233,7 +233,13 @@ fn layout_topics(layout: &serde_json::Value) -> Vec<String> {
         for key in ["followTopic", "topicToRender", "topicPath"] {
             found.extend(panel[key].as_str().map(str::to_owned));
         }
-        found.extend(panel["imageMode"]["imageTopic"].as_str().map(str::to_owned));
+        let image = &panel["imageMode"];
+        for key in ["imageTopic", "calibrationTopic"] {
+            found.extend(image[key].as_str().map(str::to_owned));
+        }
+        if let Some(annotations) = image["annotations"].as_object() {
+            found.extend(annotations.keys().cloned());
+        }
         if let Some(topics) = panel["topics"].as_object() {
             found.extend(topics.keys().cloned());
         }
@@ -276,4 +282,69 @@ fn the_deploys_foxglove_layouts_name_only_topics_and_fields_that_exist() {
             }
         }
     }
+}
+
+#[test]
+fn the_camera_sits_on_its_mount_and_its_intrinsics_go_out_once_a_second() {
+    use trackdrop_geometry::{CameraModel, Mount};
+    let camera = CameraModel::ideal(500.0, 640, 480).unwrap();
+    let mount = Mount {
+        lever_arm_in_body_m: Vector3::new(0.1, 0.0, 0.05),
+        ..Default::default()
+    };
+    let mut view = View::default().with_camera(camera, mount);
+    let first = view.take(&GimbalState::default(), 0);
+    let Shown::Calibration(calibration) = only(&first, CAMERA_CALIBRATION) else {
+        panic!()
+    };
+    assert_eq!(
+        calibration.k,
+        [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0]
+    );
+    assert_eq!((calibration.width, calibration.height), (640, 480));
+    assert_eq!(calibration.frame_id, "camera");
+    let Shown::Transforms(tf) = only(&first, TRANSFORMS) else {
+        panic!()
+    };
+    assert_eq!(tf.transforms[0].translation.unwrap().x, 0.1);
+    let soon = view.take(&GimbalState::default(), 400_000_000);
+    assert!(
+        soon.iter().all(|u| u.topic != CAMERA_CALIBRATION),
+        "{soon:?}"
+    );
+    assert_eq!(
+        view.take(&GimbalState::default(), 1_000_000_000)
+            .iter()
+            .filter(|u| u.topic == CAMERA_CALIBRATION)
+            .count(),
+        1
+    );
+}
+
+#[test]
+fn detections_are_boxes_on_their_frame_at_its_capture_time() {
+    let mut detections = trackdrop_messages::Detections::default();
+    detections.header.stamp_ns = 12_500_000_000;
+    assert!(View::default().take(&detections, 99).is_empty());
+    detections
+        .detections
+        .push(trackdrop_messages::Detection {
+            min_px: [100.0, 50.0],
+            max_px: [140.0, 70.0],
+            confidence: 0.9,
+            ..Default::default()
+        })
+        .unwrap();
+    let updates = View::default().take(&detections, 99);
+    let Shown::Annotations(a) = only(&updates, DETECTIONS) else {
+        panic!()
+    };
+    let corners: Vec<(f64, f64)> = a.points[0].points.iter().map(|p| (p.x, p.y)).collect();
+    assert_eq!(
+        corners,
+        [(100.0, 50.0), (140.0, 50.0), (140.0, 70.0), (100.0, 70.0)]
+    );
+    let stamp = a.points[0].timestamp.unwrap();
+    assert_eq!((stamp.sec(), stamp.nsec()), (12, 500_000_000));
+    assert_eq!(a.texts[0].text, "0.90");
 }

@@ -84,17 +84,12 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         "foxglove/log",
     ]
     .map(|t| format!("{prefix}/{t}"));
-    let client = Command::new(python())
-        .arg(peer_script("foxglove_client.py"))
-        .arg(format!("ws://127.0.0.1:{foxglove}"))
-        .arg("30")
-        .args(&wanted)
-        .stderr(Stdio::inherit())
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&client.stdout);
-    let live: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
-    assert!(client.status.success(), "{live:#}");
+    let url = format!("ws://127.0.0.1:{foxglove}");
+    let args = [url.as_str(), "30"]
+        .into_iter()
+        .chain(wanted.iter().map(String::as_str));
+    let (decoded_all, live) = peer_summary("foxglove_client.py", args);
+    assert!(decoded_all, "{live:#}");
     assert_eq!(live["subprotocol"], "foxglove.sdk.v1", "{live}");
     let channels = &live["channels"];
     assert_eq!(channels[&wanted[0]], "trackdrop::UavState");

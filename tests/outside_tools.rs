@@ -147,15 +147,8 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
         .map(|e| e.unwrap().path())
         .find(|p| p.extension().is_some_and(|e| e == "mcap"))
         .expect("a flight log");
-    let check = Command::new(python())
-        .arg(peer_script("mcap_check.py"))
-        .arg(&log)
-        .stderr(Stdio::inherit())
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&check.stdout);
-    let summary: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
-    assert!(check.status.success(), "{summary:#}");
+    let (valid, summary) = peer_summary("mcap_check.py", [&log]);
+    assert!(valid, "{summary:#}");
     let channels = &summary["channels"];
     for topic in [
         "autopilot/uav_state",

@@ -189,6 +189,25 @@ pub fn peer_script(name: &str) -> PathBuf {
     Path::new(REPO_ROOT).join("tests/peers").join(name)
 }
 
+/// Runs a Python peer that ends by printing one JSON summary line; whether it succeeded, and
+/// that summary (a peer that printed none fails the test here, with what it printed).
+pub fn peer_summary<S: AsRef<std::ffi::OsStr>>(
+    script: &str,
+    args: impl IntoIterator<Item = S>,
+) -> (bool, serde_json::Value) {
+    let output = Command::new(python())
+        .arg(peer_script(script))
+        .args(args)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&output.stdout);
+    let last = out.lines().last().unwrap_or_default();
+    let summary = serde_json::from_str(last)
+        .unwrap_or_else(|e| panic!("{script} printed no summary ({e}): {out}"));
+    (output.status.success(), summary)
+}
+
 /// A temporary deploy file; `services` is TOML for the `[[service]]` entries.
 pub fn deploy_file(dir: &Path, vehicle: &str, supervisor: &str, services: &str) -> PathBuf {
     let path = dir.join("deploy.toml");

@@ -17,20 +17,14 @@ import time
 
 import zenoh
 
+from fingerprint import fnv1a32
+
 # What the schema's primitive names mean, as Python's struct codes (little-endian is the
 # schema's `byte_order`, checked below).
 PRIMITIVES = {
     "BOOL": "?", "U8": "B", "I8": "b", "U16": "H", "I16": "h", "U32": "I", "I32": "i",
     "U64": "Q", "I64": "q", "F32": "f", "F64": "d", "CHAR": "I",
 }
-
-
-def fnv1a32(text):
-    h = 0x811C9DC5
-    for b in text.encode():
-        h ^= b
-        h = (h * 0x01000193) & 0xFFFFFFFF
-    return h
 
 
 class Decoder:

@@ -12,15 +12,9 @@ import time
 
 import zenoh
 
+from fingerprint import fnv1a32
+
 VERSION = 5
-
-
-def fnv1a32(text):
-    h = 0x811C9DC5
-    for b in text.encode():
-        h ^= b
-        h = (h * 0x01000193) & 0xFFFFFFFF
-    return h
 
 
 PING = fnv1a32("trackdrop::Ping")

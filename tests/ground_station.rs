@@ -82,6 +82,7 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         "foxglove/target_ellipse",
         "foxglove/camera",
         "foxglove/log",
+        "foxglove/detections",
     ]
     .map(|t| format!("{prefix}/{t}"));
     let url = format!("ws://127.0.0.1:{foxglove}");
@@ -110,6 +111,13 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
     assert_eq!(decoded[&wanted[6]]["format"], "jpeg", "{live}");
     assert_eq!(channels[&wanted[7]], "foxglove.Log");
     assert!(decoded[&wanted[7]]["name"].is_string(), "{live}");
+    // The detector's boxes on the thumbnails, in their pixels (320 wide).
+    assert_eq!(channels[&wanted[8]], "foxglove.ImageAnnotations");
+    let corner = &decoded[&wanted[8]]["points"][0]["points"][2];
+    assert!(
+        (0.0..=320.0).contains(&corner["x"].as_f64().unwrap()),
+        "{live}"
+    );
 
     // The click, through the station and the gateway, on the vehicle's bus: signed, fresh, and
     // accepted by the planner's own check.

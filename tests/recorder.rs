@@ -373,9 +373,12 @@ fn the_recorder_rotates_files_by_age_and_loses_nothing_between_them() {
     for file in &files {
         let summary = LogReader::open(file)
             .unwrap()
-            .for_each(|_, _, _, data| {
-                let s: serde_json::Value = serde_json::from_slice(data).unwrap();
-                positions.push(s["position_ned_m"][0].as_f64().unwrap());
+            // The states' own channel (beside it, what Foxglove draws of them).
+            .for_each(|topic, _, _, data| {
+                if topic == topics::UAV_STATE.name() {
+                    let s: serde_json::Value = serde_json::from_slice(data).unwrap();
+                    positions.push(s["position_ned_m"][0].as_f64().unwrap());
+                }
             })
             .unwrap();
         assert_eq!(

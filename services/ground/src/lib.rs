@@ -130,6 +130,7 @@ fn follow(
     let mut truth = bus.subscriber(SIM_TRUTH)?;
     let mut thumbnails = bus.subscriber(CAMERA_THUMBNAIL)?;
     let mut log = bus.subscriber(LOG)?;
+    let mut detections = bus.subscriber(DETECTIONS)?;
     while !stop.load(Ordering::Relaxed) {
         let mut s = vehicle.snapshot();
         let applied = fold(&mut uav, UAV_STATE, live, |m| s.uav(m))?
@@ -142,8 +143,9 @@ fn follow(
             + fold(&mut events, SERVICE_EVENT, live, |m| s.event(m))?
             + fold(&mut truth, SIM_TRUTH, live, |m| s.truth(m))?
             + fold(&mut thumbnails, CAMERA_THUMBNAIL, live, |m| s.thumbnail(m))?
-            // The page has no log; Foxglove's Log panel shows it.
-            + fold(&mut log, LOG, live, |_| ())?;
+            // The page has neither; Foxglove's Log and Image panels show them.
+            + fold(&mut log, LOG, live, |_| ())?
+            + fold(&mut detections, DETECTIONS, live, |_| ())?;
         drop(s);
         if applied > 0 {
             *vehicle.heard.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());

@@ -131,8 +131,15 @@ impl<M: Message, S: Subscriber<M>> Tap for (TapOf<S>, std::marker::PhantomData<M
                     data: &schema.data,
                     message_encoding: "protobuf",
                 };
-                log.foreign(update.topic, &channel, now, &update.shown.encode())
-                    .map_err(failed)?;
+                let published = message.header().stamp_ns;
+                log.foreign(
+                    update.topic,
+                    &channel,
+                    now,
+                    published,
+                    &update.shown.encode(),
+                )
+                .map_err(failed)?;
             }
             Ok(())
         };

@@ -143,18 +143,20 @@ impl<W: Write + Seek> LogWriter<W> {
     }
 
     /// A message of another schema than trackdrop's own (Foxglove's well-known ones, in
-    /// protobuf): its channel is added with `schema` on its first message.
+    /// protobuf), published at `publish_time_ns` on the stack's clock as the message it was
+    /// made from: its channel is added with `schema` on its first message.
     pub fn foreign(
         &mut self,
         topic: &str,
         schema: &ChannelSchema,
         log_time_ns: u64,
+        publish_time_ns: u64,
         data: &[u8],
     ) -> Result<(), RecordError> {
         if !self.channels.contains_key(topic) {
             self.add_channel(topic, schema)?;
         }
-        self.write(topic, schema.name, None, log_time_ns, log_time_ns, data)
+        self.write(topic, schema.name, None, log_time_ns, publish_time_ns, data)
     }
 
     fn write(

@@ -120,6 +120,16 @@ fn the_catalogue_holds_the_layouts_of_these_types() {
 }
 
 #[test]
+fn the_schema_file_in_docs_is_what_the_vehicle_serves() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/schema.json");
+    let file = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        file.trim_end() == Schema::traced().unwrap().to_json(),
+        "docs/schema.json is not what the types say: run `trackdrop schema > docs/schema.json`"
+    );
+}
+
+#[test]
 fn a_json_schema_requires_every_field_and_types_each() {
     let schema = Schema::traced().unwrap();
     let tracks = json_schema::of_type(&schema, "Tracks", "trackdrop::Tracks").unwrap();

@@ -12,8 +12,9 @@
 //!   (once a second, when the view is given the camera), which the 3D panel draws as the
 //!   camera's frustum reaching the ground;
 //! - `foxglove/detections`: each frame's detections as `foxglove.ImageAnnotations` (boxes and
-//!   confidences), stamped with the frame's capture time as the log's `camera/image` is, so the
-//!   Image panel lays them on their frame;
+//!   confidences), stamped with the frame's capture time as the images are (the log's
+//!   `camera/image`, the thumbnails), so the Image panel lays them on their frame; in the
+//!   thumbnails' pixels once the view has seen one, else the frame's;
 //! - `foxglove/log`: every service's log lines as `foxglove.Log` (the Log panel), the service
 //!   as its name, the module as its file;
 //! - `foxglove/target_ellipse`, `foxglove/impact_cep`, `foxglove/geofence`:
@@ -133,6 +134,8 @@ pub struct View {
     camera: Option<CameraModel>,
     mount: Mount,
     calibration_sent_ns: Option<u64>,
+    /// The thumbnails' size, once one is seen: the image the detections are drawn on.
+    thumbnail_px: Option<(u32, u32)>,
 }
 
 impl View {
@@ -175,7 +178,7 @@ impl View {
             if detections.detections.is_empty() {
                 Vec::new()
             } else {
-                vec![annotations(detections)]
+                vec![annotations(detections, self.thumbnail_px)]
             }
         } else if let Some(tracks) = any.downcast_ref::<Tracks>() {
             self.target(tracks, stamp)
@@ -187,10 +190,12 @@ impl View {
                 shown: Shown::Log(log(line, stamp)),
             }]
         } else if let Some(thumbnail) = any.downcast_ref::<CameraThumbnail>() {
+            self.thumbnail_px = Some((thumbnail.width_px, thumbnail.height_px));
             vec![Update {
                 topic: CAMERA_IMAGE,
                 shown: Shown::Image(CompressedImage {
-                    timestamp: Some(stamp),
+                    // The frame's capture time, as its detections are stamped.
+                    timestamp: Some(timestamp(thumbnail.header.stamp_ns)),
                     frame_id: "camera".into(),
                     data: thumbnail.jpeg.as_slice().to_vec().into(),
                     format: "jpeg".into(),
@@ -499,9 +504,18 @@ fn calibration(model: &CameraModel, stamp: Timestamp) -> Update {
     }
 }
 
-/// Each detection's box and confidence, at its frame's capture time.
-fn annotations(detections: &Detections) -> Update {
+/// Each detection's box and confidence, at its frame's capture time, in the pixels of an
+/// image of `image_px` (the frame's own without it).
+fn annotations(detections: &Detections, image_px: Option<(u32, u32)>) -> Update {
     let stamp = timestamp(detections.header.stamp_ns);
+    let (frame_w, frame_h) = (detections.image_width_px, detections.image_height_px);
+    let (sx, sy) = match image_px {
+        Some((w, h)) if frame_w > 0 && frame_h > 0 => (
+            f64::from(w) / f64::from(frame_w),
+            f64::from(h) / f64::from(frame_h),
+        ),
+        _ => (1.0, 1.0),
+    };
     let green = Color {
         r: 0.1,
         g: 1.0,
@@ -510,7 +524,8 @@ fn annotations(detections: &Detections) -> Update {
     };
     let mut shown = ImageAnnotations::default();
     for d in detections.detections.as_slice() {
-        let ([x0, y0], [x1, y1]) = (d.min_px.map(f64::from), d.max_px.map(f64::from));
+        let scaled = |[x, y]: [f32; 2]| [f64::from(x) * sx, f64::from(y) * sy];
+        let ([x0, y0], [x1, y1]) = (scaled(d.min_px), scaled(d.max_px));
         let corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
         shown.points.push(PointsAnnotation {
             timestamp: Some(stamp),

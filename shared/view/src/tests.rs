@@ -347,4 +347,22 @@ fn detections_are_boxes_on_their_frame_at_its_capture_time() {
     let stamp = a.points[0].timestamp.unwrap();
     assert_eq!((stamp.sec(), stamp.nsec()), (12, 500_000_000));
     assert_eq!(a.texts[0].text, "0.90");
+    // Once the view shows half-size thumbnails of 640x480 frames, the boxes are halved too.
+    detections.image_width_px = 640;
+    detections.image_height_px = 480;
+    let mut live = View::default();
+    let thumbnail = trackdrop_messages::CameraThumbnail {
+        width_px: 320,
+        height_px: 240,
+        ..Default::default()
+    };
+    live.take(&thumbnail, 1);
+    let updates = live.take(&detections, 2);
+    let Shown::Annotations(a) = only(&updates, DETECTIONS) else {
+        panic!()
+    };
+    assert_eq!(
+        (a.points[0].points[2].x, a.points[0].points[2].y),
+        (70.0, 35.0)
+    );
 }

@@ -83,6 +83,8 @@ fn the_dashboard_shows_the_live_engagement_and_its_authorize_reaches_the_planner
         "foxglove/camera",
         "foxglove/log",
         "foxglove/detections",
+        "foxglove/geofence",
+        "foxglove/camera_calibration",
     ]
     .map(|t| format!("{prefix}/{t}"));
     let url = format!("ws://127.0.0.1:{foxglove}");

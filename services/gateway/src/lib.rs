@@ -7,7 +7,9 @@
 //! dropped. Frames never pass: the frame topic is not routable.
 //!
 //! Beside the topics it serves the schema of every message (`trackdrop schema`) on a Zenoh
-//! queryable, `trackdrop/<vehicle>/schema`, so that a client decodes them without our code.
+//! queryable, `trackdrop/<vehicle>/schema`, so that a client decodes them without our code;
+//! and on `trackdrop/<vehicle>/view`, what Foxglove live needs of the configs the vehicle flies
+//! (its geofence, its camera), read from the deploy the supervisor names.
 
 use std::time::Duration;
 

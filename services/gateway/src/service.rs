@@ -8,6 +8,8 @@ use trackdrop_runtime::{RunError, ServiceNode};
 
 use trackdrop_schema::Schema;
 
+use trackdrop_supervision::flight::Flight;
+
 use crate::{pump, Direction, GatewayConfig, SCHEMA_KEY};
 
 /// Runs both directions: the downlink on this thread (with the node's heartbeat), the uplink
@@ -29,6 +31,10 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
     // What a client needs to decode the topics without our code, for as long as we route.
     let schema = Schema::traced().map_err(|e| RunError::Failed(e.to_string()))?;
     let _schema = zenoh.serve(SCHEMA_KEY, schema.to_json(), "application/json")?;
+    // What the ground's live view needs of the configs this vehicle flies.
+    let setup = serde_json::to_string(&Flight::read().setup)
+        .map_err(|e| RunError::Failed(format!("cannot encode the vehicle's setup: {e}")))?;
+    let _setup = zenoh.serve(trackdrop_view::SETUP_KEY, setup, "application/json")?;
 
     let uplink = {
         let zenoh = zenoh.clone();

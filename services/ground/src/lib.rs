@@ -132,6 +132,9 @@ fn follow(
     let mut log = bus.subscriber(LOG)?;
     let mut detections = bus.subscriber(DETECTIONS)?;
     while !stop.load(Ordering::Relaxed) {
+        if let Some(live) = live.as_mut() {
+            live.ask_setup(bus);
+        }
         let mut s = vehicle.snapshot();
         let applied = fold(&mut uav, UAV_STATE, live, |m| s.uav(m))?
             + fold(&mut gimbal, GIMBAL_STATE, live, |m| s.gimbal(m))?
@@ -271,8 +274,8 @@ pub fn run(args: &GroundArgs) -> Result<(), GroundError> {
             has_key: key.is_some(),
             heard: Mutex::new(None),
         });
-        // The planner's geofence lives in the vehicle's config, which the ground does not see.
-        let shown = live.as_ref().map(|l| l.vehicle(&entry.name, Vec::new()));
+        // The geofence and the camera come from the vehicle once connected (`ask_setup`).
+        let shown = live.as_ref().map(|l| l.vehicle(&entry.name));
         let (follower, stop, key) = (
             vehicle.clone(),
             stop.clone(),

@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};
 use trackdrop_messages::{wire, Message};
-use trackdrop_view::{Shown, View};
+use trackdrop_view::{Shown, VehicleSetup, View};
 
 use crate::GroundError;
 
@@ -48,11 +48,13 @@ impl Live {
     }
 
     /// The side of the server for one vehicle: its topics under `/<name>/`.
-    pub fn vehicle(self: &Arc<Self>, name: &str, geofence_ned_m: Vec<[f64; 2]>) -> LiveVehicle {
+    pub fn vehicle(self: &Arc<Self>, name: &str) -> LiveVehicle {
         LiveVehicle {
             live: self.clone(),
             prefix: format!("/{name}/"),
-            view: View::default().with_geofence(geofence_ned_m),
+            view: View::default(),
+            configured: false,
+            asked: None,
         }
     }
 
@@ -90,9 +92,46 @@ pub struct LiveVehicle {
     live: Arc<Live>,
     prefix: String,
     view: View,
+    /// Whether the view has the vehicle's setup, and when it was last asked for.
+    configured: bool,
+    asked: Option<std::time::Instant>,
 }
 
 impl LiveVehicle {
+    /// Asks the vehicle's gateway, at most every 2 s until it answers (it may start after the
+    /// router the station reached), what it says of its configs (the geofence, the camera);
+    /// until then the vehicle is drawn without them.
+    pub fn ask_setup(&mut self, bus: &trackdrop_bus::zenoh::ZenohBus) {
+        let now = std::time::Instant::now();
+        let asked_lately = self
+            .asked
+            .is_some_and(|at| now - at < std::time::Duration::from_secs(2));
+        if self.configured || asked_lately {
+            return;
+        }
+        self.asked = Some(now);
+        let answer = bus.query(
+            trackdrop_view::SETUP_KEY,
+            std::time::Duration::from_millis(500),
+        );
+        let setup = match answer {
+            Ok(Some(json)) => {
+                serde_json::from_slice::<VehicleSetup>(&json).map_err(|e| e.to_string())
+            }
+            Ok(None) => Err("no answer".to_owned()),
+            Err(e) => Err(e.to_string()),
+        };
+        match setup {
+            Ok(setup) => {
+                self.view = View::of(&setup);
+                self.configured = true;
+            }
+            Err(why) => {
+                tracing::debug!(prefix = %self.prefix, why, "no geofence nor camera yet")
+            }
+        }
+    }
+
     /// One message the vehicle routed on `topic`, and what the view draws of it, stamped now.
     pub fn message<M: Message>(&mut self, topic: &str, message: &M) {
         let now = trackdrop_runtime::unix_ns();

@@ -5,9 +5,6 @@
 //! the frame tree, the scene), and opens with what flew (`flight`).
 
 mod file_name;
-mod flight;
-
-use flight::Flight;
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -24,6 +21,7 @@ use trackdrop_runtime::{
     require, require_non_negative, require_positive, unix_ns, Invalid, RunError, ServiceConfig,
     ServiceNode, SharedCounters,
 };
+use trackdrop_supervision::flight::Flight;
 use trackdrop_view::View;
 
 pub use file_name::log_name;
@@ -238,10 +236,7 @@ pub fn run<T: Transport>(
     let chunk_bytes = config.chunk_kib * 1024;
     let vehicle = node.vehicle().to_owned();
     let flight = Flight::read();
-    let mut view = View::default().with_geofence(flight.geofence_ned_m.clone());
-    if let Some((camera, mount)) = flight.camera {
-        view = view.with_camera(camera, mount);
-    }
+    let mut view = View::of(&flight.setup);
     let mut file = Rotating::open(&config.dir, &vehicle, 0, chunk_bytes, &flight)?;
     let period = Duration::from_secs_f64(1.0 / config.poll_hz);
     let mut frame_count = 0u64;

@@ -102,6 +102,29 @@ impl ZenohBus {
     }
 }
 
+impl ZenohBus {
+    /// The first answer to a query on `trackdrop/<vehicle>/<name>` (what another process
+    /// [`serve`](Self::serve)s there) within `timeout`; `None` if nobody answered.
+    pub fn query(&self, name: &str, timeout: Duration) -> Result<Option<Vec<u8>>, OpenError> {
+        let key = topic_key(&self.vehicle, name);
+        let replies = self
+            .session
+            .get(key.clone())
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| OpenError::Port {
+                topic: key,
+                reason: e.to_string(),
+            })?;
+        while let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.result() {
+                return Ok(Some(sample.payload().to_bytes().into_owned()));
+            }
+        }
+        Ok(None)
+    }
+}
+
 /// Undeclares the Zenoh subscriber when the trackdrop subscriber is dropped.
 pub struct ZenohKeepalive(#[allow(dead_code)] zenoh::pubsub::Subscriber<()>);
 

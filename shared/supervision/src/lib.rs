@@ -6,6 +6,7 @@
 
 pub mod child;
 pub mod deploy;
+pub mod flight;
 mod liveness;
 pub mod policy;
 pub mod supervisor;

@@ -35,6 +35,7 @@ use foxglove::schemas::{
 };
 use foxglove::Encode;
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 use trackdrop_geometry::frames::{base_from_cam_rolled, GimbalJoints, Mount};
 use trackdrop_geometry::geodesy::{Home, Wgs84};
 use trackdrop_geometry::CameraModel;
@@ -124,6 +125,21 @@ pub struct Update {
     pub shown: Shown,
 }
 
+/// Where under the vehicle's key prefix the gateway serves its [`VehicleSetup`].
+pub const SETUP_KEY: &str = "view";
+
+/// What the view needs to know of a vehicle that its messages do not say: the planner's
+/// geofence, the geolocator's camera and its mount, from the configs the vehicle flies. The
+/// recorder reads them from the deploy; the gateway serves them (`trackdrop/<vehicle>/view`,
+/// JSON) for the ground's live view.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSetup {
+    pub geofence_ned_m: Vec<[f64; 2]>,
+    pub camera: Option<CameraModel>,
+    pub mount: Mount,
+}
+
 /// What the view knows of the vehicle (the geofence, the camera and its mount) and has seen
 /// so far (where the NED origin is).
 #[derive(Debug, Clone, Default)]
@@ -139,6 +155,15 @@ pub struct View {
 }
 
 impl View {
+    /// A view of the vehicle `setup` describes.
+    pub fn of(setup: &VehicleSetup) -> Self {
+        let view = Self::default().with_geofence(setup.geofence_ned_m.clone());
+        match setup.camera {
+            Some(camera) => view.with_camera(camera, setup.mount),
+            None => view,
+        }
+    }
+
     /// With the planner's geofence (north, east corners), drawn in the scene.
     pub fn with_geofence(mut self, geofence_ned_m: Vec<[f64; 2]>) -> Self {
         self.geofence_ned_m = geofence_ned_m;

@@ -366,3 +366,27 @@ fn detections_are_boxes_on_their_frame_at_its_capture_time() {
         (70.0, 35.0)
     );
 }
+
+#[test]
+fn a_served_setup_gives_the_view_its_geofence_and_camera() {
+    let setup = VehicleSetup {
+        geofence_ned_m: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]],
+        camera: Some(trackdrop_geometry::CameraModel::ideal(400.0, 320, 240).unwrap()),
+        mount: trackdrop_geometry::Mount::default(),
+    };
+    // As the gateway serves it and the ground reads it.
+    let json = serde_json::to_string(&setup).unwrap();
+    let mut view = View::of(&serde_json::from_str(&json).unwrap());
+    assert_eq!(
+        only(&view.take(&uav_at([0.0; 3]), 1), GEOFENCE)
+            .schema()
+            .name,
+        "foxglove.SceneUpdate"
+    );
+    let Shown::Calibration(c) =
+        only(&view.take(&GimbalState::default(), 1), CAMERA_CALIBRATION).clone()
+    else {
+        panic!()
+    };
+    assert_eq!((c.width, c.k[0]), (320, 400.0));
+}

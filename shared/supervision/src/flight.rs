@@ -1,4 +1,5 @@
-//! What flew, as metadata records at the head of every log: the build, the deploy file the
+//! What flew, read from the deploy file the supervisor ran: the metadata records the recorder
+//! writes at the head of every log: the build, the deploy file the
 //! supervisor ran (named in `TRACKDROP_DEPLOY`), every service's config it names, and the
 //! scenario a config plays; and the planner's geofence and the geolocator's camera, which the
 //! log's scene and frame tree draw. A file
@@ -8,9 +9,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::deploy::{DeployFile, DEPLOY_ENV};
 use trackdrop_geolocation::LocateConfig;
 use trackdrop_geometry::{CameraModel, Mount};
-use trackdrop_supervision::deploy::{DeployFile, DEPLOY_ENV};
+use trackdrop_view::VehicleSetup;
 
 /// One metadata record: its name and its keys.
 pub type Record = (String, BTreeMap<String, String>);
@@ -22,10 +24,9 @@ const REVISION: &str = env!("TRACKDROP_REVISION");
 #[derive(Debug, Default)]
 pub struct Flight {
     pub records: Vec<Record>,
-    /// The planner's `geofence_ned_m`, if its config gives one.
-    pub geofence_ned_m: Vec<[f64; 2]>,
-    /// The camera the geolocator models and its mount, for the frustum and the frame tree.
-    pub camera: Option<(CameraModel, Mount)>,
+    /// The planner's geofence (if its config gives one) and the geolocator's camera and
+    /// mount, for the scene, the frustum and the frame tree.
+    pub setup: VehicleSetup,
 }
 
 impl Flight {
@@ -72,7 +73,10 @@ fn deploy(path: &Path) -> Flight {
     };
     for service in &parsed.services {
         if service.binary.ends_with("trackdrop-geolocator") {
-            flight.camera = camera(service.config.as_deref());
+            if let Some((camera, mount)) = camera(service.config.as_deref()) {
+                flight.setup.camera = Some(camera);
+                flight.setup.mount = mount;
+            }
         }
         let Some(config) = &service.config else {
             continue;
@@ -84,7 +88,7 @@ fn deploy(path: &Path) -> Flight {
                 if let Some(table) = &table {
                     flight.records.extend(scenario(config, table));
                     if service.binary.ends_with("trackdrop-planner") {
-                        flight.geofence_ned_m = geofence(table);
+                        flight.setup.geofence_ned_m = geofence(table);
                     }
                 }
                 flight.records.push(file(&name, config, text));
@@ -146,7 +150,7 @@ fn file(name: &str, path: &Path, toml: String) -> Record {
 }
 
 fn unreadable(name: &str, path: &Path, why: &str) -> Record {
-    tracing::warn!(record = name, path = %path.display(), why, "not in the flight log's metadata");
+    tracing::warn!(record = name, path = %path.display(), why, "cannot say what flies");
     let keys = BTreeMap::from([
         ("path".to_owned(), path.display().to_string()),
         ("error".to_owned(), why.to_owned()),
@@ -180,11 +184,11 @@ mod tests {
         let flight = super::deploy(&deploy);
         // The planner's geofence, whatever its instance is called, integers and all.
         assert_eq!(
-            flight.geofence_ned_m,
+            flight.setup.geofence_ned_m,
             [[-10.0, -5.0], [20.0, -5.0], [20.0, 5.0]]
         );
         // The geolocator without a config: its default camera.
-        let (camera, _) = flight.camera.unwrap();
+        let camera = flight.setup.camera.unwrap();
         assert_eq!((camera.width_px, camera.fx_px), (640, 500.0));
         let records: BTreeMap<String, BTreeMap<String, String>> =
             flight.records.into_iter().collect();

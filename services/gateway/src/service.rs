@@ -6,8 +6,6 @@ use trackdrop_bus::zenoh::ZenohBus;
 use trackdrop_messages::ServiceState;
 use trackdrop_runtime::{RunError, ServiceNode};
 
-use trackdrop_schema::Schema;
-
 use trackdrop_supervision::flight::Flight;
 
 use crate::{pump, Direction, GatewayConfig, SCHEMA_KEY};
@@ -29,8 +27,8 @@ pub fn run(node: &mut ServiceNode<IpcBus>, config: &GatewayConfig) -> Result<(),
         .collect();
     tracing::info!(?to_ground, ?from_ground, zenoh = ?config.zenoh, "gateway routes");
     // What a client needs to decode the topics without our code, for as long as we route.
-    let schema = Schema::traced().map_err(|e| RunError::Failed(e.to_string()))?;
-    let _schema = zenoh.serve(SCHEMA_KEY, schema.to_json(), "application/json")?;
+    let schema = trackdrop_schema::rendered().map_err(|e| RunError::Failed(e.to_string()))?;
+    let _schema = zenoh.serve(SCHEMA_KEY, schema.json.clone(), "application/json")?;
     // What the ground's live view needs of the configs this vehicle flies.
     let setup = serde_json::to_string(&Flight::read().setup)
         .map_err(|e| RunError::Failed(format!("cannot encode the vehicle's setup: {e}")))?;

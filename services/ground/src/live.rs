@@ -19,7 +19,7 @@ pub struct Live {
     context: Arc<Context>,
     channels: Mutex<HashMap<String, Arc<RawChannel>>>,
     /// Each message type's JSON Schema, by its name in the wire schema.
-    json_schemas: BTreeMap<String, String>,
+    json_schemas: &'static BTreeMap<String, String>,
     pub address: SocketAddr,
     _server: WebSocketServerHandle,
 }
@@ -28,7 +28,7 @@ impl Live {
     /// Listens on `listen` (port 0: any free one; [`Live::address`] says which).
     pub async fn start(listen: SocketAddr) -> Result<Arc<Self>, GroundError> {
         let schema =
-            trackdrop_schema::Schema::traced().map_err(|e| GroundError::Foxglove(e.to_string()))?;
+            trackdrop_schema::rendered().map_err(|e| GroundError::Foxglove(e.to_string()))?;
         let context = Context::new();
         let server = context
             .websocket_server()
@@ -41,7 +41,7 @@ impl Live {
         Ok(Arc::new(Self {
             context,
             channels: Mutex::new(HashMap::new()),
-            json_schemas: trackdrop_schema::json_schema::all(&schema),
+            json_schemas: &schema.json_schemas,
             address,
             _server: server,
         }))

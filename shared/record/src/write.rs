@@ -28,7 +28,7 @@ pub const SCHEMA_METADATA: &str = "trackdrop.schema";
 pub struct LogWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
     /// Each message type's JSON Schema, by its name in the wire schema.
-    json_schemas: BTreeMap<String, String>,
+    json_schemas: &'static BTreeMap<String, String>,
     /// Channel id and next sequence number per topic.
     channels: HashMap<String, (u16, u32)>,
     written_bytes: u64,
@@ -66,16 +66,16 @@ impl<W: Write + Seek> LogWriter<W> {
             .profile("")
             .library(concat!("trackdrop-record ", env!("CARGO_PKG_VERSION")))
             .create(out)?;
-        let schema = trackdrop_schema::Schema::traced()?;
+        let schema = trackdrop_schema::rendered()?;
         let mut log = Self {
-            json_schemas: trackdrop_schema::json_schema::all(&schema),
+            json_schemas: &schema.json_schemas,
             mcap,
             channels: HashMap::new(),
             written_bytes: 0,
         };
         log.metadata(
             SCHEMA_METADATA,
-            BTreeMap::from([("json".to_owned(), schema.to_json())]),
+            BTreeMap::from([("json".to_owned(), schema.json.clone())]),
         )?;
         Ok(log)
     }

@@ -25,7 +25,7 @@ pub mod markdown;
 
 pub use serde_reflection::{ContainerFormat, Format, Named, VariantFormat};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum SchemaError {
     /// Kept as text: the tracer's error holds formats that cannot cross threads.
     #[error("cannot trace the message types: {0}")]
@@ -118,6 +118,30 @@ impl From<serde_reflection::Error> for SchemaError {
     fn from(e: serde_reflection::Error) -> Self {
         Self::Trace(e.to_string())
     }
+}
+
+/// The schema as text, made once per process: its JSON and each type's JSON Schema. Every
+/// log file a recorder opens, the gateway and the ground's live server take it from here.
+#[derive(Debug)]
+pub struct Rendered {
+    pub json: String,
+    /// By the type's name in the schema.
+    pub json_schemas: BTreeMap<String, String>,
+}
+
+pub fn rendered() -> Result<&'static Rendered, SchemaError> {
+    static RENDERED: std::sync::OnceLock<Result<Rendered, SchemaError>> =
+        std::sync::OnceLock::new();
+    RENDERED
+        .get_or_init(|| {
+            let schema = Schema::traced()?;
+            Ok(Rendered {
+                json: schema.to_json(),
+                json_schemas: json_schema::all(&schema),
+            })
+        })
+        .as_ref()
+        .map_err(Clone::clone)
 }
 
 struct Trace<'a>(&'a mut Tracer);

@@ -144,38 +144,22 @@ pub struct VehicleSetup {
 /// so far (where the NED origin is).
 #[derive(Debug, Clone, Default)]
 pub struct View {
+    setup: VehicleSetup,
     home: Option<Home>,
-    geofence_ned_m: Vec<[f64; 2]>,
     geofence_sent_ns: Option<u64>,
-    camera: Option<CameraModel>,
-    mount: Mount,
     calibration_sent_ns: Option<u64>,
     /// The thumbnails' size, once one is seen: the image the detections are drawn on.
     thumbnail_px: Option<(u32, u32)>,
 }
 
 impl View {
-    /// A view of the vehicle `setup` describes.
+    /// A view of the vehicle `setup` describes (without one, `View::default()`: no geofence,
+    /// an ideal camera's frame on a square mount).
     pub fn of(setup: &VehicleSetup) -> Self {
-        let view = Self::default().with_geofence(setup.geofence_ned_m.clone());
-        match setup.camera {
-            Some(camera) => view.with_camera(camera, setup.mount),
-            None => view,
+        Self {
+            setup: setup.clone(),
+            ..Default::default()
         }
-    }
-
-    /// With the planner's geofence (north, east corners), drawn in the scene.
-    pub fn with_geofence(mut self, geofence_ned_m: Vec<[f64; 2]>) -> Self {
-        self.geofence_ned_m = geofence_ned_m;
-        self
-    }
-
-    /// With the camera the geolocator models and how its gimbal sits on the body: the frustum,
-    /// and the camera where it is (without them, an ideal camera's frame on a square mount).
-    pub fn with_camera(mut self, camera: CameraModel, mount: Mount) -> Self {
-        self.camera = Some(camera);
-        self.mount = mount;
-        self
     }
 
     /// What `message` shows, stamped `time_ns` (ns since the Unix epoch, as the log's time);
@@ -185,13 +169,13 @@ impl View {
         let stamp = timestamp(time_ns);
         if let Some(uav) = any.downcast_ref::<UavState>() {
             let mut out = self.uav(uav, stamp);
-            if self.geofence_ned_m.len() >= 3 && due(&mut self.geofence_sent_ns, time_ns) {
+            if self.setup.geofence_ned_m.len() >= 3 && due(&mut self.geofence_sent_ns, time_ns) {
                 out.push(self.geofence(stamp));
             }
             out
         } else if let Some(gimbal) = any.downcast_ref::<GimbalState>() {
-            let mut out = vec![camera(gimbal, &self.mount, stamp)];
-            if let Some(model) = self.camera {
+            let mut out = vec![camera(gimbal, &self.setup.mount, stamp)];
+            if let Some(model) = self.setup.camera {
                 if due(&mut self.calibration_sent_ns, time_ns) {
                     out.push(calibration(&model, stamp));
                 }
@@ -335,6 +319,7 @@ impl View {
 
     fn geofence(&self, stamp: Timestamp) -> Update {
         let mut points: Vec<Point3> = self
+            .setup
             .geofence_ned_m
             .iter()
             .map(|[n, e]| Point3 {

@@ -152,7 +152,10 @@ fn the_impact_and_its_cep_are_drawn_only_once_the_planner_plans() {
 #[test]
 fn the_geofence_is_drawn_once_a_second_and_other_messages_draw_nothing() {
     let square = vec![[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]];
-    let mut view = View::default().with_geofence(square);
+    let mut view = View::of(&VehicleSetup {
+        geofence_ned_m: square,
+        ..Default::default()
+    });
     let count = |view: &mut View, t: u64| {
         view.take(&uav_at([0.0; 3]), t)
             .iter()
@@ -292,7 +295,11 @@ fn the_camera_sits_on_its_mount_and_its_intrinsics_go_out_once_a_second() {
         lever_arm_in_body_m: Vector3::new(0.1, 0.0, 0.05),
         ..Default::default()
     };
-    let mut view = View::default().with_camera(camera, mount);
+    let mut view = View::of(&VehicleSetup {
+        camera: Some(camera),
+        mount,
+        ..Default::default()
+    });
     let first = view.take(&GimbalState::default(), 0);
     let Shown::Calibration(calibration) = only(&first, CAMERA_CALIBRATION) else {
         panic!()

@@ -23,6 +23,9 @@ pub struct Uncertainty {
     /// position at impact is then off by `a t^2 / 2`, `t` from now to the impact.
     #[serde(default)]
     pub target_acceleration_cov_m2_s4: Matrix3<f64>,
+    /// Of the target's turn rate (see `Target::turn_rate_rad_s`), rad/s.
+    #[serde(default)]
+    pub target_turn_rate_sigma_rad_s: f64,
     /// Per horizontal axis, of the UAV's velocity (GPS), m/s.
     pub uav_velocity_sigma_m_s: f64,
     /// Of the UAV's height above the ground (barometer), m.
@@ -41,6 +44,7 @@ impl Default for Uncertainty {
             target_position_cov_m2: Matrix3::zeros(),
             target_velocity_cov_m2_s2: Matrix3::zeros(),
             target_acceleration_cov_m2_s4: Matrix3::zeros(),
+            target_turn_rate_sigma_rad_s: 0.0,
             uav_velocity_sigma_m_s: 0.0,
             height_sigma_m: 0.0,
             drag_sigma_fraction: 0.0,
@@ -102,10 +106,13 @@ pub fn dispersion(
         &uncertainty.target_acceleration_cov_m2_s4,
         "target acceleration",
     )?;
-    // The acceleration draws from a stream of their own, so that without one the other
-    // sources' draws, and so the figures, are what they were before it was modelled.
+    // The acceleration and the turn rate draw from streams of their own, so that without them
+    // the other sources' draws, and so the figures, are what they were before they were
+    // modelled.
     let mut acceleration_rng = ChaCha8Rng::seed_from_u64(seed);
     acceleration_rng.set_stream(1);
+    let mut turn_rng = ChaCha8Rng::seed_from_u64(seed);
+    turn_rng.set_stream(2);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
     let mut offsets = Vec::with_capacity(samples);
@@ -115,6 +122,8 @@ pub fn dispersion(
         let mut n3 = || Vector3::new(normal(), normal(), normal());
         truth.target.position_ned_m += position_sqrt * n3();
         truth.target.velocity_ned_m_s += velocity_sqrt * n3();
+        let turn: f64 = StandardNormal.sample(&mut turn_rng);
+        truth.target.turn_rate_rad_s += turn * uncertainty.target_turn_rate_sigma_rad_s;
         let horizontal = |sigma: f64, n: Vector3<f64>| Vector3::new(n.x, n.y, 0.0) * sigma;
         truth.uav_velocity_ned_m_s += horizontal(uncertainty.uav_velocity_sigma_m_s, n3());
         world.wind_ned_m_s += horizontal(uncertainty.wind_sigma_m_s, n3());
@@ -257,6 +266,7 @@ mod tests {
             target: Target {
                 position_ned_m: Vector3::new(40.0, 0.0, 0.0),
                 velocity_ned_m_s: Vector3::new(2.0, 0.0, 0.0),
+                turn_rate_rad_s: 0.0,
             },
             ground_down_m: 0.0,
             latency_s: 0.1,
@@ -321,6 +331,29 @@ mod tests {
             "{}",
             d.mean_offset_ned_m
         );
+    }
+
+    #[test]
+    fn an_uncertain_turn_rate_scatters_the_target_across_its_track() {
+        // The problem's target runs north at 2 m/s: a turn rate off by w puts it w v t^2 / 2
+        // east or west at the impact (to first order in w t), so the radial miss is
+        // half-normal with median 0.674 sigma v t^2 / 2.
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let sigma = 0.02;
+        let uncertainty = Uncertainty {
+            target_turn_rate_sigma_rad_s: sigma,
+            ..Default::default()
+        };
+        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
+        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
+        let cep = 0.6745 * sigma * 2.0 * t * t / 2.0;
+        assert!(
+            (d.cep50_m - cep).abs() / cep < 0.03,
+            "{} vs {cep}",
+            d.cep50_m
+        );
+        assert!(d.mean_offset_ned_m.y.abs() < 0.02 * cep);
     }
 
     /// The dispersion of a plan whose impact lands `offset_m` east of the target, with a

@@ -8,17 +8,54 @@ use serde::{Deserialize, Serialize};
 use crate::fall::{impact, FallError, Impact};
 use crate::{Environment, PayloadState};
 
-/// Paper eq 2: the target moves in a straight line at constant velocity.
+/// Paper eq 2: the target moves at constant velocity; ours adds a constant turn rate (a
+/// coordinated turn), with which eq 2 is the case of no turn.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Target {
     pub position_ned_m: Vector3<f64>,
     pub velocity_ned_m_s: Vector3<f64>,
+    /// Of the horizontal velocity about the down axis: positive turns north toward east
+    /// (to the right), rad/s.
+    #[serde(default)]
+    pub turn_rate_rad_s: f64,
+}
+
+/// Below this turn (rad) over a prediction, the turn's series is used instead of its closed
+/// form, whose `1 - cos` loses every digit there.
+const SMALL_TURN_RAD: f64 = 1e-4;
+
+/// How far along its starting velocity, and to the right of it, a unit speed turning at
+/// `turn_rate_rad_s` goes in `t` seconds.
+pub fn arc(turn_rate_rad_s: f64, t: f64) -> (f64, f64) {
+    let turn = turn_rate_rad_s * t;
+    if turn.abs() < SMALL_TURN_RAD {
+        (t, 0.5 * turn_rate_rad_s * t * t)
+    } else {
+        (
+            turn.sin() / turn_rate_rad_s,
+            (1.0 - turn.cos()) / turn_rate_rad_s,
+        )
+    }
 }
 
 impl Target {
-    /// `p_t(t) = p_t(0) + v_t t`.
+    /// `p_t(t) = p_t(0) + v_t t` without a turn; with one, the arc its velocity sweeps.
     pub fn at(&self, t: f64) -> Vector3<f64> {
-        self.position_ned_m + self.velocity_ned_m_s * t
+        let v = self.velocity_ned_m_s;
+        let (along, right) = arc(self.turn_rate_rad_s, t);
+        let v_right = Vector3::new(-v.y, v.x, 0.0);
+        let v_horizontal = Vector3::new(v.x, v.y, 0.0);
+        self.position_ned_m
+            + v_horizontal * along
+            + v_right * right
+            + Vector3::new(0.0, 0.0, v.z * t)
+    }
+
+    /// The velocity at `t`: turned by `turn_rate t`.
+    pub fn velocity_at(&self, t: f64) -> Vector3<f64> {
+        let (sin, cos) = (self.turn_rate_rad_s * t).sin_cos();
+        let v = self.velocity_ned_m_s;
+        Vector3::new(v.x * cos - v.y * sin, v.x * sin + v.y * cos, v.z)
     }
 }
 
@@ -98,6 +135,7 @@ impl ReleaseProblem {
         .iter()
         .flat_map(|v| v.iter())
         .chain([
+            &self.target.turn_rate_rad_s,
             &self.ground_down_m,
             &self.latency_s,
             &self.horizon_s,
@@ -181,6 +219,7 @@ mod tests {
             target: Target {
                 position_ned_m: Vector3::new(target_x, 0.0, 0.0),
                 velocity_ned_m_s: Vector3::new(target_vx, 0.0, 0.0),
+                turn_rate_rad_s: 0.0,
             },
             ground_down_m: 0.0,
             latency_s,
@@ -198,6 +237,54 @@ mod tests {
         assert!((solution.release_point_ned_m.x - (40.0 - 5.0 * fall)).abs() < 1e-6);
         assert!((solution.command_in_s - (40.0 - 5.0 * fall) / 5.0).abs() < 1e-6);
         assert!(solution.miss_m < 1e-6);
+    }
+
+    #[test]
+    fn a_turning_target_runs_along_its_circle_and_a_slight_turn_joins_the_straight_line() {
+        // North at 2 m/s turning right at 0.1 rad/s: a 20 m circle centred 20 m east.
+        let turning = Target {
+            position_ned_m: Vector3::new(0.0, 0.0, 0.0),
+            velocity_ned_m_s: Vector3::new(2.0, 0.0, 0.0),
+            turn_rate_rad_s: 0.1,
+        };
+        for t in [0.5, 3.0, 5.0 * std::f64::consts::PI, 40.0] {
+            let on_circle =
+                Vector3::new(20.0 * (0.1 * t).sin(), 20.0 * (1.0 - (0.1 * t).cos()), 0.0);
+            assert!(
+                (turning.at(t) - on_circle).norm() < 1e-9,
+                "t {t}: {}",
+                turning.at(t)
+            );
+            let tangent = Vector3::new(2.0 * (0.1 * t).cos(), 2.0 * (0.1 * t).sin(), 0.0);
+            assert!((turning.velocity_at(t) - tangent).norm() < 1e-12);
+        }
+        // Either side of the switch to the series, the arc's Taylor expansion to 1e-10 m; and
+        // without a turn, eq 2 itself.
+        let at = |w: f64| {
+            Target {
+                turn_rate_rad_s: w,
+                ..turning
+            }
+            .at(1.0)
+        };
+        for w in [0.99e-4_f64, 1.01e-4] {
+            let arc = Vector3::new(
+                2.0 * (1.0 - w * w / 6.0),
+                2.0 * (w / 2.0 - w.powi(3) / 24.0),
+                0.0,
+            );
+            assert!((at(w) - arc).norm() < 1e-8, "{w}: {}", at(w) - arc);
+        }
+        assert_eq!(at(0.0), Vector3::new(2.0, 0.0, 0.0));
+        let left = Target {
+            turn_rate_rad_s: -0.1,
+            ..turning
+        }
+        .at(3.0);
+        assert!(
+            (left.y + turning.at(3.0).y).abs() < 1e-12,
+            "a left turn mirrors a right one"
+        );
     }
 
     #[test]

@@ -86,6 +86,7 @@ fn nominal() -> ReleaseProblem {
         target: Target {
             position_ned_m: Vector3::new(6.0, 0.0, 0.0),
             velocity_ned_m_s: Vector3::new(3.0, 0.0, 0.0),
+            turn_rate_rad_s: 0.0,
         },
         ground_down_m: 0.0,
         latency_s: 0.1,

@@ -7,7 +7,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 use trackdrop_ballistics::dispersion::{dispersion, Dispersion, Uncertainty};
 use trackdrop_ballistics::fall::impact;
-use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution, Target};
+use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution};
 use trackdrop_ballistics::{Drag, Environment, PayloadState};
 use trackdrop_config::{require, require_ordered, require_positive, Invalid, ServiceConfig};
 use trackdrop_messages::{
@@ -66,6 +66,8 @@ pub struct PlannerConfig {
     pub required_services: Vec<String>,
     /// The target's line is fitted over this much of the track (see `target_fit`).
     pub fit_window_s: f64,
+    /// Its turn rate over this much (see `turn`); 0: the target is taken not to turn.
+    pub turn_window_s: f64,
     pub fit_variance_inflation: f64,
     /// Until the fit spans this long, no guidance and no release (refused as `TrackStale`).
     pub min_track_age_s: f64,
@@ -109,6 +111,7 @@ impl Default for PlannerConfig {
             ],
             required_services: Vec::new(),
             fit_window_s: 3.0,
+            turn_window_s: 10.0,
             fit_variance_inflation: 4.0,
             min_track_age_s: 1.5,
             align_yaw: false,
@@ -217,9 +220,10 @@ fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     inside
 }
 
-/// Approach: onto the line the target moves along, upwind of it by the wind's `drift_m` of
-/// the payload, behind it, closing at the configured speed, at the release height. Closer
-/// than the payload's throw (or past the target), it falls back first, for a new pass.
+/// Approach: onto the line the target moves along where a payload let go now would meet it,
+/// upwind of it by the wind's `drift_m` of the payload, behind it, closing at the configured
+/// speed, at the release height. Closer than the payload's throw (or past the target), it
+/// falls back first, for a new pass.
 pub(crate) fn approach(
     c: &PlannerConfig,
     repositioning: &mut bool,
@@ -227,22 +231,23 @@ pub(crate) fn approach(
     uav: &UavState,
     drift_m: Vector2<f64>,
 ) -> GuidanceSetpoint {
-    let v_target = fit.velocity_ned_m_s;
-    let target = fit.position_ned_m;
     let uav_p = Vector3::from(uav.position_ned_m);
-    let to_target = (target - uav_p).xy();
-    let along = v_target
+    // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
+    // (closing speed x fall time): the gap at the release.
+    let fall_s = (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
+    let lead_s = fall_s + c.release_latency_s;
+    // Where the target will be when such a payload lands, and how it moves there: without a
+    // turn, on its line now.
+    let target = fit.target();
+    let (ahead, v_ahead) = (target.at(lead_s), target.velocity_at(lead_s));
+    let to_target = (fit.position_ned_m - uav_p).xy();
+    let along = v_ahead
         .xy()
         .try_normalize(0.3)
         .or_else(|| to_target.try_normalize(1e-3))
         .unwrap_or(Vector2::x());
-    // Along the track the release's timing takes the drift up; across it, only the line flown.
-    let to_aim = to_target - drift_m;
-    let lateral = to_aim - along * to_aim.dot(&along);
+    let right = Vector2::new(-along.y, along.x);
     let gap = to_target.dot(&along);
-    // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
-    // (closing speed x fall time): the gap at the release.
-    let fall_s = (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
     let throw_m = c.closing_speed_m_s * fall_s;
     if gap < throw_m - 2.0 {
         *repositioning = true;
@@ -254,7 +259,16 @@ pub(crate) fn approach(
     } else {
         c.closing_speed_m_s
     };
-    let mut horizontal = v_target.xy() + along * closing + lateral * c.lateral_gain_per_s;
+    let mut feedforward = v_ahead.xy() + along * closing;
+    // Turning with the target, the vehicle's velocity turns, and swings the impact (a fall
+    // ahead of it) toward the inside of the turn at `rate x lead x speed`: flown that much
+    // toward the outside, the impact keeps to the target's line.
+    feedforward -= right * (fit.turn.rate_rad_s * lead_s * feedforward.norm());
+    // Across the line, the impact of a payload let go now at that velocity from where the
+    // target will be; along it, the release's timing takes it up.
+    let miss = ahead.xy() - drift_m - (uav_p.xy() + feedforward * lead_s);
+    let lateral = miss - along * miss.dot(&along);
+    let mut horizontal = feedforward + lateral * c.lateral_gain_per_s;
     if horizontal.norm() > c.max_speed_m_s {
         horizontal *= c.max_speed_m_s / horizontal.norm();
     }
@@ -279,7 +293,11 @@ impl Planner {
             released: false,
             plans: 0,
             repositioning: false,
-            fit: TargetFit::new(config.fit_window_s, config.fit_variance_inflation),
+            fit: TargetFit::new(
+                config.fit_window_s,
+                config.turn_window_s,
+                config.fit_variance_inflation,
+            ),
             uav_velocity: UavVelocity::new(config.uav_velocity_window_s),
             takeover: Takeover::default(),
             config,
@@ -302,10 +320,7 @@ impl Planner {
         ReleaseProblem {
             uav_position_ned_m: Vector3::from(uav.position_ned_m) + uav_v * uav_ahead,
             uav_velocity_ned_m_s: uav_v,
-            target: Target {
-                position_ned_m: fit.position_ned_m,
-                velocity_ned_m_s: fit.velocity_ned_m_s,
-            },
+            target: fit.target(),
             ground_down_m: self.config.ground_down_m,
             latency_s: self.config.release_latency_s,
             horizon_s: 3.0,
@@ -353,6 +368,7 @@ impl Planner {
             // did over the window, or turn back.
             target_acceleration_cov_m2_s4: fit.acceleration_ned_m_s2
                 * fit.acceleration_ned_m_s2.transpose(),
+            target_turn_rate_sigma_rad_s: fit.turn.sigma_rad_s,
             // What the readings show of it, and what they cannot (an error they share).
             uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s.hypot(uav_v.sigma_m_s),
             height_sigma_m: c.height_sigma_m,

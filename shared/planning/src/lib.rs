@@ -7,4 +7,5 @@ pub mod bench;
 pub mod decision;
 mod line;
 pub mod target_fit;
+pub mod turn;
 pub mod uav_velocity;

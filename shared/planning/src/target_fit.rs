@@ -2,12 +2,16 @@
 //! accurately than the position (it is multiplied by the ~2 s fall). The fused track's own
 //! velocity comes from half a second of states (eq 13) and is noisy, so the planner fits a
 //! straight line to the primary track's positions over a longer window: the slope is the
-//! velocity, the residuals say how well it is known.
+//! velocity, the residuals say how well it is known. A turn bends the track too little over
+//! that window to see, so its rate comes from a longer one (`turn`), and the line's position
+//! and velocity are carried along the turn to now.
 
 use nalgebra::{Matrix3, Vector3};
+use trackdrop_ballistics::release::Target;
 use trackdrop_messages::Track;
 
 use crate::line::{Line, Window};
+use crate::turn::{turn_rate, TurnRate};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -15,12 +19,24 @@ pub struct Fit {
     pub velocity_ned_m_s: Vector3<f64>,
     pub position_cov_m2: Matrix3<f64>,
     pub velocity_cov_m2_s2: Matrix3<f64>,
-    /// The acceleration of a parabola through the same samples: what the straight line leaves
-    /// out when the target turns, weaves or speeds up (zero, give or take the noise, when it
-    /// does not).
+    /// The acceleration of a parabola through the same samples beyond the turn's: what the
+    /// prediction leaves out when the target weaves, speeds up or turns other than it did
+    /// (zero, give or take the noise, when it does not).
     pub acceleration_ned_m_s2: Vector3<f64>,
+    pub turn: TurnRate,
     /// Time the fitted samples span.
     pub span_s: f64,
+}
+
+impl Fit {
+    /// The target as eq 2, with the turn, predicts it from now.
+    pub fn target(&self) -> Target {
+        Target {
+            position_ned_m: self.position_ned_m,
+            velocity_ned_m_s: self.velocity_ned_m_s,
+            turn_rate_rad_s: self.turn.rate_rad_s,
+        }
+    }
 }
 
 pub struct TargetFit {
@@ -29,24 +45,32 @@ pub struct TargetFit {
     inflation: f64,
     track_id: Option<u32>,
     window: Window,
+    /// The turn rate's samples; none kept without a turn window (no turn modelled).
+    turn_window: Option<Window>,
 }
 
 impl TargetFit {
-    pub fn new(window_s: f64, inflation: f64) -> Self {
+    /// The line over `window_s`, the turn over `turn_window_s` (0: no turn modelled).
+    pub fn new(window_s: f64, turn_window_s: f64, inflation: f64) -> Self {
         Self {
             inflation,
             track_id: None,
             window: Window::new(window_s),
+            turn_window: (turn_window_s > 0.0).then(|| Window::new(turn_window_s)),
         }
     }
 
     pub fn push(&mut self, track: &Track) {
         if self.track_id != Some(track.id) {
             self.window.clear();
+            self.turn_window.iter_mut().for_each(Window::clear);
             self.track_id = Some(track.id);
         }
-        self.window
-            .push(track.last_update_ns, track.position_ned_m.into());
+        let position = track.position_ned_m.into();
+        self.window.push(track.last_update_ns, position);
+        if let Some(w) = &mut self.turn_window {
+            w.push(track.last_update_ns, position);
+        }
     }
 
     /// The line through the samples, evaluated at `now_ns`; `None` with fewer than 5 samples.
@@ -70,21 +94,35 @@ impl TargetFit {
             / (n - 2) as f64
             * self.inflation;
         let dt_now = line.since_mean_s(now_ns);
-        Some(Fit {
-            position_ned_m: line.at(now_ns),
+        let turn = self
+            .turn_window
+            .as_ref()
+            .map_or(TurnRate::NONE, |w| turn_rate(w.samples(), self.inflation));
+        // The line's slope is the velocity at the samples' mean time, where it passes
+        // closest to the track: from there along the turn.
+        let at_mean = Target {
+            position_ned_m: mean_p,
             velocity_ned_m_s: velocity,
+            turn_rate_rad_s: turn.rate_rad_s,
+        };
+        let centripetal = turn.rate_rad_s * Vector3::new(-velocity.y, velocity.x, 0.0);
+        Some(Fit {
+            position_ned_m: at_mean.at(dt_now),
+            velocity_ned_m_s: at_mean.velocity_at(dt_now),
             position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / stt),
             velocity_cov_m2_s2: residual / stt,
-            acceleration_ned_m_s2: self.acceleration(ts, mean_t),
+            acceleration_ned_m_s2: self.acceleration(ts, mean_t, centripetal),
+            turn,
             span_s: ts[n - 1] - ts[0],
         })
     }
 
     /// Least squares of `p(t) = p0 + v t + a t^2 / 2` over the samples (`ts` from the first,
-    /// centred on `mean_t`): its `a`, each axis debiased by the estimate's own variance (its
-    /// residuals', inflated as the line's are), so that on a straight track it is zero but for
-    /// the rare draw; zero if the times cannot tell a parabola.
-    fn acceleration(&self, ts: &[f64], mean_t: f64) -> Vector3<f64> {
+    /// centred on `mean_t`): its `a` beyond `modelled`, each axis debiased by the estimate's
+    /// own variance (its residuals', inflated as the line's are), so that on a track the
+    /// model follows it is zero but for the rare draw; zero if the times cannot tell a
+    /// parabola.
+    fn acceleration(&self, ts: &[f64], mean_t: f64, modelled: Vector3<f64>) -> Vector3<f64> {
         let rows: Vec<Vector3<f64>> = ts
             .iter()
             .map(|t| {
@@ -110,7 +148,7 @@ impl TargetFit {
             .sum::<Vector3<f64>>()
             / (n - 3) as f64
             * self.inflation;
-        let a = coefficients.row(2).transpose();
+        let a = coefficients.row(2).transpose() - modelled;
         a.zip_map(&(residual_var * inverse[(2, 2)]), |a, var| {
             a.signum() * (a * a - var).max(0.0).sqrt()
         })
@@ -132,7 +170,7 @@ mod tests {
 
     #[test]
     fn a_noisy_straight_line_gives_its_slope_and_an_honest_spread() {
-        let mut fit = TargetFit::new(3.0, 1.0);
+        let mut fit = TargetFit::new(3.0, 0.0, 1.0);
         // 2 m/s with a +-0.1 m zigzag at 15 Hz over 3 s.
         for k in 0..45 {
             let t = k as f64 / 15.0;
@@ -153,7 +191,8 @@ mod tests {
 
     #[test]
     fn a_parabola_gives_its_acceleration_and_a_line_none() {
-        let (mut curving, mut straight) = (TargetFit::new(3.0, 1.0), TargetFit::new(3.0, 1.0));
+        let (mut curving, mut straight) =
+            (TargetFit::new(3.0, 0.0, 1.0), TargetFit::new(3.0, 0.0, 1.0));
         for k in 0..45 {
             let t = k as f64 / 15.0;
             // x = 1 + 2 t + 0.4 t^2 / 2: 0.4 m/s^2 along north.
@@ -167,8 +206,52 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_turn_is_predicted_along_its_circle_where_the_line_runs_off_it() {
+        // The envelope's slow turn (1 m/s on a 20 m circle, turning left from east) at 15 Hz
+        // for 12 s, with a +-0.1 m zigzag; then where it will be 3.5 s on, as the release
+        // needs it (1.5 s of line lag, a 2 s fall).
+        let circle = |t: f64| {
+            let a = t / 20.0;
+            Vector3::new(20.0 * (1.0 - a.cos()), 20.0 * a.sin(), 0.0)
+        };
+        let (mut turning, mut straight) = (
+            TargetFit::new(3.0, 10.0, 1.0),
+            TargetFit::new(3.0, 0.0, 1.0),
+        );
+        for k in 0..180 {
+            let t = k as f64 / 15.0;
+            let wiggle = if k % 2 == 0 { 0.1 } else { -0.1 };
+            let p = circle(t) + Vector3::new(wiggle, wiggle, 0.0);
+            let track = Track {
+                id: 1,
+                position_ned_m: p.into(),
+                last_update_ns: (t * 1e9) as u64,
+                ..Default::default()
+            };
+            turning.push(&track);
+            straight.push(&track);
+        }
+        let now = 179.0 / 15.0;
+        let ahead = circle(now + 3.5);
+        let turning = turning.at((now * 1e9) as u64).unwrap();
+        assert!(
+            (turning.turn.rate_rad_s + 0.05).abs() < 0.003,
+            "{:?}",
+            turning.turn
+        );
+        let miss = (turning.target().at(3.5) - ahead).norm();
+        assert!(miss < 0.05, "{miss}");
+        // The straight line: 1 m/s x 0.05 rad/s x (1.5 + 3.5 s)^2 / 2, less the lever arm's
+        // variance, off the circle; and no turn drawn.
+        let straight = straight.at((now * 1e9) as u64).unwrap();
+        assert_eq!(straight.turn, TurnRate::NONE);
+        let miss = (straight.target().at(3.5) - ahead).norm();
+        assert!((0.45..0.7).contains(&miss), "{miss}");
+    }
+
+    #[test]
     fn a_new_track_starts_a_new_fit_and_few_samples_give_none() {
-        let mut fit = TargetFit::new(3.0, 1.0);
+        let mut fit = TargetFit::new(3.0, 0.0, 1.0);
         for k in 0..10 {
             fit.push(&track(1, k as f64 * 0.1, 0.0));
         }

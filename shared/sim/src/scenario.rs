@@ -342,6 +342,7 @@ fn oracle_says_now(world: &World, step_s: f64) -> bool {
         target: LinearTarget {
             position_ned_m: truth.target_ned_m,
             velocity_ned_m_s: truth.target_velocity_ned_m_s,
+            turn_rate_rad_s: 0.0,
         },
         ground_down_m: config.ground_down_m,
         latency_s: 0.0,

@@ -121,6 +121,7 @@ fn fit(scene: &Scene) -> crate::target_fit::Fit {
         position_cov_m2: nalgebra::Matrix3::zeros(),
         velocity_cov_m2_s2: nalgebra::Matrix3::zeros(),
         acceleration_ned_m_s2: nalgebra::Vector3::zeros(),
+        turn: crate::turn::TurnRate::NONE,
         span_s: 3.0,
     }
 }

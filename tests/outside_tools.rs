@@ -6,7 +6,9 @@
 //! the bridge's CAMERA_TRACKING_GEO_STATUS routed to it as ArduPilot routes; then the recorder's
 //! flight log, read by tests/peers/mcap_check.py (the mcap package, jsonschema and protobuf from
 //! PyPI), where every channel must have a schema that says something and every message must
-//! validate.
+//! validate. The engagement runs as the main job's (scripts/sil.sh) does, authorized from the
+//! ground by `trackdrop authorize` until the payload lands, so that the log is a main job's: its
+//! release and its predicted impact too.
 
 use std::process::{Command, Stdio};
 
@@ -71,8 +73,18 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
         .unwrap();
     let mut stack = Running::spawn(
         Command::new(bin("trackdrop"))
-            .args(["run", "--duration-s", "90"])
+            .args(["run", "--duration-s", "120"])
             .arg(&deploy),
+    );
+    // The operator of the main job: authorizes the confirmed track, and follows it to the drop.
+    let mut operator = Running::spawn(
+        Command::new(bin("trackdrop"))
+            .args(["authorize", "--track", "auto", "--wait-impact", "--follow"])
+            .args(["--timeout-s", "100", "--key"])
+            .arg(demo_operator_key())
+            .args(["--connect", &format!("tcp/127.0.0.1:{zenoh}")])
+            .args(["--vehicle", &vehicle])
+            .stdout(Stdio::piped()),
     );
     let client = Command::new(python())
         .arg(peer_script("schema_client.py"))
@@ -139,6 +151,13 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
     // From the bridge (the companion's component), not from the simulated autopilot.
     assert_ne!(geo["src"][1], 1, "{geo}");
 
+    // The drop, as the ground saw it.
+    let landed = operator.wait_exit(std::time::Duration::from_secs(110));
+    let mut seen = String::new();
+    std::io::Read::read_to_string(operator.child.stdout.as_mut().unwrap(), &mut seen).unwrap();
+    assert!(landed.is_some_and(|s| s.success()), "no drop: {seen}");
+    assert!(seen.contains("MISS DISTANCE"), "{seen}");
+
     // Stopped as an operator stops it, so that the recorder closes its log.
     stack.signal(libc::SIGTERM);
     assert!(stack.wait_exit(GIVE_UP).is_some(), "the stack did not stop");
@@ -154,6 +173,7 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
         "autopilot/uav_state",
         "fusion/tracks",
         "planner/release_plan",
+        "planner/release_command",
         "camera/frame",
     ] {
         assert!(
@@ -165,8 +185,14 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
     // Foxglove's well-known channels beside them: the map's UAV, the frame tree, the scene.
     for topic in [
         "foxglove/uav",
+        "foxglove/target",
+        "foxglove/impact",
         "foxglove/tf",
+        "foxglove/target_ellipse",
+        "foxglove/impact_cep",
         "foxglove/geofence",
+        "foxglove/camera_calibration",
+        "foxglove/detections",
         "foxglove/log",
     ] {
         assert_eq!(
@@ -176,6 +202,14 @@ fn a_live_sil_and_its_flight_log_are_read_by_outside_tools_with_nothing_but_what
         assert!(channels[topic]["messages"].as_u64() > Some(0), "{topic}");
     }
     assert_eq!(channels["foxglove/uav"]["schema"], "foxglove.LocationFix");
+    assert_eq!(
+        channels["foxglove/impact"]["schema"],
+        "foxglove.LocationFix"
+    );
+    assert_eq!(
+        channels["foxglove/impact_cep"]["schema"],
+        "foxglove.SceneUpdate"
+    );
     assert_eq!(
         channels["foxglove/tf"]["schema"],
         "foxglove.FrameTransforms"

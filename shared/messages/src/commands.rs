@@ -104,6 +104,8 @@ pub struct ReleasePlan {
     pub track_id: u32,
     pub state: PlannerState,
     pub refusal: RefusalReason,
+    /// Where the payload leaves and lands if released as planned; NaN while no release point
+    /// is within the hit radius.
     pub release_point_ned_m: [f64; 3],
     pub predicted_impact_ned_m: [f64; 3],
     /// Distance between predicted impact and predicted target position at impact time.

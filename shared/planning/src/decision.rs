@@ -416,6 +416,8 @@ impl Planner {
             } else {
                 PlannerState::Idle
             },
+            release_point_ned_m: [f64::NAN; 3],
+            predicted_impact_ned_m: [f64::NAN; 3],
             predicted_miss_m: f64::NAN,
             time_to_release_s: f64::NAN,
             predicted_cep_m: f64::NAN,

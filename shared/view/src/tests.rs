@@ -131,6 +131,13 @@ fn the_impact_and_its_cep_are_drawn_only_once_the_planner_plans() {
         ..Default::default()
     };
     assert!(view.take(&idle, 2).is_empty());
+    // Approaching with no release point in reach yet: nowhere to draw, not the origin.
+    let out_of_reach = ReleasePlan {
+        track_id: 3,
+        state: PlannerState::Approaching,
+        ..idle
+    };
+    assert!(view.take(&out_of_reach, 2).is_empty());
     let plan = ReleasePlan {
         track_id: 3,
         state: PlannerState::Approaching,

@@ -199,6 +199,11 @@ fn a_release_planned_to_miss_by_more_than_the_hit_radius_is_not_made() {
             ..Default::default()
         });
         let (plans, releases) = fly(&mut planner, &authorized(), 15.0, None);
+        // A plan says where it lands only with a release point in reach.
+        for p in &plans {
+            let in_reach = p.predicted_miss_m <= 0.35;
+            assert_eq!(p.predicted_impact_ned_m[0].is_finite(), in_reach, "{p:?}");
+        }
         let closest = plans
             .iter()
             .map(|p| p.predicted_miss_m)

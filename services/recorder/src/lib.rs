@@ -122,17 +122,18 @@ impl<M: Message, S: Subscriber<M>> Tap for (TapOf<S>, std::marker::PhantomData<M
             let now = unix_ns();
             log.message(name, now, &message).map_err(failed)?;
             for update in view.take(&message, now) {
-                let schema = update.shown.schema();
-                let channel = ChannelSchema {
+                // Built for a channel's first message only: a descriptor set is kilobytes.
+                let schema = (!log.has_channel(update.topic)).then(|| update.shown.schema());
+                let channel = schema.as_ref().map(|schema| ChannelSchema {
                     name: &schema.name,
                     encoding: &schema.encoding,
                     data: &schema.data,
                     message_encoding: "protobuf",
-                };
+                });
                 let published = message.header().stamp_ns;
                 log.foreign(
                     update.topic,
-                    &channel,
+                    channel.as_ref(),
                     now,
                     published,
                     &update.shown.encode(),

@@ -42,6 +42,8 @@ pub enum RecordError {
     NotMcap,
     #[error(transparent)]
     Schema(#[from] trackdrop_schema::SchemaError),
+    #[error("the first message on {topic} came without its schema")]
+    NoSchema { topic: String },
     #[error("cannot encode a {type_name} as JSON: {source}")]
     Encode {
         type_name: &'static str,

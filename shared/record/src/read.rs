@@ -294,6 +294,31 @@ mod tests {
     }
 
     #[test]
+    fn a_foreign_channel_takes_its_schema_once_and_refuses_a_first_message_without_it() {
+        let mut log = LogWriter::new(Cursor::new(Vec::new()), 4096).unwrap();
+        let schema = crate::ChannelSchema {
+            name: "foxglove.Log",
+            encoding: "protobuf",
+            data: b"descriptor",
+            message_encoding: "protobuf",
+        };
+        let refused = log.foreign("foxglove/log", None, 1, 1, b"a");
+        assert!(
+            matches!(refused, Err(RecordError::NoSchema { .. })),
+            "{refused:?}"
+        );
+        assert!(!log.has_channel("foxglove/log"));
+        log.foreign("foxglove/log", Some(&schema), 2, 2, b"b")
+            .unwrap();
+        assert!(log.has_channel("foxglove/log"));
+        log.foreign("foxglove/log", None, 3, 3, b"c").unwrap();
+        let (summary, seen) = read_all(log.finish().unwrap().into_inner());
+        assert_eq!(summary.messages, 2);
+        let data: Vec<&[u8]> = seen.iter().map(|r| r.3.as_slice()).collect();
+        assert_eq!(data, [b"b", b"c"]);
+    }
+
+    #[test]
     fn a_log_cut_short_by_a_crash_reads_up_to_its_last_flushed_chunk() {
         let whole = write_log(2_000, false);
         let (summary, seen) = read_all(whole.clone());

@@ -142,21 +142,33 @@ impl<W: Write + Seek> LogWriter<W> {
         Ok(id)
     }
 
+    /// Whether `topic` has its channel: a foreign message's schema is needed only before.
+    pub fn has_channel(&self, topic: &str) -> bool {
+        self.channels.contains_key(topic)
+    }
+
     /// A message of another schema than trackdrop's own (Foxglove's well-known ones, in
     /// protobuf), published at `publish_time_ns` on the stack's clock as the message it was
-    /// made from: its channel is added with `schema` on its first message.
+    /// made from: its channel is added with `schema` on its first message, which must have one
+    /// (see `has_channel`).
     pub fn foreign(
         &mut self,
         topic: &str,
-        schema: &ChannelSchema,
+        schema: Option<&ChannelSchema>,
         log_time_ns: u64,
         publish_time_ns: u64,
         data: &[u8],
     ) -> Result<(), RecordError> {
-        if !self.channels.contains_key(topic) {
-            self.add_channel(topic, schema)?;
-        }
-        self.write(topic, schema.name, None, log_time_ns, publish_time_ns, data)
+        let channel_id = match (self.channels.get(topic), schema) {
+            (Some((id, _)), _) => *id,
+            (None, Some(schema)) => self.add_channel(topic, schema)?,
+            (None, None) => {
+                return Err(RecordError::NoSchema {
+                    topic: topic.to_owned(),
+                })
+            }
+        };
+        self.write_on(channel_id, topic, log_time_ns, publish_time_ns, data)
     }
 
     fn write(
@@ -169,6 +181,17 @@ impl<W: Write + Seek> LogWriter<W> {
         data: &[u8],
     ) -> Result<(), RecordError> {
         let channel_id = self.channel(topic, schema_name, schema)?;
+        self.write_on(channel_id, topic, log_time_ns, publish_time_ns, data)
+    }
+
+    fn write_on(
+        &mut self,
+        channel_id: u16,
+        topic: &str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
         let sequence = self.channels.get_mut(topic).map_or(0, |(_, next)| {
             *next = next.wrapping_add(1);
             *next - 1

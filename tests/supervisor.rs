@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 use crate::common::*;
 use trackdrop_bus::ipc::IpcBus;
 use trackdrop_bus::{recv_timeout, Subscriber, Transport};
-use trackdrop_messages::{topics, EventKind, Health, Heartbeat, ServiceEvent, SupervisedState};
+use trackdrop_messages::{
+    topics, EventKind, Health, Heartbeat, LogLevel, LogLine, ServiceEvent, SupervisedState,
+};
 
 const SERVICES: &str = r#"
 [[service]]
@@ -86,6 +88,7 @@ fn a_sigkilled_service_is_back_and_beating() {
     let mut vehicle = Vehicle::new("sigkill", FAST);
     let mut events = vehicle.bus.subscriber(topics::SERVICE_EVENT).unwrap();
     let mut beats = vehicle.bus.subscriber(topics::HEARTBEAT).unwrap();
+    let mut log = vehicle.bus.subscriber(topics::LOG).unwrap();
     let _supervisor = vehicle.start();
     let health = vehicle
         .all_running(GIVE_UP)
@@ -133,6 +136,18 @@ fn a_sigkilled_service_is_back_and_beating() {
         pid_of(&health, "ticker"),
         pid_of(&vehicle.all_running(GIVE_UP).unwrap(), "ticker")
     );
+    // The supervisor's own account of it, on the bus with the services' lines (the flight log
+    // and the ground show them): the exit it saw, at warning level.
+    let said = wait_for(GIVE_UP, || {
+        let line: LogLine =
+            recv_timeout(&vehicle.bus, &mut log, Duration::from_millis(20)).unwrap()?;
+        let message = line.message.as_str().to_owned();
+        (line.header.source.as_str() == "supervisor" && message.contains("service exited"))
+            .then_some((line.level, message))
+    })
+    .expect("no line from the supervisor on the bus");
+    assert_eq!(said.0, LogLevel::Warn, "{said:?}");
+    assert!(said.1.contains("service=echo"), "{said:?}");
 }
 
 #[test]

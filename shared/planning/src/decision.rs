@@ -407,9 +407,8 @@ impl Planner {
         })
     }
 
-    /// One planning step.
-    pub fn step(&mut self, inputs: &Inputs, authorizer: &Authorizer) -> Decision {
-        let c = &self.config;
+    /// A plan of nothing solved yet: every figure NaN until the step finds it.
+    fn unsolved(&self, now_ns: u64) -> ReleasePlan {
         let mut plan = ReleasePlan {
             state: if self.released {
                 PlannerState::Released
@@ -423,7 +422,14 @@ impl Planner {
             predicted_cep_m: f64::NAN,
             ..Default::default()
         };
-        plan.header.stamp_ns = inputs.now_ns;
+        plan.header.stamp_ns = now_ns;
+        plan
+    }
+
+    /// One planning step.
+    pub fn step(&mut self, inputs: &Inputs, authorizer: &Authorizer) -> Decision {
+        let c = &self.config;
+        let mut plan = self.unsolved(inputs.now_ns);
         self.plans += 1;
         let fresh =
             |stamp: u64, max_s: f64| inputs.now_ns.saturating_sub(stamp) as f64 * 1e-9 <= max_s;

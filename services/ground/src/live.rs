@@ -92,21 +92,21 @@ pub struct LiveVehicle {
     live: Arc<Live>,
     prefix: String,
     view: View,
-    /// Whether the view has the vehicle's setup, and when it was last asked for.
+    /// Whether the view has had the vehicle's setup, and when it was last asked for.
     configured: bool,
     asked: Option<std::time::Instant>,
 }
 
 impl LiveVehicle {
-    /// Asks the vehicle's gateway, at most every 2 s until it answers (it may start after the
-    /// router the station reached), what it says of its configs (the geofence, the camera);
-    /// until then the vehicle is drawn without them.
+    /// Asks the vehicle's gateway what it says of its configs (the geofence, the camera):
+    /// every 2 s until it answers (it may start after the router the station reached), and
+    /// every 30 s after, so that a vehicle restarted on another deploy is drawn with its own.
+    /// Until the first answer the vehicle is drawn without them; a changed one starts the view
+    /// afresh.
     pub fn ask_setup(&mut self, bus: &trackdrop_bus::zenoh::ZenohBus) {
         let now = std::time::Instant::now();
-        let asked_lately = self
-            .asked
-            .is_some_and(|at| now - at < std::time::Duration::from_secs(2));
-        if self.configured || asked_lately {
+        let every = std::time::Duration::from_secs(if self.configured { 30 } else { 2 });
+        if self.asked.is_some_and(|at| now - at < every) {
             return;
         }
         self.asked = Some(now);
@@ -123,7 +123,9 @@ impl LiveVehicle {
         };
         match setup {
             Ok(setup) => {
-                self.view = View::of(&setup);
+                if !self.configured || *self.view.setup() != setup {
+                    self.view = View::of(&setup);
+                }
                 self.configured = true;
             }
             Err(why) => {

@@ -153,6 +153,11 @@ pub struct View {
 }
 
 impl View {
+    /// What the view was made of.
+    pub fn setup(&self) -> &VehicleSetup {
+        &self.setup
+    }
+
     /// A view of the vehicle `setup` describes (without one, `View::default()`: no geofence,
     /// an ideal camera's frame on a square mount).
     pub fn of(setup: &VehicleSetup) -> Self {

@@ -13,6 +13,11 @@ use trackdrop_ballistics::release::arc;
 /// No turn faster than this is looked for (5 m/s on a 10 m circle), nor said to be less known.
 pub const MAX_TURN_RATE_RAD_S: f64 = 0.5;
 
+/// Slower than this, a target's heading is its track's wander: no turn is fitted. (A stopped
+/// target's track drifts at 0.05-0.1 m/s, and the rate its curvature gives is that drift's,
+/// which the approach would fly at the vehicle's speed.)
+pub const MIN_TURN_SPEED_M_S: f64 = 0.5;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TurnRate {
     /// Positive turns north toward east (to the right), as `Target::turn_rate_rad_s`; the
@@ -92,7 +97,7 @@ impl Samples {
 
     /// The rate a parabola's acceleration across its velocity gives, at the newest sample:
     /// where the search starts. `None` if the times cannot tell a parabola or the target
-    /// hardly moves.
+    /// moves slower than `MIN_TURN_SPEED_M_S`.
     fn parabola_turn_rate(&self) -> Option<f64> {
         let rows = self.ts.iter().map(|&t| Vector3::new(1.0, t, 0.5 * t * t));
         let normal: Matrix3<f64> = rows.clone().map(|r| r * r.transpose()).sum();
@@ -101,7 +106,7 @@ impl Samples {
         let c = inverse * moments;
         let (v, a) = (c.row(1).transpose(), c.row(2).transpose());
         let speed2 = v.norm_squared();
-        (speed2 > 0.01).then(|| {
+        (speed2 > MIN_TURN_SPEED_M_S.powi(2)).then(|| {
             ((v.x * a.y - v.y * a.x) / speed2).clamp(-MAX_TURN_RATE_RAD_S, MAX_TURN_RATE_RAD_S)
         })
     }
@@ -181,6 +186,8 @@ mod tests {
         assert!(straight.rate_rad_s.abs() < 0.002, "{straight:?}");
         assert!(straight.sigma_rad_s < 0.005, "{straight:?}");
         assert_eq!(turn_rate(&track(0.0, 0.0, 0.2), 1.0), TurnRate::NONE);
+        // A stopped target's track drifting at 0.1 m/s on a curve: its drift, not a turn.
+        assert_eq!(turn_rate(&track(0.1, 0.3, 0.0), 1.0), TurnRate::NONE);
         let few: VecDeque<_> = track(1.0, 0.05, 0.0).into_iter().take(5).collect();
         assert_eq!(turn_rate(&few, 1.0), TurnRate::NONE);
     }

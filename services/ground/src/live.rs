@@ -7,8 +7,10 @@
 use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};
+use trackdrop_bus::zenoh::{Answer, Asked, ZenohBus};
 use trackdrop_messages::{wire, Message};
 use trackdrop_view::{Shown, VehicleSetup, View};
 
@@ -55,6 +57,7 @@ impl Live {
             view: View::default(),
             configured: false,
             asked: None,
+            pending: None,
         }
     }
 
@@ -92,44 +95,53 @@ pub struct LiveVehicle {
     live: Arc<Live>,
     prefix: String,
     view: View,
-    /// Whether the view has had the vehicle's setup, and when it was last asked for.
+    /// Whether the view has had the vehicle's setup, when it was last asked for, and the
+    /// question still on its way.
     configured: bool,
-    asked: Option<std::time::Instant>,
+    asked: Option<Instant>,
+    pending: Option<Asked>,
 }
 
 impl LiveVehicle {
     /// Asks the vehicle's gateway what it says of its configs (the geofence, the camera):
     /// every 2 s until it answers (it may start after the router the station reached), and
     /// every 30 s after, so that a vehicle restarted on another deploy is drawn with its own.
+    /// Never waits for the answer, which a later call picks up: the station's loop goes on.
     /// Until the first answer the vehicle is drawn without them; a changed one starts the view
     /// afresh.
-    pub fn ask_setup(&mut self, bus: &trackdrop_bus::zenoh::ZenohBus) {
-        let now = std::time::Instant::now();
-        let every = std::time::Duration::from_secs(if self.configured { 30 } else { 2 });
+    pub fn ask_setup(&mut self, bus: &ZenohBus) {
+        if let Some(pending) = &self.pending {
+            match pending.answer() {
+                Answer::Waiting => return,
+                Answer::Answered(json) => self.configure(&json),
+                Answer::Unanswered => {
+                    tracing::debug!(prefix = %self.prefix, "no geofence nor camera yet");
+                }
+            }
+            self.pending = None;
+        }
+        let now = Instant::now();
+        let every = Duration::from_secs(if self.configured { 30 } else { 2 });
         if self.asked.is_some_and(|at| now - at < every) {
             return;
         }
         self.asked = Some(now);
-        let answer = bus.query(
-            trackdrop_view::SETUP_KEY,
-            std::time::Duration::from_millis(500),
-        );
-        let setup = match answer {
-            Ok(Some(json)) => {
-                serde_json::from_slice::<VehicleSetup>(&json).map_err(|e| e.to_string())
-            }
-            Ok(None) => Err("no answer".to_owned()),
-            Err(e) => Err(e.to_string()),
-        };
-        match setup {
+        match bus.ask(trackdrop_view::SETUP_KEY, Duration::from_millis(500)) {
+            Ok(asked) => self.pending = Some(asked),
+            Err(e) => tracing::debug!(prefix = %self.prefix, error = %e, "cannot ask the setup"),
+        }
+    }
+
+    fn configure(&mut self, json: &[u8]) {
+        match serde_json::from_slice::<VehicleSetup>(json) {
             Ok(setup) => {
                 if !self.configured || *self.view.setup() != setup {
                     self.view = View::of(&setup);
                 }
                 self.configured = true;
             }
-            Err(why) => {
-                tracing::debug!(prefix = %self.prefix, why, "no geofence nor camera yet")
+            Err(e) => {
+                tracing::warn!(prefix = %self.prefix, error = %e, "a setup that does not read")
             }
         }
     }

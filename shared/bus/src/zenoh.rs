@@ -100,12 +100,10 @@ impl ZenohBus {
             })?;
         Ok(Served(queryable))
     }
-}
 
-impl ZenohBus {
-    /// The first answer to a query on `trackdrop/<vehicle>/<name>` (what another process
-    /// [`serve`](Self::serve)s there) within `timeout`; `None` if nobody answered.
-    pub fn query(&self, name: &str, timeout: Duration) -> Result<Option<Vec<u8>>, OpenError> {
+    /// Asks `trackdrop/<vehicle>/<name>` (what another process [`serve`](Self::serve)s there)
+    /// for at most `timeout`, without waiting: the answer is [`Asked::answer`]'s.
+    pub fn ask(&self, name: &str, timeout: Duration) -> Result<Asked, OpenError> {
         let key = topic_key(&self.vehicle, name);
         let replies = self
             .session
@@ -116,12 +114,39 @@ impl ZenohBus {
                 topic: key,
                 reason: e.to_string(),
             })?;
-        while let Ok(reply) = replies.recv() {
-            if let Ok(sample) = reply.result() {
-                return Ok(Some(sample.payload().to_bytes().into_owned()));
+        Ok(Asked(replies))
+    }
+}
+
+/// A question on its way (see [`ZenohBus::ask`]).
+pub struct Asked(zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>);
+
+/// Where a question stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Answer {
+    /// No answer yet, and time left for one.
+    Waiting,
+    /// The first answer's body.
+    Answered(Vec<u8>),
+    /// Over without an answer: nobody serves the key, or it did not answer in time.
+    Unanswered,
+}
+
+impl Asked {
+    /// The first answer if one has come, without waiting for it.
+    pub fn answer(&self) -> Answer {
+        loop {
+            match self.0.try_recv() {
+                Ok(Some(reply)) => {
+                    if let Ok(sample) = reply.result() {
+                        return Answer::Answered(sample.payload().to_bytes().into_owned());
+                    }
+                }
+                Ok(None) => return Answer::Waiting,
+                // Every reply is in once the query is done: its channel closes.
+                Err(_) => return Answer::Unanswered,
             }
         }
-        Ok(None)
     }
 }
 

@@ -47,6 +47,8 @@ pub struct TargetFit {
     window: Window,
     /// The turn rate's samples; none kept without a turn window (no turn modelled).
     turn_window: Option<Window>,
+    /// The turn those samples give, fitted as each comes (the planner asks more often).
+    turn: TurnRate,
 }
 
 impl TargetFit {
@@ -57,6 +59,7 @@ impl TargetFit {
             track_id: None,
             window: Window::new(window_s),
             turn_window: (turn_window_s > 0.0).then(|| Window::new(turn_window_s)),
+            turn: TurnRate::NONE,
         }
     }
 
@@ -69,7 +72,13 @@ impl TargetFit {
         let position = track.position_ned_m.into();
         self.window.push(track.last_update_ns, position);
         if let Some(w) = &mut self.turn_window {
+            let newest = |w: &Window| w.samples().back().map(|(t, _)| *t);
+            let before = newest(w);
             w.push(track.last_update_ns, position);
+            // The same sample again (the planner sees each track many times) changes nothing.
+            if newest(w) != before {
+                self.turn = turn_rate(w.samples(), self.inflation);
+            }
         }
     }
 
@@ -94,10 +103,7 @@ impl TargetFit {
             / (n - 2) as f64
             * self.inflation;
         let dt_now = line.since_mean_s(now_ns);
-        let turn = self
-            .turn_window
-            .as_ref()
-            .map_or(TurnRate::NONE, |w| turn_rate(w.samples(), self.inflation));
+        let turn = self.turn;
         // The line's slope is the velocity at the samples' mean time, where it passes
         // closest to the track: from there along the turn.
         let at_mean = Target {

@@ -16,6 +16,7 @@ use trackdrop_messages::{
 };
 
 use crate::target_fit::{Fit, TargetFit};
+use crate::turn::Noise;
 use crate::uav_velocity::{Estimate, UavVelocity};
 use trackdrop_authorization::Authorizer;
 
@@ -220,10 +221,10 @@ fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     inside
 }
 
-/// Approach: onto the line the target moves along where a payload let go now would meet it,
-/// upwind of it by the wind's `drift_m` of the payload, behind it, closing at the configured
-/// speed, at the release height. Closer than the payload's throw (or past the target), it
-/// falls back first, for a new pass.
+/// Approach: from behind the target, closing on it at the configured speed, at the release
+/// height, flown straight at where it will be when a payload let go at the end of that
+/// closing lands (upwind of it by the wind's `drift_m` of the payload). Closer than the
+/// payload's throw (or past the target), it falls back first, for a new pass.
 pub(crate) fn approach(
     c: &PlannerConfig,
     repositioning: &mut bool,
@@ -235,18 +236,14 @@ pub(crate) fn approach(
     // In vacuum the payload keeps the UAV's velocity, so relative to the target it travels
     // (closing speed x fall time): the gap at the release.
     let fall_s = (2.0 * c.release_height_m / trackdrop_ballistics::STANDARD_GRAVITY_M_S2).sqrt();
-    let lead_s = fall_s + c.release_latency_s;
-    // Where the target will be when such a payload lands, and how it moves there: without a
-    // turn, on its line now.
     let target = fit.target();
-    let (ahead, v_ahead) = (target.at(lead_s), target.velocity_at(lead_s));
     let to_target = (fit.position_ned_m - uav_p).xy();
-    let along = v_ahead
+    let along = fit
+        .velocity_ned_m_s
         .xy()
         .try_normalize(0.3)
         .or_else(|| to_target.try_normalize(1e-3))
         .unwrap_or(Vector2::x());
-    let right = Vector2::new(-along.y, along.x);
     let gap = to_target.dot(&along);
     let throw_m = c.closing_speed_m_s * fall_s;
     if gap < throw_m - 2.0 {
@@ -254,21 +251,27 @@ pub(crate) fn approach(
     } else if gap > throw_m + 10.0 {
         *repositioning = false;
     }
-    let closing = if *repositioning {
-        -c.closing_speed_m_s
+    let mut horizontal = if *repositioning {
+        // Back along the target's line, kept on it, until the gap allows a pass.
+        let behind = target.velocity_ned_m_s.xy() - along * c.closing_speed_m_s;
+        let off_line = to_target - along * gap;
+        behind + off_line * c.lateral_gain_per_s
     } else {
-        c.closing_speed_m_s
+        // Closing at the closing speed, the release comes when the gap is down to the throw,
+        // and the payload lands a fall after it: `gap / closing` from now, and the latency.
+        // Flown straight at where the target will be then, the vehicle's velocity at the
+        // release carries the payload there, and eq 3's straight-flight prediction of the
+        // release is the flight itself. A turning target's aim point stays put as the time to
+        // it runs down, so the line holds through a turn (a vehicle flying the target's turn
+        // instead gives its payload the turn's sideways velocity, `rate x throw`, and lands it
+        // outside the turn). The time is not held to a fall: drag shortens the throw, so the
+        // release comes a little inside it, and the velocity must not change there. Less than
+        // half a fall away the vehicle is past any release (it falls back before); the bound
+        // only keeps the division finite.
+        let to_impact_s = (gap / c.closing_speed_m_s).max(0.5 * fall_s) + c.release_latency_s;
+        let aim = target.at(to_impact_s).xy() - drift_m;
+        (aim - uav_p.xy()) / to_impact_s
     };
-    let mut feedforward = v_ahead.xy() + along * closing;
-    // Turning with the target, the vehicle's velocity turns, and swings the impact (a fall
-    // ahead of it) toward the inside of the turn at `rate x lead x speed`: flown that much
-    // toward the outside, the impact keeps to the target's line.
-    feedforward -= right * (fit.turn.rate_rad_s * lead_s * feedforward.norm());
-    // Across the line, the impact of a payload let go now at that velocity from where the
-    // target will be; along it, the release's timing takes it up.
-    let miss = ahead.xy() - drift_m - (uav_p.xy() + feedforward * lead_s);
-    let lateral = miss - along * miss.dot(&along);
-    let mut horizontal = feedforward + lateral * c.lateral_gain_per_s;
     if horizontal.norm() > c.max_speed_m_s {
         horizontal *= c.max_speed_m_s / horizontal.norm();
     }
@@ -296,7 +299,10 @@ impl Planner {
             fit: TargetFit::new(
                 config.fit_window_s,
                 config.turn_window_s,
-                config.fit_variance_inflation,
+                Noise {
+                    inflation: config.fit_variance_inflation,
+                    height_sigma_m: config.height_sigma_m,
+                },
             ),
             uav_velocity: UavVelocity::new(config.uav_velocity_window_s),
             takeover: Takeover::default(),
@@ -472,7 +478,11 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, None);
         }
-        self.fit.push(track);
+        let uav_p = Vector3::from(uav.position_ned_m);
+        // Below a metre the line of sight is no guide to the track's error (nor is the track).
+        let height = (c.ground_down_m - uav_p.z).max(1.0);
+        let sight_per_height = (Vector3::from(track.position_ned_m) - uav_p).xy() / height;
+        self.fit.push(track, sight_per_height);
         // A young track's velocity is not known well enough to steer, let alone release, by.
         let Some(fit) = self
             .fit

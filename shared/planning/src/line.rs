@@ -6,12 +6,12 @@ use std::collections::VecDeque;
 use nalgebra::Vector3;
 
 /// The samples of the last `span`, oldest first, each stamped (ns).
-pub(crate) struct Window {
+pub(crate) struct Window<T = Vector3<f64>> {
     span_ns: u64,
-    samples: VecDeque<(u64, Vector3<f64>)>,
+    samples: VecDeque<(u64, T)>,
 }
 
-impl Window {
+impl<T> Window<T> {
     pub fn new(span_s: f64) -> Self {
         Self {
             span_ns: (span_s.max(0.0) * 1e9) as u64,
@@ -21,7 +21,7 @@ impl Window {
 
     /// Takes a sample newer than the newest (the same one seen again, or an older one, adds
     /// nothing) and forgets those more than the span older than it.
-    pub fn push(&mut self, stamp_ns: u64, value: Vector3<f64>) {
+    pub fn push(&mut self, stamp_ns: u64, value: T) {
         if self.samples.back().is_some_and(|(t, _)| *t >= stamp_ns) {
             return;
         }
@@ -39,7 +39,7 @@ impl Window {
         self.samples.clear();
     }
 
-    pub fn samples(&self) -> &VecDeque<(u64, Vector3<f64>)> {
+    pub fn samples(&self) -> &VecDeque<(u64, T)> {
         &self.samples
     }
 }

@@ -6,12 +6,12 @@
 //! that window to see, so its rate comes from a longer one (`turn`), and the line's position
 //! and velocity are carried along the turn to now.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use trackdrop_ballistics::release::Target;
 use trackdrop_messages::Track;
 
 use crate::line::{Line, Window};
-use crate::turn::{turn_rate, TurnRate};
+use crate::turn::{turn_rate, Noise, Sighting, TurnRate};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -41,21 +41,21 @@ impl Fit {
 
 pub struct TargetFit {
     /// Filtered positions are correlated from sample to sample, so the textbook variance of a
-    /// fit to them is too small; this scales it up.
-    inflation: f64,
+    /// fit to them is too small; `noise.inflation` scales it up.
+    noise: Noise,
     track_id: Option<u32>,
     window: Window,
     /// The turn rate's samples; none kept without a turn window (no turn modelled).
-    turn_window: Option<Window>,
+    turn_window: Option<Window<Sighting>>,
     /// The turn those samples give, fitted as each comes (the planner asks more often).
     turn: TurnRate,
 }
 
 impl TargetFit {
     /// The line over `window_s`, the turn over `turn_window_s` (0: no turn modelled).
-    pub fn new(window_s: f64, turn_window_s: f64, inflation: f64) -> Self {
+    pub fn new(window_s: f64, turn_window_s: f64, noise: Noise) -> Self {
         Self {
-            inflation,
+            noise,
             track_id: None,
             window: Window::new(window_s),
             turn_window: (turn_window_s > 0.0).then(|| Window::new(turn_window_s)),
@@ -63,7 +63,9 @@ impl TargetFit {
         }
     }
 
-    pub fn push(&mut self, track: &Track) {
+    /// A track sample, with the UAV's horizontal offset to it over its height above the
+    /// ground when it was seen (see `Sighting`).
+    pub fn push(&mut self, track: &Track, sight_per_height: Vector2<f64>) {
         if self.track_id != Some(track.id) {
             self.window.clear();
             self.turn_window.iter_mut().for_each(Window::clear);
@@ -72,12 +74,16 @@ impl TargetFit {
         let position = track.position_ned_m.into();
         self.window.push(track.last_update_ns, position);
         if let Some(w) = &mut self.turn_window {
-            let newest = |w: &Window| w.samples().back().map(|(t, _)| *t);
+            let newest = |w: &Window<Sighting>| w.samples().back().map(|(t, _)| *t);
             let before = newest(w);
-            w.push(track.last_update_ns, position);
+            let sighting = Sighting {
+                position_ned_m: position,
+                sight_per_height,
+            };
+            w.push(track.last_update_ns, sighting);
             // The same sample again (the planner sees each track many times) changes nothing.
             if newest(w) != before {
-                self.turn = turn_rate(w.samples(), self.inflation);
+                self.turn = turn_rate(w.samples(), self.noise);
             }
         }
     }
@@ -101,7 +107,7 @@ impl TargetFit {
             })
             .sum::<Matrix3<f64>>()
             / (n - 2) as f64
-            * self.inflation;
+            * self.noise.inflation;
         let dt_now = line.since_mean_s(now_ns);
         let turn = self.turn;
         // The line's slope is the velocity at the samples' mean time, where it passes
@@ -153,7 +159,7 @@ impl TargetFit {
             .map(|(r, (_, p))| (p - coefficients.transpose() * r).map(|e| e * e))
             .sum::<Vector3<f64>>()
             / (n - 3) as f64
-            * self.inflation;
+            * self.noise.inflation;
         let a = coefficients.row(2).transpose() - modelled;
         a.zip_map(&(residual_var * inverse[(2, 2)]), |a, var| {
             a.signum() * (a * a - var).max(0.0).sqrt()
@@ -164,6 +170,12 @@ impl TargetFit {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The line fit's noise as the tests take it: uninflated, the height known.
+    const EXACT: Noise = Noise {
+        inflation: 1.0,
+        height_sigma_m: 0.0,
+    };
 
     fn track(id: u32, t: f64, x: f64) -> Track {
         Track {
@@ -176,11 +188,14 @@ mod tests {
 
     #[test]
     fn a_noisy_straight_line_gives_its_slope_and_an_honest_spread() {
-        let mut fit = TargetFit::new(3.0, 0.0, 1.0);
+        let mut fit = TargetFit::new(3.0, 0.0, EXACT);
         // 2 m/s with a +-0.1 m zigzag at 15 Hz over 3 s.
         for k in 0..45 {
             let t = k as f64 / 15.0;
-            fit.push(&track(1, t, 2.0 * t + if k % 2 == 0 { 0.1 } else { -0.1 }));
+            fit.push(
+                &track(1, t, 2.0 * t + if k % 2 == 0 { 0.1 } else { -0.1 }),
+                Vector2::zeros(),
+            );
         }
         let f = fit.at((2.9333 * 1e9) as u64).unwrap();
         assert!(
@@ -197,13 +212,15 @@ mod tests {
 
     #[test]
     fn a_parabola_gives_its_acceleration_and_a_line_none() {
-        let (mut curving, mut straight) =
-            (TargetFit::new(3.0, 0.0, 1.0), TargetFit::new(3.0, 0.0, 1.0));
+        let (mut curving, mut straight) = (
+            TargetFit::new(3.0, 0.0, EXACT),
+            TargetFit::new(3.0, 0.0, EXACT),
+        );
         for k in 0..45 {
             let t = k as f64 / 15.0;
             // x = 1 + 2 t + 0.4 t^2 / 2: 0.4 m/s^2 along north.
-            curving.push(&track(1, t, 1.0 + 2.0 * t + 0.2 * t * t));
-            straight.push(&track(1, t, 2.0 * t));
+            curving.push(&track(1, t, 1.0 + 2.0 * t + 0.2 * t * t), Vector2::zeros());
+            straight.push(&track(1, t, 2.0 * t), Vector2::zeros());
         }
         let a = curving.at(3_000_000_000).unwrap().acceleration_ned_m_s2;
         assert!((a - Vector3::new(0.4, 0.0, 0.0)).norm() < 1e-9, "{a}");
@@ -221,8 +238,8 @@ mod tests {
             Vector3::new(20.0 * (1.0 - a.cos()), 20.0 * a.sin(), 0.0)
         };
         let (mut turning, mut straight) = (
-            TargetFit::new(3.0, 10.0, 1.0),
-            TargetFit::new(3.0, 0.0, 1.0),
+            TargetFit::new(3.0, 10.0, EXACT),
+            TargetFit::new(3.0, 0.0, EXACT),
         );
         for k in 0..180 {
             let t = k as f64 / 15.0;
@@ -234,8 +251,8 @@ mod tests {
                 last_update_ns: (t * 1e9) as u64,
                 ..Default::default()
             };
-            turning.push(&track);
-            straight.push(&track);
+            turning.push(&track, Vector2::zeros());
+            straight.push(&track, Vector2::zeros());
         }
         let now = 179.0 / 15.0;
         let ahead = circle(now + 3.5);
@@ -257,12 +274,12 @@ mod tests {
 
     #[test]
     fn a_new_track_starts_a_new_fit_and_few_samples_give_none() {
-        let mut fit = TargetFit::new(3.0, 0.0, 1.0);
+        let mut fit = TargetFit::new(3.0, 0.0, EXACT);
         for k in 0..10 {
-            fit.push(&track(1, k as f64 * 0.1, 0.0));
+            fit.push(&track(1, k as f64 * 0.1, 0.0), Vector2::zeros());
         }
         assert!(fit.at(1_000_000_000).is_some());
-        fit.push(&track(2, 1.1, 5.0));
+        fit.push(&track(2, 1.1, 5.0), Vector2::zeros());
         assert!(fit.at(1_100_000_000).is_none());
     }
 }

@@ -112,6 +112,19 @@ fn guide(planner: &mut Planner, fit: &crate::target_fit::Fit, uav: &UavState) ->
     approach(&planner.config, &mut planner.repositioning, fit, uav, drift)
 }
 
+/// What the approach flies from `uav` at a target moving straight along north: straight at
+/// where the target will be when a payload let go after closing the gap at 4 m/s lands,
+/// `gap / 4 + 0.05` s from now (the release latency), upwind of it by `drift`.
+fn straight_at_the_impact(
+    fit: &crate::target_fit::Fit,
+    uav: &UavState,
+    drift: Vector2<f64>,
+) -> Vector2<f64> {
+    let to_target = (fit.position_ned_m - Vector3::from(uav.position_ned_m)).xy();
+    let to_impact_s = to_target.x / 4.0 + 0.05;
+    fit.velocity_ned_m_s.xy() + (to_target - drift) / to_impact_s
+}
+
 /// The scene's target as the planner's line fit would have it.
 fn fit(scene: &Scene) -> crate::target_fit::Fit {
     let t = scene.track();
@@ -343,9 +356,12 @@ fn the_approach_comes_onto_the_targets_line_behind_it() {
     let mut uav = scene.uav();
     uav.position_ned_m = [-30.0, 8.0, -12.0];
     let g = guide(&mut planner, &fit(&scene), &uav);
-    // Target speed 2 + closing 4 along north, back toward the line (east -8 m), and down to 20 m.
-    assert!((g.velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
-    assert!(g.velocity_ned_m_s[1] < 0.0);
+    // Target speed 2 + closing 4 along north (a little less: the latency's 0.05 s is in the
+    // time to the impact), back toward the line (east -8 m), and down to 20 m.
+    let aimed = straight_at_the_impact(&fit(&scene), &uav, Vector2::zeros());
+    let flown = Vector2::new(g.velocity_ned_m_s[0], g.velocity_ned_m_s[1]);
+    assert!((flown - aimed).norm() < 1e-9, "{flown} {aimed}");
+    assert!((5.9..6.0).contains(&flown.x) && flown.y < -0.9, "{flown}");
     assert!(
         g.velocity_ned_m_s[2] < 0.0,
         "climb (negative down) from 12 m to 20 m"
@@ -376,13 +392,17 @@ fn past_the_target_it_falls_back_for_another_pass() {
     uav.position_ned_m = [-12.0, 0.0, -20.0];
     assert!(guide(&mut planner, &fit(&scene), &uav).velocity_ned_m_s[0] < 0.0);
     uav.position_ned_m = [-30.0, 0.0, -20.0];
-    assert!((guide(&mut planner, &fit(&scene), &uav).velocity_ned_m_s[0] - 6.0).abs() < 1e-9);
+    let aimed = straight_at_the_impact(&fit(&scene), &uav, Vector2::zeros());
+    assert!((guide(&mut planner, &fit(&scene), &uav).velocity_ned_m_s[0] - aimed.x).abs() < 1e-9);
 }
 
 /// The planner flying the simulator's vehicle (its dynamics, lags and limits) onto the
 /// drop-20m target from the true track, released through the simulated gripper, in the
-/// scenario's wind or in `wind_ned_m_s`; the miss.
-fn closed_loop_miss(wind_ned_m_s: Option<Vector3<f64>>) -> f64 {
+/// scenario's wind or in `wind_ned_m_s`, its target or `target`; the miss.
+fn closed_loop_miss(
+    wind_ned_m_s: Option<Vector3<f64>>,
+    target: Option<trackdrop_sim::target::TargetMotion>,
+) -> f64 {
     use trackdrop_sim::autopilot::{Autopilot, FlightMode};
     use trackdrop_sim::scenario::Scenario;
     use trackdrop_sim::vehicle::Setpoint;
@@ -393,6 +413,9 @@ fn closed_loop_miss(wind_ned_m_s: Option<Vector3<f64>>) -> f64 {
     let mut s = Scenario::load(&path).unwrap();
     if let Some(wind) = wind_ned_m_s {
         s.world.wind.mean_ned_m_s = wind;
+    }
+    if let Some(motion) = target {
+        s.world.target.motion = motion;
     }
     let mut world = World::new(s.world.clone(), s.seed);
     let mut autopilot = Autopilot::new(true);
@@ -465,15 +488,31 @@ fn closed_loop_miss(wind_ned_m_s: Option<Vector3<f64>>) -> f64 {
 #[test]
 fn in_closed_loop_with_the_simulated_vehicle_the_drop_lands_on_the_target() {
     // Perfect knowledge but for the gusts and the 25 ms decision step: the oracle's 0.06 m CEP50.
-    let miss_m = closed_loop_miss(None);
+    let miss_m = closed_loop_miss(None, None);
     assert!(miss_m < 0.4, "{miss_m}");
+}
+
+#[test]
+fn on_a_slow_turn_it_flies_at_where_the_target_will_be_and_lands_on_it() {
+    // The envelope's slow turn: 1 m/s on a 20 m circle, from 40 m behind. Flown along the
+    // turn, the vehicle's sideways velocity (rate x throw, 0.5 m/s) carried its payloads 1 m
+    // outside the turn, and no release came within the hit radius.
+    let miss_m = closed_loop_miss(
+        None,
+        Some(trackdrop_sim::target::TargetMotion::Turning {
+            start_ned_m: Vector3::zeros(),
+            radius_m: 20.0,
+            speed_m_s: 1.0,
+        }),
+    );
+    assert!(miss_m < 0.3, "{miss_m}");
 }
 
 #[test]
 fn in_a_crosswind_it_flies_upwind_of_the_targets_line_by_the_drift() {
     // 6 m/s across the track carries this payload 0.6 m over its 2 s fall: flown on the
     // target's line, that is the miss.
-    let miss_m = closed_loop_miss(Some(Vector3::new(0.0, 6.0, 0.0)));
+    let miss_m = closed_loop_miss(Some(Vector3::new(0.0, 6.0, 0.0)), None);
     assert!(miss_m < 0.3, "{miss_m}");
 }
 
@@ -502,16 +541,20 @@ fn the_drift_it_aims_off_by_is_linear_drags_closed_form() {
     let expected = 6.0 * (t - (1.0 - (-k * t).exp()) / k);
     assert!((drift.y - expected).abs() < 1e-6, "{drift:?} {expected}");
     assert!(drift.x.abs() < 1e-6);
-    // Its lateral guidance: upwind, west, from on the line.
-    let g = guide(
-        &mut Planner::new(planner.config.clone()),
-        &fit(&Scene {
-            t: 0.0,
-            accel_m_s2: 0.0,
-        }),
-        &uav,
+    // Its lateral guidance: upwind, west, from on the line, toward the point that far upwind
+    // of the target's.
+    let target = fit(&Scene {
+        t: 0.0,
+        accel_m_s2: 0.0,
+    });
+    let g = guide(&mut Planner::new(planner.config.clone()), &target, &uav);
+    let aimed = straight_at_the_impact(&target, &uav, drift);
+    assert!(aimed.y < -0.05, "{aimed}");
+    assert!(
+        (g.velocity_ned_m_s[1] - aimed.y).abs() < 1e-9,
+        "{:?}",
+        g.velocity_ned_m_s
     );
-    assert!(g.velocity_ned_m_s[1] < -0.1, "{:?}", g.velocity_ned_m_s);
 }
 
 #[test]

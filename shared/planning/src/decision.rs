@@ -29,6 +29,8 @@ pub struct PlannerConfig {
     pub speed_window_m_s: [f64; 2],
     /// The approach comes up behind the target at this speed relative to it.
     pub closing_speed_m_s: f64,
+    /// Falling back for a new pass, the vehicle keeps to the target's line with this gain on
+    /// its distance from it.
     pub lateral_gain_per_s: f64,
     pub height_gain_per_s: f64,
     pub max_speed_m_s: f64,
@@ -72,6 +74,11 @@ pub struct PlannerConfig {
     pub fit_variance_inflation: f64,
     /// Until the fit spans this long, no guidance and no release (refused as `TrackStale`).
     pub min_track_age_s: f64,
+    /// Until the track has been seen this long, no release (refused as `TrackStale`): a
+    /// manoeuvre shows only over its own time (the envelope's weave sways over 8 s), and a
+    /// younger track's fit is a line through part of a sway, which a release at 1 m/s of
+    /// sideways speed missed by 4 m.
+    pub min_release_track_age_s: f64,
     /// Turn the nose along the target's track during the approach.
     pub align_yaw: bool,
 }
@@ -115,6 +122,7 @@ impl Default for PlannerConfig {
             turn_window_s: 10.0,
             fit_variance_inflation: 4.0,
             min_track_age_s: 1.5,
+            min_release_track_age_s: 6.0,
             align_yaw: false,
         }
     }
@@ -511,6 +519,11 @@ impl Planner {
         // Half the 50 ms planning period: the release is sent within 25 ms of its time.
         let period_s = 0.025;
         if solution.command_in_s > 1.0 {
+            return decision(plan, Some(guidance));
+        }
+        if fit.age_s < c.min_release_track_age_s {
+            plan.state = PlannerState::Refused;
+            plan.refusal = RefusalReason::TrackStale;
             return decision(plan, Some(guidance));
         }
         let predicted =

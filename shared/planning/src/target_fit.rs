@@ -26,6 +26,8 @@ pub struct Fit {
     pub turn: TurnRate,
     /// Time the fitted samples span.
     pub span_s: f64,
+    /// Since the track's first sample.
+    pub age_s: f64,
 }
 
 impl Fit {
@@ -44,6 +46,8 @@ pub struct TargetFit {
     /// fit to them is too small; `noise.inflation` scales it up.
     noise: Noise,
     track_id: Option<u32>,
+    /// The track's first sample's stamp.
+    first_ns: u64,
     window: Window,
     /// The turn rate's samples; none kept without a turn window (no turn modelled).
     turn_window: Option<Window<Sighting>>,
@@ -57,6 +61,7 @@ impl TargetFit {
         Self {
             noise,
             track_id: None,
+            first_ns: 0,
             window: Window::new(window_s),
             turn_window: (turn_window_s > 0.0).then(|| Window::new(turn_window_s)),
             turn: TurnRate::NONE,
@@ -70,6 +75,7 @@ impl TargetFit {
             self.window.clear();
             self.turn_window.iter_mut().for_each(Window::clear);
             self.track_id = Some(track.id);
+            self.first_ns = track.last_update_ns;
         }
         let position = track.position_ned_m.into();
         self.window.push(track.last_update_ns, position);
@@ -126,6 +132,7 @@ impl TargetFit {
             acceleration_ned_m_s2: self.acceleration(ts, mean_t, centripetal),
             turn,
             span_s: ts[n - 1] - ts[0],
+            age_s: now_ns.saturating_sub(self.first_ns) as f64 * 1e-9,
         })
     }
 

@@ -183,6 +183,8 @@ impl Samples {
         self.solve(rate).map_or(f64::INFINITY, |(sse, _)| sse)
     }
 
+    /// The least squares at `rate`: its sum of squares (the prior's term with them) and its
+    /// parameters.
     fn solve(&self, rate: f64) -> Option<(f64, SVector<f64, 5>)> {
         // p(t) = c + along(t) v + right(t) (d x v) + b s(t), d x v = (-v_e, v_n): per sample
         // two rows of the parameters (c_n, c_e, v_n, v_e, b).

@@ -34,7 +34,7 @@ struct Scene {
 
 impl Scene {
     fn now_ns(&self) -> u64 {
-        (self.t * 1e9) as u64 + 1_000_000_000
+        ((self.t + 10.0) * 1e9) as u64
     }
 
     fn track(&self) -> Track {
@@ -73,17 +73,27 @@ fn fly(
     seconds: f64,
     health: Option<&Health>,
 ) -> (Vec<ReleasePlan>, Vec<(f64, ReleaseCommand)>) {
-    fly_over(planner, authorizer, seconds, health, 0.0)
+    fly_over(planner, authorizer, seconds, health, 0.0, SEEN_BEFORE_S)
 }
 
+/// The scenes' track is seen from this long before their start (54 m behind it), so that it
+/// is old enough to release on (`min_release_track_age_s`) when the gap closes.
+const SEEN_BEFORE_S: f64 = 4.0;
+
+/// The scene, its target accelerating at `accel_m_s2`, its track first seen `seen_before_s`
+/// before its start.
 fn fly_over(
     planner: &mut Planner,
     authorizer: &Authorizer,
     seconds: f64,
     health: Option<&Health>,
     accel_m_s2: f64,
+    seen_before_s: f64,
 ) -> (Vec<ReleasePlan>, Vec<(f64, ReleaseCommand)>) {
-    let mut scene = Scene { t: 0.0, accel_m_s2 };
+    let mut scene = Scene {
+        t: -seen_before_s,
+        accel_m_s2,
+    };
     let (mut plans, mut releases) = (Vec::new(), Vec::new());
     while scene.t < seconds {
         let (track, uav) = (scene.track(), scene.uav());
@@ -136,6 +146,7 @@ fn fit(scene: &Scene) -> crate::target_fit::Fit {
         acceleration_ned_m_s2: nalgebra::Vector3::zeros(),
         turn: crate::turn::TurnRate::NONE,
         span_s: 3.0,
+        age_s: 10.0,
     }
 }
 
@@ -187,7 +198,7 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
     // at the impact by up to a t^2 / 2 ~ 2.3 m; the fitted acceleration says so and the gate
     // refuses.
     let mut planner = Planner::new(PlannerConfig::default());
-    let (plans, releases) = fly_over(&mut planner, &authorized(), 15.0, None, -1.0);
+    let (plans, releases) = fly_over(&mut planner, &authorized(), 15.0, None, -1.0, SEEN_BEFORE_S);
     assert!(releases.is_empty(), "released at {:?}", releases[0].0);
     let mut seen: Vec<RefusalReason> = plans.iter().map(|p| p.refusal).collect();
     seen.dedup();
@@ -197,7 +208,37 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
     );
     // 0.01 m/s^2 is noise to the gate: the release goes.
     let mut planner = Planner::new(PlannerConfig::default());
-    let (_, releases) = fly_over(&mut planner, &authorized(), 15.0, None, 0.01);
+    let (_, releases) = fly_over(&mut planner, &authorized(), 15.0, None, 0.01, SEEN_BEFORE_S);
+    assert_eq!(releases.len(), 1);
+}
+
+#[test]
+fn a_track_younger_than_the_release_age_is_not_released_on() {
+    // Seen first at the scene's start, the track is 5.6 s old when the gap closes to the throw.
+    let (plans, releases) = fly_over(
+        &mut Planner::new(PlannerConfig::default()),
+        &authorized(),
+        15.0,
+        None,
+        0.0,
+        0.0,
+    );
+    assert!(releases.is_empty(), "released at {:?}", releases[0].0);
+    assert!(plans
+        .iter()
+        .any(|p| p.state == PlannerState::Refused && p.refusal == RefusalReason::TrackStale));
+    let young = PlannerConfig {
+        min_release_track_age_s: 5.0,
+        ..Default::default()
+    };
+    let (_, releases) = fly_over(
+        &mut Planner::new(young),
+        &authorized(),
+        15.0,
+        None,
+        0.0,
+        0.0,
+    );
     assert_eq!(releases.len(), 1);
 }
 

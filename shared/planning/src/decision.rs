@@ -490,6 +490,11 @@ impl Planner {
         // Below a metre the line of sight is no guide to the track's error (nor is the track).
         let height = (c.ground_down_m - uav_p.z).max(1.0);
         let sight_per_height = (Vector3::from(track.position_ned_m) - uav_p).xy() / height;
+        // A state the autopilot got wrong once must not hold the turn window's fit for 10 s: such
+        // a sample says nothing of the height's error.
+        let sight_per_height = Some(sight_per_height)
+            .filter(|s| s.iter().all(|v| v.is_finite()))
+            .unwrap_or_else(Vector2::zeros);
         self.fit.push(track, sight_per_height);
         // A young track's velocity is not known well enough to steer, let alone release, by.
         let Some(fit) = self

@@ -213,6 +213,39 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
 }
 
 #[test]
+fn one_state_with_no_position_does_not_keep_the_release_from_coming() {
+    // A NaN position from the autopilot, once, 1 s into the track: the turn fit's window keeps
+    // its samples 10 s, past the release.
+    let mut planner = Planner::new(PlannerConfig::default());
+    let auth = authorized();
+    let mut scene = Scene {
+        t: -SEEN_BEFORE_S,
+        accel_m_s2: 0.0,
+    };
+    let mut released = false;
+    while scene.t < 15.0 && !released {
+        let (track, mut uav) = (scene.track(), scene.uav());
+        if (scene.t + 3.0).abs() < 0.01 {
+            uav.position_ned_m = [f64::NAN; 3];
+        }
+        let d = planner.step(
+            &Inputs {
+                now_ns: scene.now_ns(),
+                now_unix_ms: UNIX_MS,
+                track: Some(&track),
+                uav: Some(&uav),
+                health: None,
+                vehicle: None,
+            },
+            &auth,
+        );
+        released = d.release.is_some();
+        scene.t += 0.05;
+    }
+    assert!(released);
+}
+
+#[test]
 fn a_track_younger_than_the_release_age_is_not_released_on() {
     // Seen first at the scene's start, the track is 5.6 s old when the gap closes to the throw.
     let (plans, releases) = fly_over(

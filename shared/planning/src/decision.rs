@@ -214,6 +214,24 @@ impl Takeover {
     }
 }
 
+/// A state without a finite position or velocity is no state: flown by, it would send the
+/// autopilot a NaN setpoint, and held in the turn fit's window, a NaN fit for 10 s.
+fn finite(uav: &UavState) -> bool {
+    uav.position_ned_m
+        .iter()
+        .chain(&uav.velocity_ned_m_s)
+        .all(|v| v.is_finite())
+}
+
+/// The UAV's horizontal offset to the track over its height above the ground, as the turn fit
+/// takes a sample (see `turn::Sighting`).
+fn sight_per_height(c: &PlannerConfig, track: &Track, uav: &UavState) -> Vector2<f64> {
+    let uav_p = Vector3::from(uav.position_ned_m);
+    // Below a metre the line of sight is no guide to the track's error (nor is the track).
+    let height = (c.ground_down_m - uav_p.z).max(1.0);
+    (Vector3::from(track.position_ned_m) - uav_p).xy() / height
+}
+
 /// Even-odd rule.
 fn inside(polygon: &[[f64; 2]], p: Vector2<f64>) -> bool {
     let mut inside = false;
@@ -455,7 +473,7 @@ impl Planner {
         };
         let Some(uav) = inputs
             .uav
-            .filter(|u| fresh(u.header.stamp_ns, c.max_state_age_s))
+            .filter(|u| fresh(u.header.stamp_ns, c.max_state_age_s) && finite(u))
         else {
             plan.refusal = RefusalReason::AutopilotLinkLost;
             return decision(plan, None);
@@ -486,16 +504,7 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, None);
         }
-        let uav_p = Vector3::from(uav.position_ned_m);
-        // Below a metre the line of sight is no guide to the track's error (nor is the track).
-        let height = (c.ground_down_m - uav_p.z).max(1.0);
-        let sight_per_height = (Vector3::from(track.position_ned_m) - uav_p).xy() / height;
-        // A state the autopilot got wrong once must not hold the turn window's fit for 10 s: such
-        // a sample says nothing of the height's error.
-        let sight_per_height = Some(sight_per_height)
-            .filter(|s| s.iter().all(|v| v.is_finite()))
-            .unwrap_or_else(Vector2::zeros);
-        self.fit.push(track, sight_per_height);
+        self.fit.push(track, sight_per_height(c, track, uav));
         // A young track's velocity is not known well enough to steer, let alone release, by.
         let Some(fit) = self
             .fit

@@ -214,8 +214,9 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
 
 #[test]
 fn one_state_with_no_position_does_not_keep_the_release_from_coming() {
-    // A NaN position from the autopilot, once, 1 s into the track: the turn fit's window keeps
-    // its samples 10 s, past the release.
+    // A NaN position from the autopilot, once, 1 s into the track: refused for that step as no
+    // state, and no NaN guidance; the turn fit's window, which keeps its samples 10 s, past the
+    // release, is not given it.
     let mut planner = Planner::new(PlannerConfig::default());
     let auth = authorized();
     let mut scene = Scene {
@@ -239,6 +240,10 @@ fn one_state_with_no_position_does_not_keep_the_release_from_coming() {
             },
             &auth,
         );
+        if uav.position_ned_m[0].is_nan() {
+            assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
+            assert!(d.guidance.is_none());
+        }
         released = d.release.is_some();
         scene.t += 0.05;
     }

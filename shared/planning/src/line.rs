@@ -20,10 +20,10 @@ impl<T> Window<T> {
     }
 
     /// Takes a sample newer than the newest (the same one seen again, or an older one, adds
-    /// nothing) and forgets those more than the span older than it.
-    pub fn push(&mut self, stamp_ns: u64, value: T) {
+    /// nothing) and forgets those more than the span older than it; whether it took it.
+    pub fn push(&mut self, stamp_ns: u64, value: T) -> bool {
         if self.samples.back().is_some_and(|(t, _)| *t >= stamp_ns) {
-            return;
+            return false;
         }
         self.samples.push_back((stamp_ns, value));
         while self
@@ -33,6 +33,7 @@ impl<T> Window<T> {
         {
             self.samples.pop_front();
         }
+        true
     }
 
     pub fn clear(&mut self) {

@@ -80,15 +80,12 @@ impl TargetFit {
         let position = track.position_ned_m.into();
         self.window.push(track.last_update_ns, position);
         if let Some(w) = &mut self.turn_window {
-            let newest = |w: &Window<Sighting>| w.samples().back().map(|(t, _)| *t);
-            let before = newest(w);
             let sighting = Sighting {
                 position_ned_m: position,
                 sight_per_height,
             };
-            w.push(track.last_update_ns, sighting);
             // The same sample again (the planner sees each track many times) changes nothing.
-            if newest(w) != before {
+            if w.push(track.last_update_ns, sighting) {
                 self.turn = turn_rate(w.samples(), self.noise);
             }
         }

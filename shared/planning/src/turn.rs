@@ -73,15 +73,9 @@ pub struct Noise {
 /// The coordinated turn through stamped sightings (ns, NED m); `NONE` when the samples
 /// cannot tell one.
 pub fn turn_rate(samples: &VecDeque<(u64, Sighting)>, noise: Noise) -> TurnRate {
-    let Some(mut fit) = Samples::of(samples, noise.height_sigma_m) else {
+    let Some((fit, mut rate)) = Samples::of(samples, noise) else {
         return TurnRate::NONE;
     };
-    let Some((mut rate, parabola_var)) = fit.parabola() else {
-        return TurnRate::NONE;
-    };
-    // The prior holds the height error to its sigma against the samples' noise, which the
-    // parabola tells (a turn of up to a radian over the window bends from it by centimetres).
-    fit.prior = parabola_var * noise.inflation;
     // Newton on the profile of the residual, its derivatives by central differences.
     let h = 1e-3;
     let mut curvature = 0.0;
@@ -126,66 +120,42 @@ struct Samples {
 }
 
 impl Samples {
-    fn of(samples: &VecDeque<(u64, Sighting)>, height_sigma_m: f64) -> Option<Self> {
+    /// The samples, and the turn rate the search starts from; `None` with too few of them, or
+    /// where a parabola cannot tell a turn (see `parabola`).
+    fn of(samples: &VecDeque<(u64, Sighting)>, noise: Noise) -> Option<(Self, f64)> {
         let &(newest, _) = samples.back()?;
         if samples.len() < 6 {
             return None;
         }
-        let ts = samples
+        let ts: Vec<f64> = samples
             .iter()
             .map(|(t, _)| -((newest - t) as f64 * 1e-9))
             .collect();
-        let ps = samples.iter().map(|(_, s)| s.position_ned_m.xy()).collect();
+        let ps: Vec<_> = samples.iter().map(|(_, s)| s.position_ned_m.xy()).collect();
+        let (rate, parabola_var) = parabola(&ts, &ps)?;
         let sights = samples
             .iter()
-            .map(|(_, s)| s.sight_per_height * height_sigma_m)
+            .map(|(_, s)| s.sight_per_height * noise.height_sigma_m)
             .collect();
-        Some(Self {
-            ts,
-            ps,
-            sights,
-            prior: 1.0,
-        })
-    }
-
-    /// The rate a parabola's acceleration across its velocity gives, at the newest sample
-    /// (where the search starts), and the variance of the parabola's residual per
-    /// coordinate. `None` if the times cannot tell a parabola or the target moves slower
-    /// than `MIN_TURN_SPEED_M_S`.
-    fn parabola(&self) -> Option<(f64, f64)> {
-        let rows = self.ts.iter().map(|&t| Vector3::new(1.0, t, 0.5 * t * t));
-        let normal: Matrix3<f64> = rows.clone().map(|r| r * r.transpose()).sum();
-        let inverse = normal.try_inverse()?;
-        let moments: Matrix3x2<f64> = rows
-            .clone()
-            .zip(&self.ps)
-            .map(|(r, p)| r * p.transpose())
-            .sum();
-        let c = inverse * moments;
-        let (v, a) = (c.row(1).transpose(), c.row(2).transpose());
-        let speed2 = v.norm_squared();
-        if speed2 <= MIN_TURN_SPEED_M_S.powi(2) {
-            return None;
-        }
-        let sse: f64 = rows
-            .zip(&self.ps)
-            .map(|(r, p)| (p - c.transpose() * r).norm_squared())
-            .sum();
-        let rate =
-            ((v.x * a.y - v.y * a.x) / speed2).clamp(-MAX_TURN_RATE_RAD_S, MAX_TURN_RATE_RAD_S);
-        Some((rate, sse / (2.0 * self.ts.len() as f64 - 6.0)))
+        // The prior holds the height error to its sigma against the samples' noise, which the
+        // parabola tells (a turn of up to a radian over the window bends from it by
+        // centimetres).
+        let prior = parabola_var * noise.inflation;
+        Some((
+            Self {
+                ts,
+                ps,
+                sights,
+                prior,
+            },
+            rate,
+        ))
     }
 
     /// The least squares of the best turn at `rate` through the samples, the prior's term
     /// with them: the position and velocity at the newest sample and the height error,
     /// least squares for that rate.
     fn sse(&self, rate: f64) -> f64 {
-        self.solve(rate).map_or(f64::INFINITY, |(sse, _)| sse)
-    }
-
-    /// The least squares at `rate`: its sum of squares (the prior's term with them) and its
-    /// parameters.
-    fn solve(&self, rate: f64) -> Option<(f64, SVector<f64, 5>)> {
         // p(t) = c + along(t) v + right(t) (d x v) + b s(t), d x v = (-v_e, v_n): per sample
         // two rows of the parameters (c_n, c_e, v_n, v_e, b).
         let rows = |t: f64, s: &Vector2<f64>| {
@@ -203,7 +173,9 @@ impl Samples {
             normal += north * north.transpose() + east * east.transpose();
             moments += north * p.x + east * p.y;
         }
-        let parameters = normal.cholesky().map(|c| c.solve(&moments))?;
+        let Some(parameters) = normal.cholesky().map(|c| c.solve(&moments)) else {
+            return f64::INFINITY;
+        };
         let data: f64 = self
             .ts
             .iter()
@@ -214,8 +186,30 @@ impl Samples {
                 (p.x - north.dot(&parameters)).powi(2) + (p.y - east.dot(&parameters)).powi(2)
             })
             .sum();
-        Some((data + self.prior * parameters[4].powi(2), parameters))
+        data + self.prior * parameters[4].powi(2)
     }
+}
+
+/// The rate a parabola's acceleration across its velocity gives, at the newest sample (where
+/// the search starts), and the variance of the parabola's residual per coordinate. `None` if
+/// the times cannot tell a parabola or the target moves slower than `MIN_TURN_SPEED_M_S`.
+fn parabola(ts: &[f64], ps: &[Vector2<f64>]) -> Option<(f64, f64)> {
+    let rows = ts.iter().map(|&t| Vector3::new(1.0, t, 0.5 * t * t));
+    let normal: Matrix3<f64> = rows.clone().map(|r| r * r.transpose()).sum();
+    let inverse = normal.try_inverse()?;
+    let moments: Matrix3x2<f64> = rows.clone().zip(ps).map(|(r, p)| r * p.transpose()).sum();
+    let c = inverse * moments;
+    let (v, a) = (c.row(1).transpose(), c.row(2).transpose());
+    let speed2 = v.norm_squared();
+    if speed2 <= MIN_TURN_SPEED_M_S.powi(2) {
+        return None;
+    }
+    let sse: f64 = rows
+        .zip(ps)
+        .map(|(r, p)| (p - c.transpose() * r).norm_squared())
+        .sum();
+    let rate = ((v.x * a.y - v.y * a.x) / speed2).clamp(-MAX_TURN_RATE_RAD_S, MAX_TURN_RATE_RAD_S);
+    Some((rate, sse / (2.0 * ts.len() as f64 - 6.0)))
 }
 
 #[cfg(test)]

@@ -37,6 +37,24 @@ impl Scene {
         ((self.t + 10.0) * 1e9) as u64
     }
 
+    /// What the planner is given at the scene's time.
+    fn inputs<'a>(
+        &self,
+        track: Option<&'a Track>,
+        uav: Option<&'a UavState>,
+        health: Option<&'a Health>,
+        vehicle: Option<&'a VehicleStatus>,
+    ) -> Inputs<'a> {
+        Inputs {
+            now_ns: self.now_ns(),
+            now_unix_ms: UNIX_MS,
+            track,
+            uav,
+            health,
+            vehicle,
+        }
+    }
+
     fn track(&self) -> Track {
         Track {
             id: 7,
@@ -98,14 +116,7 @@ fn fly_over(
     while scene.t < seconds {
         let (track, uav) = (scene.track(), scene.uav());
         let d = planner.step(
-            &Inputs {
-                now_ns: scene.now_ns(),
-                now_unix_ms: UNIX_MS,
-                track: Some(&track),
-                uav: Some(&uav),
-                health,
-                vehicle: None,
-            },
+            &scene.inputs(Some(&track), Some(&uav), health, None),
             authorizer,
         );
         plans.push(d.plan);
@@ -229,17 +240,7 @@ fn one_state_with_no_position_does_not_keep_the_release_from_coming() {
         if (scene.t + 3.0).abs() < 0.01 {
             uav.position_ned_m = [f64::NAN; 3];
         }
-        let d = planner.step(
-            &Inputs {
-                now_ns: scene.now_ns(),
-                now_unix_ms: UNIX_MS,
-                track: Some(&track),
-                uav: Some(&uav),
-                health: None,
-                vehicle: None,
-            },
-            &auth,
-        );
+        let d = planner.step(&scene.inputs(Some(&track), Some(&uav), None, None), &auth);
         if uav.position_ned_m[0].is_nan() {
             assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
             assert!(d.guidance.is_none());
@@ -394,17 +395,7 @@ fn stale_inputs_are_refusals_not_guesses() {
     let (mut track, uav) = (scene.track(), scene.uav());
     let auth = authorized();
     let step = |p: &mut Planner, track: Option<&Track>, uav: Option<&UavState>| {
-        p.step(
-            &Inputs {
-                now_ns: scene.now_ns(),
-                now_unix_ms: UNIX_MS,
-                track,
-                uav,
-                health: None,
-                vehicle: None,
-            },
-            &auth,
-        )
+        p.step(&scene.inputs(track, uav, None, None), &auth)
     };
     let d = step(&mut planner, Some(&track), None);
     assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
@@ -652,14 +643,7 @@ fn a_pilot_override_stops_guidance_and_release_until_the_operator_authorizes_aga
     let mut step = |planner: &mut Planner, authorizer: &Authorizer, vehicle: &VehicleStatus| {
         let (track, uav) = (scene.track(), scene.uav());
         let d = planner.step(
-            &Inputs {
-                now_ns: scene.now_ns(),
-                now_unix_ms: UNIX_MS,
-                track: Some(&track),
-                uav: Some(&uav),
-                health: None,
-                vehicle: Some(vehicle),
-            },
+            &scene.inputs(Some(&track), Some(&uav), None, Some(vehicle)),
             authorizer,
         );
         scene.t += 0.05;

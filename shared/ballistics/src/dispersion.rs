@@ -26,6 +26,17 @@ pub struct Uncertainty {
     /// Of the target's turn rate (see `Target::turn_rate_rad_s`), rad/s.
     #[serde(default)]
     pub target_turn_rate_sigma_rad_s: f64,
+    /// What the turn rate's error does to the target's position and velocity now, per rad/s
+    /// (drawn with the same error as the rate): a rate fitted from past samples carried them
+    /// along its turn to now.
+    #[serde(default)]
+    pub target_turn_lever: Lever,
+    /// What the height's error does to them, per metre the UAV is higher than it is taken to
+    /// be: the target was located by intersecting lines of sight with the ground from that
+    /// height, so it is further off along them, and moves as they turn (drawn with the same
+    /// error as the height).
+    #[serde(default)]
+    pub target_height_lever: Lever,
     /// Per horizontal axis, of the UAV's velocity (GPS), m/s.
     pub uav_velocity_sigma_m_s: f64,
     /// Of the UAV's height above the ground (barometer), m.
@@ -45,12 +56,29 @@ impl Default for Uncertainty {
             target_velocity_cov_m2_s2: Matrix3::zeros(),
             target_acceleration_cov_m2_s4: Matrix3::zeros(),
             target_turn_rate_sigma_rad_s: 0.0,
+            target_turn_lever: Lever::default(),
+            target_height_lever: Lever::default(),
             uav_velocity_sigma_m_s: 0.0,
             height_sigma_m: 0.0,
             drag_sigma_fraction: 0.0,
             wind_sigma_m_s: 0.0,
             latency_sigma_s: 0.0,
         }
+    }
+}
+
+/// How far the target's position and velocity now move per unit of another input's error.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Lever {
+    pub position_ned_m: Vector3<f64>,
+    pub velocity_ned_m_s: Vector3<f64>,
+}
+
+impl Lever {
+    fn apply(&self, target: &mut crate::release::Target, error: f64) {
+        target.position_ned_m += self.position_ned_m * error;
+        target.velocity_ned_m_s += self.velocity_ned_m_s * error;
     }
 }
 
@@ -123,12 +151,17 @@ pub fn dispersion(
         truth.target.position_ned_m += position_sqrt * n3();
         truth.target.velocity_ned_m_s += velocity_sqrt * n3();
         let turn: f64 = StandardNormal.sample(&mut turn_rng);
-        truth.target.turn_rate_rad_s += turn * uncertainty.target_turn_rate_sigma_rad_s;
+        let turn = turn * uncertainty.target_turn_rate_sigma_rad_s;
+        truth.target.turn_rate_rad_s += turn;
+        uncertainty.target_turn_lever.apply(&mut truth.target, turn);
         let horizontal = |sigma: f64, n: Vector3<f64>| Vector3::new(n.x, n.y, 0.0) * sigma;
         truth.uav_velocity_ned_m_s += horizontal(uncertainty.uav_velocity_sigma_m_s, n3());
         world.wind_ned_m_s += horizontal(uncertainty.wind_sigma_m_s, n3());
         let n = n3();
         truth.uav_position_ned_m.z += n.x * uncertainty.height_sigma_m;
+        uncertainty
+            .target_height_lever
+            .apply(&mut truth.target, -n.x * uncertainty.height_sigma_m);
         truth.latency_s = (truth.latency_s + n.y * uncertainty.latency_sigma_s).max(0.0);
         world.drag = world
             .drag
@@ -354,6 +387,69 @@ mod tests {
             d.cep50_m
         );
         assert!(d.mean_offset_ned_m.y.abs() < 0.02 * cep);
+    }
+
+    #[test]
+    fn a_turn_rates_lever_moves_the_target_with_the_same_error_as_its_rate() {
+        // The same target, its position and velocity now moved east by 1.5 m and 3 m/s per
+        // rad/s of the rate's error: at the impact that error w puts it
+        // w (1.5 + 3 t + v t^2 / 2) east, the three together (drawn apart, they would add in
+        // quadrature, a third less here).
+        let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let sigma = 0.02;
+        let uncertainty = Uncertainty {
+            target_turn_rate_sigma_rad_s: sigma,
+            target_turn_lever: Lever {
+                position_ned_m: Vector3::new(0.0, 1.5, 0.0),
+                velocity_ned_m_s: Vector3::new(0.0, 3.0, 0.0),
+            },
+            ..Default::default()
+        };
+        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
+        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
+        let cep = 0.6745 * sigma * (1.5 + 3.0 * t + 2.0 * t * t / 2.0);
+        assert!(
+            (d.cep50_m - cep).abs() / cep < 0.03,
+            "{} vs {cep}",
+            d.cep50_m
+        );
+    }
+
+    #[test]
+    fn a_height_error_that_moves_the_located_target_as_it_moves_the_impact_cancels() {
+        // In vacuum, a UAV at 5 m/s a metre higher than it is taken to be throws the payload
+        // 5 dt_f/dh = 5 / (g t_f) m further along north, where the 2 m/s target is
+        // 2 / (g t_f) m further on: 3 / (g t_f) m from it. A target located from that height
+        // and moved as far the same way (its lever) cancels it to first order; without the
+        // lever the miss is half-normal with median 0.6745 sigma 3 / (g t_f).
+        let env = Environment::new(Drag::None, Vector3::zeros());
+        let plan = solve(&env, &problem()).unwrap();
+        let sigma = 0.5;
+        let along_per_m = 3.0 / (crate::STANDARD_GRAVITY_M_S2 * plan.impact.fall_time_s);
+        let unlevered = Uncertainty {
+            height_sigma_m: sigma,
+            ..Default::default()
+        };
+        let levered = Uncertainty {
+            target_height_lever: Lever {
+                position_ned_m: Vector3::new(along_per_m, 0.0, 0.0),
+                velocity_ned_m_s: Vector3::zeros(),
+            },
+            ..unlevered
+        };
+        let cep = |u: &Uncertainty| {
+            dispersion(&env, &problem(), plan.command_in_s, u, 20_000, 7)
+                .unwrap()
+                .cep50_m
+        };
+        let expected = 0.6745 * sigma * along_per_m;
+        assert!(
+            (cep(&unlevered) - expected).abs() / expected < 0.03,
+            "{} vs {expected}",
+            cep(&unlevered)
+        );
+        assert!(cep(&levered) < 0.05 * expected, "{}", cep(&levered));
     }
 
     /// The dispersion of a plan whose impact lands `offset_m` east of the target, with a

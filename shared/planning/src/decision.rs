@@ -3,9 +3,9 @@
 //! its own: every release needs the operator's authorization (see `authorization`), and
 //! every "no" carries its reason.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
-use trackdrop_ballistics::dispersion::{dispersion, Dispersion, Uncertainty};
+use trackdrop_ballistics::dispersion::{dispersion, Dispersion, Lever, Uncertainty};
 use trackdrop_ballistics::fall::impact;
 use trackdrop_ballistics::release::{solve, ReleaseError, ReleaseProblem, ReleaseSolution};
 use trackdrop_ballistics::{Drag, Environment, PayloadState};
@@ -18,6 +18,7 @@ use trackdrop_messages::{
 use crate::target_fit::{Fit, TargetFit};
 use crate::turn::Noise;
 use crate::uav_velocity::{Estimate, UavVelocity};
+use crate::wander::Wander;
 use trackdrop_authorization::Authorizer;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,6 +57,9 @@ pub struct PlannerConfig {
     /// the newest (0: the newest reading alone).
     pub uav_velocity_window_s: f64,
     pub height_sigma_m: f64,
+    /// The slow error of the UAV's position, from which the target is located (see
+    /// `wander`): a GNSS's wandering bias.
+    pub position_wander: Wander,
     pub drag_sigma_fraction: f64,
     pub wind_sigma_m_s: f64,
     pub latency_sigma_s: f64,
@@ -72,6 +76,12 @@ pub struct PlannerConfig {
     /// Its turn rate over this much (see `turn`); 0: the target is taken not to turn.
     pub turn_window_s: f64,
     pub fit_variance_inflation: f64,
+    /// Of a turn rate's variance as the dispersion draws it when the rate is taken (beyond
+    /// the turn fit's own, which its significance rule uses): the fitted rate bends with the
+    /// track's slow errors, which the residuals of its 10 s do not show. Measured on the
+    /// simulator's calibration seeds: over 100 releases a cell, the rates of the 3 m/s and the
+    /// slow turns spread 2.3-2.7 times their sigma (docs/results.md).
+    pub turn_rate_variance_inflation: f64,
     /// Until the fit spans this long, no guidance and no release (refused as `TrackStale`).
     pub min_track_age_s: f64,
     /// Until the track has been seen this long, no release (refused as `TrackStale`): a
@@ -104,6 +114,10 @@ impl Default for PlannerConfig {
             uav_velocity_sigma_m_s: 0.0,
             uav_velocity_window_s: 1.0,
             height_sigma_m: 0.5,
+            position_wander: Wander {
+                sigma_m: 0.3,
+                time_constant_s: 60.0,
+            },
             drag_sigma_fraction: 0.1,
             wind_sigma_m_s: 0.5,
             latency_sigma_s: 0.01,
@@ -121,6 +135,7 @@ impl Default for PlannerConfig {
             fit_window_s: 3.0,
             turn_window_s: 10.0,
             fit_variance_inflation: 4.0,
+            turn_rate_variance_inflation: 6.0,
             min_track_age_s: 1.5,
             min_release_track_age_s: 6.0,
             align_yaw: false,
@@ -329,6 +344,7 @@ impl Planner {
                     inflation: config.fit_variance_inflation,
                     height_sigma_m: config.height_sigma_m,
                 },
+                config.position_wander,
             ),
             uav_velocity: UavVelocity::new(config.uav_velocity_window_s),
             takeover: Takeover::default(),
@@ -387,20 +403,44 @@ impl Planner {
     fn predicted_dispersion(
         &self,
         seed: u64,
+        now_ns: u64,
         fit: &Fit,
         uav_v: &Estimate,
         problem: &ReleaseProblem,
         solution: &ReleaseSolution,
     ) -> Option<Dispersion> {
         let c = &self.config;
+        let to_impact_s = solution.command_in_s + c.release_latency_s + solution.impact.fall_time_s;
+        let wander = self.fit.wander_sigma_m(now_ns, to_impact_s).powi(2);
+        let height = (c.ground_down_m - problem.uav_position_ned_m.z).max(1.0);
+        let horizontal = |v: Vector3<f64>| Vector3::new(v.x, v.y, 0.0);
         let uncertainty = Uncertainty {
-            target_position_cov_m2: fit.position_cov_m2,
+            // Where the line puts the target at the impact is off by what the UAV's position
+            // wandered while the samples were located from it (see `wander`).
+            target_position_cov_m2: fit.position_cov_m2
+                + Matrix3::from_diagonal(&Vector3::new(wander, wander, 0.0)),
             target_velocity_cov_m2_s2: fit.velocity_cov_m2_s2,
             // The fitted acceleration, either way along it: the target may keep turning as it
             // did over the window, or turn back.
             target_acceleration_cov_m2_s4: fit.acceleration_ned_m_s2
                 * fit.acceleration_ned_m_s2.transpose(),
-            target_turn_rate_sigma_rad_s: fit.turn.sigma_rad_s,
+            // A rate taken bends with the track's slow errors; none taken is drawn with the
+            // fit's own sigma of none.
+            target_turn_rate_sigma_rad_s: if fit.turn.rate_rad_s == 0.0 {
+                fit.turn.sigma_rad_s
+            } else {
+                fit.turn.sigma_rad_s * c.turn_rate_variance_inflation.sqrt()
+            },
+            target_turn_lever: fit.turn_lever,
+            // The target was located from the height the fall is planned from: a UAV higher
+            // than it is taken to be saw it further off along each line of sight, and those
+            // lines turn as the UAV closes on it.
+            target_height_lever: Lever {
+                position_ned_m: horizontal(fit.position_ned_m - problem.uav_position_ned_m)
+                    / height,
+                velocity_ned_m_s: horizontal(fit.velocity_ned_m_s - problem.uav_velocity_ned_m_s)
+                    / height,
+            },
             // What the readings show of it, and what they cannot (an error they share).
             uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s.hypot(uav_v.sigma_m_s),
             height_sigma_m: c.height_sigma_m,
@@ -540,8 +580,14 @@ impl Planner {
             plan.refusal = RefusalReason::TrackStale;
             return decision(plan, Some(guidance));
         }
-        let predicted =
-            self.predicted_dispersion(u64::from(track.id), &fit, &uav_v, &problem, &solution);
+        let predicted = self.predicted_dispersion(
+            u64::from(track.id),
+            inputs.now_ns,
+            &fit,
+            &uav_v,
+            &problem,
+            &solution,
+        );
         plan.predicted_cep_m = predicted.map_or(f64::INFINITY, |d| d.cep50_m);
         let refusal =
             self.envelope_refusal(inputs, authorizer, track.id, &problem, &solution, predicted);

@@ -9,3 +9,4 @@ mod line;
 pub mod target_fit;
 pub mod turn;
 pub mod uav_velocity;
+pub mod wander;

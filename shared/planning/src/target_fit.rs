@@ -6,12 +6,16 @@
 //! that window to see, so its rate comes from a longer one (`turn`), and the line's position
 //! and velocity are carried along the turn to now.
 
-use nalgebra::{Matrix3, Vector2, Vector3};
-use trackdrop_ballistics::release::Target;
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, Matrix4, Vector2, Vector3, Vector4};
+use trackdrop_ballistics::dispersion::Lever;
+use trackdrop_ballistics::release::{arc, Target};
 use trackdrop_messages::Track;
 
 use crate::line::{Line, Window};
 use crate::turn::{turn_rate, Noise, Sighting, TurnRate};
+use crate::wander::Wander;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -24,6 +28,8 @@ pub struct Fit {
     /// (zero, give or take the noise, when it does not).
     pub acceleration_ned_m_s2: Vector3<f64>,
     pub turn: TurnRate,
+    /// What the turn rate's error does to the position and velocity, per rad/s.
+    pub turn_lever: Lever,
     /// Time the fitted samples span.
     pub span_s: f64,
     /// Since the track's first sample.
@@ -45,6 +51,8 @@ pub struct TargetFit {
     /// Filtered positions are correlated from sample to sample, so the textbook variance of a
     /// fit to them is too small; `noise.inflation` scales it up.
     noise: Noise,
+    /// The slow error the samples share with the UAV's position, which no residual shows.
+    wander: Wander,
     track_id: Option<u32>,
     /// The track's first sample's stamp.
     first_ns: u64,
@@ -57,9 +65,10 @@ pub struct TargetFit {
 
 impl TargetFit {
     /// The line over `window_s`, the turn over `turn_window_s` (0: no turn modelled).
-    pub fn new(window_s: f64, turn_window_s: f64, noise: Noise) -> Self {
+    pub fn new(window_s: f64, turn_window_s: f64, noise: Noise, wander: Wander) -> Self {
         Self {
             noise,
+            wander,
             track_id: None,
             first_ns: 0,
             window: Window::new(window_s),
@@ -91,7 +100,8 @@ impl TargetFit {
         }
     }
 
-    /// The line through the samples, evaluated at `now_ns`; `None` with fewer than 5 samples.
+    /// The target's line through the samples, along the turn, evaluated at `now_ns`; `None`
+    /// with fewer than 5 samples.
     pub fn at(&self, now_ns: u64) -> Option<Fit> {
         let samples = self.window.samples();
         let n = samples.len();
@@ -99,38 +109,67 @@ impl TargetFit {
             return None;
         }
         let line = Line::through(samples.iter())?;
-        let (ts, mean_t, mean_p, velocity, stt) =
-            (&line.ts, line.mean_t, line.mean, line.slope, line.stt);
+        let turn = self.turn;
+        let at_mean = along_turn(samples, &line, turn.rate_rad_s)?;
         let residual = samples
             .iter()
-            .zip(ts)
+            .zip(&line.ts)
             .map(|((_, p), t)| {
-                let r = p - (mean_p + velocity * (t - mean_t));
+                let r = p - at_mean.at(t - line.mean_t);
                 r * r.transpose()
             })
             .sum::<Matrix3<f64>>()
             / (n - 2) as f64
             * self.noise.inflation;
         let dt_now = line.since_mean_s(now_ns);
-        let turn = self.turn;
-        // The line's slope is the velocity at the samples' mean time, where it passes
-        // closest to the track: from there along the turn.
-        let at_mean = Target {
-            position_ned_m: mean_p,
-            velocity_ned_m_s: velocity,
-            turn_rate_rad_s: turn.rate_rad_s,
-        };
+        let velocity = at_mean.velocity_ned_m_s;
         let centripetal = turn.rate_rad_s * Vector3::new(-velocity.y, velocity.x, 0.0);
         Some(Fit {
             position_ned_m: at_mean.at(dt_now),
             velocity_ned_m_s: at_mean.velocity_at(dt_now),
-            position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / stt),
-            velocity_cov_m2_s2: residual / stt,
-            acceleration_ned_m_s2: self.acceleration(ts, mean_t, centripetal),
+            position_cov_m2: residual * (1.0 / n as f64 + dt_now * dt_now / line.stt),
+            velocity_cov_m2_s2: residual / line.stt,
+            acceleration_ned_m_s2: self.acceleration(&line.ts, line.mean_t, centripetal),
             turn,
-            span_s: ts[n - 1] - ts[0],
+            turn_lever: self.turn_lever(&line, dt_now),
+            span_s: line.ts[n - 1] - line.ts[0],
             age_s: now_ns.saturating_sub(self.first_ns) as f64 * 1e-9,
         })
+    }
+
+    /// Per horizontal axis, of the target's position `ahead_s` after `now_ns` as the line
+    /// puts it, from the wander of the position it was located from (see `wander`).
+    pub fn wander_sigma_m(&self, now_ns: u64, ahead_s: f64) -> f64 {
+        let Some(&(t0, _)) = self.window.samples().front() else {
+            return 0.0;
+        };
+        let since = |t: u64| t.saturating_sub(t0) as f64 * 1e-9;
+        let ts: Vec<f64> = self
+            .window
+            .samples()
+            .iter()
+            .map(|(t, _)| since(*t))
+            .collect();
+        let now_s = since(now_ns);
+        self.wander.line_sigma_m(&ts, now_s + ahead_s, now_s)
+    }
+
+    /// How the target now moves with the turn rate (by central differences), each rate's
+    /// line fitted anew: the error of the rate moves it from where the samples put it as
+    /// much as it bends where it goes from there.
+    fn turn_lever(&self, line: &Line, dt_now: f64) -> Lever {
+        let h = 1e-3;
+        let now = |rate: f64| {
+            along_turn(self.window.samples(), line, self.turn.rate_rad_s + rate)
+                .map(|t| (t.at(dt_now), t.velocity_at(dt_now)))
+        };
+        match (now(h), now(-h)) {
+            (Some((p_plus, v_plus)), Some((p_minus, v_minus))) => Lever {
+                position_ned_m: (p_plus - p_minus) / (2.0 * h),
+                velocity_ned_m_s: (v_plus - v_minus) / (2.0 * h),
+            },
+            _ => Lever::default(),
+        }
     }
 
     /// Least squares of `p(t) = p0 + v t + a t^2 / 2` over the samples (`ts` from the first,
@@ -164,11 +203,40 @@ impl TargetFit {
             .sum::<Vector3<f64>>()
             / (n - 3) as f64
             * self.noise.inflation;
+        // The wander bends the track too, smoothly, which the residuals do not show.
+        let weights: Vec<f64> = rows.iter().map(|r| (inverse * r)[2]).collect();
+        let wander = self.wander.sum_sigma(ts, &weights, None).powi(2);
+        let variance = residual_var * inverse[(2, 2)] + Vector3::new(wander, wander, 0.0);
         let a = coefficients.row(2).transpose() - modelled;
-        a.zip_map(&(residual_var * inverse[(2, 2)]), |a, var| {
+        a.zip_map(&variance, |a, var| {
             a.signum() * (a * a - var).max(0.0).sqrt()
         })
     }
+}
+
+/// The target at the samples' mean time, turning at `rate`: the least-squares coordinated
+/// turn through the samples at that rate, its horizontal position and velocity there (the
+/// line's, but for the turn: a line's mean lies inside the turn, by `a var(t) / 2` for its
+/// centripetal `a`, 0.17 m for the envelope's 3 m/s turn over 3 s), and the line's height
+/// and climb. `None` if the times cannot tell a velocity.
+fn along_turn(samples: &VecDeque<(u64, Vector3<f64>)>, line: &Line, rate: f64) -> Option<Target> {
+    // p(t) = c + along(t) v + right(t) (d x v), d x v = (-v_e, v_n), t from the mean time:
+    // per sample two rows of (c_n, c_e, v_n, v_e).
+    let mut normal = Matrix4::zeros();
+    let mut moments = Vector4::zeros();
+    for ((_, p), t) in samples.iter().zip(&line.ts) {
+        let (along, right) = arc(rate, t - line.mean_t);
+        let north = Vector4::new(1.0, 0.0, along, -right);
+        let east = Vector4::new(0.0, 1.0, right, along);
+        normal += north * north.transpose() + east * east.transpose();
+        moments += north * p.x + east * p.y;
+    }
+    let x = normal.cholesky()?.solve(&moments);
+    Some(Target {
+        position_ned_m: Vector3::new(x[0], x[1], line.mean.z),
+        velocity_ned_m_s: Vector3::new(x[2], x[3], line.slope.z),
+        turn_rate_rad_s: rate,
+    })
 }
 
 #[cfg(test)]
@@ -192,7 +260,7 @@ mod tests {
 
     #[test]
     fn a_noisy_straight_line_gives_its_slope_and_an_honest_spread() {
-        let mut fit = TargetFit::new(3.0, 0.0, EXACT);
+        let mut fit = TargetFit::new(3.0, 0.0, EXACT, Wander::NONE);
         // 2 m/s with a +-0.1 m zigzag at 15 Hz over 3 s.
         for k in 0..45 {
             let t = k as f64 / 15.0;
@@ -217,8 +285,8 @@ mod tests {
     #[test]
     fn a_parabola_gives_its_acceleration_and_a_line_none() {
         let (mut curving, mut straight) = (
-            TargetFit::new(3.0, 0.0, EXACT),
-            TargetFit::new(3.0, 0.0, EXACT),
+            TargetFit::new(3.0, 0.0, EXACT, Wander::NONE),
+            TargetFit::new(3.0, 0.0, EXACT, Wander::NONE),
         );
         for k in 0..45 {
             let t = k as f64 / 15.0;
@@ -233,6 +301,34 @@ mod tests {
     }
 
     #[test]
+    fn a_bend_the_positions_wander_could_make_is_no_acceleration() {
+        // A GNSS bias wandering 0.3 m over 60 s bends 3 s of track by ~0.04 m/s^2 (1 sigma):
+        // a noiseless bend of 0.02 m/s^2 is an acceleration to a fit that knows no wander, and
+        // none to one that does.
+        let gnss = Wander {
+            sigma_m: 0.3,
+            time_constant_s: 60.0,
+        };
+        let (mut unaware, mut aware) = (
+            TargetFit::new(3.0, 0.0, EXACT, Wander::NONE),
+            TargetFit::new(3.0, 0.0, EXACT, gnss),
+        );
+        for k in 0..45 {
+            let t = k as f64 / 15.0;
+            let bent = track(1, t, 2.0 * t + 0.01 * t * t);
+            unaware.push(&bent, Vector2::zeros());
+            aware.push(&bent, Vector2::zeros());
+        }
+        let now = (44.0 / 15.0 * 1e9) as u64;
+        let a = unaware.at(now).unwrap().acceleration_ned_m_s2;
+        assert!((a.x - 0.02).abs() < 1e-6, "{a}");
+        assert_eq!(
+            aware.at(now).unwrap().acceleration_ned_m_s2,
+            Vector3::zeros()
+        );
+    }
+
+    #[test]
     fn a_slow_turn_is_predicted_along_its_circle_where_the_line_runs_off_it() {
         // The envelope's slow turn (1 m/s on a 20 m circle, turning left from east) at 15 Hz
         // for 12 s, with a +-0.1 m zigzag; then where it will be 3.5 s on, as the release
@@ -242,8 +338,8 @@ mod tests {
             Vector3::new(20.0 * (1.0 - a.cos()), 20.0 * a.sin(), 0.0)
         };
         let (mut turning, mut straight) = (
-            TargetFit::new(3.0, 10.0, EXACT),
-            TargetFit::new(3.0, 0.0, EXACT),
+            TargetFit::new(3.0, 10.0, EXACT, Wander::NONE),
+            TargetFit::new(3.0, 0.0, EXACT, Wander::NONE),
         );
         for k in 0..180 {
             let t = k as f64 / 15.0;
@@ -277,8 +373,38 @@ mod tests {
     }
 
     #[test]
+    fn a_fast_turn_is_fitted_on_its_circle_not_inside_it() {
+        // The envelope's 3 m/s turn on its 20 m circle, noiseless at 15 Hz: the 3 s line's
+        // mean lies `w v var(t) / 2` = 0.17 m inside the circle, where the fit must not put
+        // the target now nor 3.5 s on.
+        let (radius, rate) = (20.0, 3.0 / 20.0);
+        let circle = |t: f64| {
+            let a = rate * t;
+            Vector3::new(radius * a.sin(), radius * (1.0 - a.cos()), 0.0)
+        };
+        let mut fit = TargetFit::new(3.0, 10.0, EXACT, Wander::NONE);
+        for k in 0..180 {
+            let t = k as f64 / 15.0;
+            let track = Track {
+                id: 1,
+                position_ned_m: circle(t).into(),
+                last_update_ns: (t * 1e9) as u64,
+                ..Default::default()
+            };
+            fit.push(&track, Vector2::zeros());
+        }
+        let now = 179.0 / 15.0;
+        let f = fit.at((now * 1e9) as u64).unwrap();
+        assert!((f.turn.rate_rad_s - rate).abs() < 1e-4, "{:?}", f.turn);
+        for ahead in [0.0, 3.5] {
+            let miss = (f.target().at(ahead) - circle(now + ahead)).norm();
+            assert!(miss < 0.02, "{ahead} s on: {miss}");
+        }
+    }
+
+    #[test]
     fn a_new_track_starts_a_new_fit_and_few_samples_give_none() {
-        let mut fit = TargetFit::new(3.0, 0.0, EXACT);
+        let mut fit = TargetFit::new(3.0, 0.0, EXACT, Wander::NONE);
         for k in 0..10 {
             fit.push(&track(1, k as f64 * 0.1, 0.0), Vector2::zeros());
         }

@@ -156,6 +156,7 @@ fn fit(scene: &Scene) -> crate::target_fit::Fit {
         velocity_cov_m2_s2: nalgebra::Matrix3::zeros(),
         acceleration_ned_m_s2: nalgebra::Vector3::zeros(),
         turn: crate::turn::TurnRate::NONE,
+        turn_lever: Default::default(),
         span_s: 3.0,
         age_s: 10.0,
     }
@@ -221,6 +222,55 @@ fn a_target_that_brakes_is_refused_for_the_dispersion_its_deceleration_adds() {
     let mut planner = Planner::new(PlannerConfig::default());
     let (_, releases) = fly_over(&mut planner, &authorized(), 15.0, None, 0.01, SEEN_BEFORE_S);
     assert_eq!(releases.len(), 1);
+}
+
+#[test]
+fn the_predicted_scatter_holds_what_the_positions_wander_does_to_the_line() {
+    // The scene's straight lines are exact, so with every other sigma zero the prediction is
+    // the wander's alone: circular, of the sigma the line carries it with from its samples
+    // (3 s at 20 Hz, the newest now) to the impact ~2.1 s on, and the Rayleigh median of it.
+    let wander = Wander {
+        sigma_m: 0.3,
+        time_constant_s: 60.0,
+    };
+    let config = PlannerConfig {
+        height_sigma_m: 0.0,
+        drag_sigma_fraction: 0.0,
+        wind_sigma_m_s: 0.0,
+        latency_sigma_s: 0.0,
+        position_wander: wander,
+        dispersion_samples: 4000,
+        ..PlannerConfig::default()
+    };
+    let mut planner = Planner::new(config);
+    let (mut scene, authorizer) = (
+        Scene {
+            t: -SEEN_BEFORE_S,
+            accel_m_s2: 0.0,
+        },
+        authorized(),
+    );
+    let predicted = loop {
+        let (track, uav) = (scene.track(), scene.uav());
+        let d = planner.step(
+            &scene.inputs(Some(&track), Some(&uav), None, None),
+            &authorizer,
+        );
+        if d.release.is_some() {
+            break d.predicted.unwrap();
+        }
+        scene.t += 0.05;
+        assert!(scene.t < 15.0, "no release");
+    };
+    let ts: Vec<f64> = (0..=60).map(|k| k as f64 * 0.05).collect();
+    let sigma = |ahead: f64| wander.line_sigma_m(&ts, 3.0 + ahead, 3.0);
+    let rayleigh = (2.0 * 2f64.ln()).sqrt();
+    let (low, high) = (0.95 * sigma(2.0) * rayleigh, 1.05 * sigma(2.2) * rayleigh);
+    assert!(
+        (low..high).contains(&predicted.cep50_m),
+        "{} not in {low}..{high}",
+        predicted.cep50_m
+    );
 }
 
 #[test]

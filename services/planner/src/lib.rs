@@ -5,49 +5,14 @@
 
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
 use trackdrop_bus::{Subscriber, Transport};
 use trackdrop_messages::{topics, PlannerState, ServiceState};
-use trackdrop_runtime::{
-    require, unix_ms, ConfigError, Invalid, RunError, ServiceConfig, ServiceNode,
-};
+use trackdrop_runtime::{unix_ms, ConfigError, RunError, ServiceNode};
 
-use trackdrop_authorization::{Authorizer, OperatorKey};
+use trackdrop_authorization::Authorizer;
 use trackdrop_planning::bench;
-use trackdrop_planning::decision::{Inputs, Planner, PlannerConfig};
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PlannerServiceConfig {
-    pub rate_hz: f64,
-    /// The operators whose signed authorizations count; none: nothing is ever released.
-    pub operators: Vec<OperatorKey>,
-    #[serde(flatten)]
-    pub planner: PlannerConfig,
-}
-
-impl Default for PlannerServiceConfig {
-    fn default() -> Self {
-        Self {
-            rate_hz: 20.0,
-            operators: Vec::new(),
-            planner: PlannerConfig::default(),
-        }
-    }
-}
-
-impl ServiceConfig for PlannerServiceConfig {
-    fn validate(&self) -> Result<(), Invalid> {
-        let rate = self.rate_hz;
-        require(
-            (5.0..=200.0).contains(&rate),
-            "rate_hz",
-            rate,
-            "is outside [5, 200]",
-        )?;
-        self.planner.validate()
-    }
-}
+use trackdrop_planning::decision::{Inputs, Planner};
+pub use trackdrop_planning::service_config::PlannerServiceConfig;
 
 /// The vehicle's status comes once a second: older than this, the bridge or the link is down.
 const BENCH_STATUS_MAX_AGE_NS: u64 = 3_000_000_000;

@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod decision;
 mod line;
+pub mod service_config;
 pub mod target_fit;
 pub mod turn;
 pub mod uav_velocity;

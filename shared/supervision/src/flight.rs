@@ -12,6 +12,7 @@ use std::path::Path;
 use crate::deploy::{DeployFile, DEPLOY_ENV};
 use trackdrop_geolocation::LocateConfig;
 use trackdrop_geometry::{CameraModel, Mount};
+use trackdrop_planning::service_config::PlannerServiceConfig;
 use trackdrop_view::VehicleSetup;
 
 /// One metadata record: its name and its keys.
@@ -78,6 +79,9 @@ fn deploy(path: &Path) -> Flight {
                 flight.setup.mount = mount;
             }
         }
+        if service.binary.ends_with("trackdrop-planner") {
+            flight.setup.geofence_ned_m = geofence(service.config.as_deref());
+        }
         let Some(config) = &service.config else {
             continue;
         };
@@ -87,9 +91,6 @@ fn deploy(path: &Path) -> Flight {
                 let table: Option<toml::Table> = text.parse().ok();
                 if let Some(table) = &table {
                     flight.records.extend(scenario(config, table));
-                    if service.binary.ends_with("trackdrop-planner") {
-                        flight.setup.geofence_ned_m = geofence(table);
-                    }
                 }
                 flight.records.push(file(&name, config, text));
             }
@@ -117,17 +118,12 @@ fn camera(config: Option<&Path>) -> Option<(CameraModel, Mount)> {
         .ok()
 }
 
-/// The corners of a planner config's `geofence_ned_m`; none if it gives none.
-fn geofence(planner: &toml::Table) -> Vec<[f64; 2]> {
-    let corner = |v: &toml::Value| -> Option<[f64; 2]> {
-        let pair = v.as_array()?;
-        let number = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
-        Some([number(pair.first()?)?, number(pair.get(1)?)?])
-    };
-    planner
-        .get("geofence_ned_m")
-        .and_then(toml::Value::as_array)
-        .and_then(|corners| corners.iter().map(corner).collect())
+/// The geofence the planner flies, as it reads its config (its default without one); none
+/// if the planner could not read it either.
+fn geofence(config: Option<&Path>) -> Vec<[f64; 2]> {
+    trackdrop_config::load_config::<PlannerServiceConfig>(config)
+        .map(|c| c.planner.geofence_ned_m)
+        .inspect_err(|e| tracing::warn!(why = %e, "no geofence in the log's scene"))
         .unwrap_or_default()
 }
 
@@ -161,6 +157,23 @@ fn unreadable(name: &str, path: &Path, why: &str) -> Record {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_geofence_drawn_is_the_one_the_planner_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let deploy = |config: &str| {
+            let path = dir.path().join("deploy.toml");
+            let text = format!("vehicle = \"uav1\"\n[[service]]\nname = \"planner\"\nbinary = \"trackdrop-planner\"\n{config}");
+            std::fs::write(&path, text).unwrap();
+            super::deploy(&path).setup.geofence_ned_m
+        };
+        // Without a config the planner flies its default fence, and the log draws that.
+        let default = trackdrop_planning::decision::PlannerConfig::default().geofence_ned_m;
+        assert_eq!(deploy(""), default);
+        // A config the planner would refuse (a key it does not know) gives no fence to draw.
+        std::fs::write(dir.path().join("typo.toml"), "geofence = [[0.0, 0.0]]\n").unwrap();
+        assert!(deploy("config = \"typo.toml\"\n").is_empty());
+    }
 
     #[test]
     fn the_deploy_its_configs_and_the_scenario_they_play_are_recorded() {

@@ -335,12 +335,32 @@ mod tests {
         assert!(d.mean_offset_ned_m.norm() < 0.01);
     }
 
+    /// The problem's plan scattered by `uncertainty` alone (20,000 draws), in `env`, and the
+    /// time from now to its impact.
+    fn scattered(env: &Environment, uncertainty: &Uncertainty) -> (Dispersion, f64) {
+        let plan = solve(env, &problem()).unwrap();
+        let d = dispersion(env, &problem(), plan.command_in_s, uncertainty, 20_000, 7).unwrap();
+        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
+        (d, t)
+    }
+
+    /// A one-dimensional error of `sigma_m` at the impact gives a half-normal miss: its
+    /// median, which the dispersion's CEP50 must be.
+    fn assert_half_normal(d: &Dispersion, sigma_m: f64) -> f64 {
+        let cep = 0.6745 * sigma_m;
+        assert!(
+            (d.cep50_m - cep).abs() / cep < 0.03,
+            "{} vs {cep}",
+            d.cep50_m
+        );
+        cep
+    }
+
     #[test]
     fn an_unmodelled_acceleration_scatters_the_target_by_half_a_t_squared() {
         // An acceleration of sigma along east alone: the target is off by a t^2 / 2 at the
-        // impact, t from now, so the radial miss is half-normal with median 0.674 sigma t^2/2.
+        // impact, t from now.
         let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
-        let plan = solve(&env, &problem()).unwrap();
         let sigma = 0.5;
         let uncertainty = Uncertainty {
             target_acceleration_cov_m2_s4: Matrix3::from_diagonal(&Vector3::new(
@@ -350,14 +370,8 @@ mod tests {
             )),
             ..Default::default()
         };
-        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
-        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
-        let cep = 0.6745 * sigma * t * t / 2.0;
-        assert!(
-            (d.cep50_m - cep).abs() / cep < 0.03,
-            "{} vs {cep}",
-            d.cep50_m
-        );
+        let (d, t) = scattered(&env, &uncertainty);
+        let cep = assert_half_normal(&d, sigma * t * t / 2.0);
         // Either way along east: no bias.
         assert!(
             d.mean_offset_ned_m.norm() < 0.02 * cep,
@@ -369,23 +383,15 @@ mod tests {
     #[test]
     fn an_uncertain_turn_rate_scatters_the_target_across_its_track() {
         // The problem's target runs north at 2 m/s: a turn rate off by w puts it w v t^2 / 2
-        // east or west at the impact (to first order in w t), so the radial miss is
-        // half-normal with median 0.674 sigma v t^2 / 2.
+        // east or west at the impact (to first order in w t).
         let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
-        let plan = solve(&env, &problem()).unwrap();
         let sigma = 0.02;
         let uncertainty = Uncertainty {
             target_turn_rate_sigma_rad_s: sigma,
             ..Default::default()
         };
-        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
-        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
-        let cep = 0.6745 * sigma * 2.0 * t * t / 2.0;
-        assert!(
-            (d.cep50_m - cep).abs() / cep < 0.03,
-            "{} vs {cep}",
-            d.cep50_m
-        );
+        let (d, t) = scattered(&env, &uncertainty);
+        let cep = assert_half_normal(&d, sigma * 2.0 * t * t / 2.0);
         assert!(d.mean_offset_ned_m.y.abs() < 0.02 * cep);
     }
 
@@ -396,7 +402,6 @@ mod tests {
         // w (1.5 + 3 t + v t^2 / 2) east, the three together (drawn apart, they would add in
         // quadrature, a third less here).
         let env = Environment::new(Drag::Linear { k_per_s: 0.1 }, Vector3::zeros());
-        let plan = solve(&env, &problem()).unwrap();
         let sigma = 0.02;
         let uncertainty = Uncertainty {
             target_turn_rate_sigma_rad_s: sigma,
@@ -406,14 +411,8 @@ mod tests {
             },
             ..Default::default()
         };
-        let d = dispersion(&env, &problem(), plan.command_in_s, &uncertainty, 20_000, 7).unwrap();
-        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
-        let cep = 0.6745 * sigma * (1.5 + 3.0 * t + 2.0 * t * t / 2.0);
-        assert!(
-            (d.cep50_m - cep).abs() / cep < 0.03,
-            "{} vs {cep}",
-            d.cep50_m
-        );
+        let (d, t) = scattered(&env, &uncertainty);
+        assert_half_normal(&d, sigma * (1.5 + 3.0 * t + 2.0 * t * t / 2.0));
     }
 
     #[test]
@@ -421,12 +420,11 @@ mod tests {
         // In vacuum, a UAV at 5 m/s a metre higher than it is taken to be throws the payload
         // 5 dt_f/dh = 5 / (g t_f) m further along north, where the 2 m/s target is
         // 2 / (g t_f) m further on: 3 / (g t_f) m from it. A target located from that height
-        // and moved as far the same way (its lever) cancels it to first order; without the
-        // lever the miss is half-normal with median 0.6745 sigma 3 / (g t_f).
+        // and moved as far the same way (its lever) cancels it to first order.
         let env = Environment::new(Drag::None, Vector3::zeros());
-        let plan = solve(&env, &problem()).unwrap();
+        let fall_s = solve(&env, &problem()).unwrap().impact.fall_time_s;
         let sigma = 0.5;
-        let along_per_m = 3.0 / (crate::STANDARD_GRAVITY_M_S2 * plan.impact.fall_time_s);
+        let along_per_m = 3.0 / (crate::STANDARD_GRAVITY_M_S2 * fall_s);
         let unlevered = Uncertainty {
             height_sigma_m: sigma,
             ..Default::default()
@@ -438,18 +436,9 @@ mod tests {
             },
             ..unlevered
         };
-        let cep = |u: &Uncertainty| {
-            dispersion(&env, &problem(), plan.command_in_s, u, 20_000, 7)
-                .unwrap()
-                .cep50_m
-        };
-        let expected = 0.6745 * sigma * along_per_m;
-        assert!(
-            (cep(&unlevered) - expected).abs() / expected < 0.03,
-            "{} vs {expected}",
-            cep(&unlevered)
-        );
-        assert!(cep(&levered) < 0.05 * expected, "{}", cep(&levered));
+        assert_half_normal(&scattered(&env, &unlevered).0, sigma * along_per_m);
+        let levered = scattered(&env, &levered).0.cep50_m;
+        assert!(levered < 0.05 * 0.6745 * sigma * along_per_m, "{levered}");
     }
 
     /// The dispersion of a plan whose impact lands `offset_m` east of the target, with a

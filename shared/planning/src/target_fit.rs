@@ -3,8 +3,11 @@
 //! velocity comes from half a second of states (eq 13) and is noisy, so the planner fits a
 //! straight line to the primary track's positions over a longer window: the slope is the
 //! velocity, the residuals say how well it is known. A turn bends the track too little over
-//! that window to see, so its rate comes from a longer one (`turn`), and the line's position
-//! and velocity are carried along the turn to now.
+//! that window to see, so its rate comes from a longer one (`turn`); the line is then fitted
+//! along that turn (a straight line's mean lies inside it) and carried along it to now. What
+//! the residuals cannot show is given beside: how the rate's error moves the target now
+//! (`Fit::turn_lever`) and what the UAV position's wander puts into the line
+//! (`TargetFit::wander_sigma_m`).
 
 use std::collections::VecDeque;
 

@@ -172,7 +172,7 @@ pub fn dispersion(
             Ok(outcome) => {
                 let a = acceleration_sqrt
                     * Vector3::from_fn(|_, _| StandardNormal.sample(&mut acceleration_rng));
-                let t = command_in_s + truth.latency_s + outcome.impact.fall_time_s;
+                let t = outcome.impact_in_s;
                 let target = outcome.target_at_impact_ned_m + a * (0.5 * t * t);
                 Ok((outcome.impact.position_ned_m - target).xy())
             }
@@ -340,8 +340,7 @@ mod tests {
     fn scattered(env: &Environment, uncertainty: &Uncertainty) -> (Dispersion, f64) {
         let plan = solve(env, &problem()).unwrap();
         let d = dispersion(env, &problem(), plan.command_in_s, uncertainty, 20_000, 7).unwrap();
-        let t = plan.command_in_s + problem().latency_s + plan.impact.fall_time_s;
-        (d, t)
+        (d, plan.impact_in_s)
     }
 
     /// A one-dimensional error of `sigma_m` at the impact gives a half-normal miss: its

@@ -79,6 +79,8 @@ pub struct ReleaseProblem {
 pub struct ReleaseSolution {
     /// When to send the release command, from now.
     pub command_in_s: f64,
+    /// When the payload lands, from now: the command, the latency and the fall.
+    pub impact_in_s: f64,
     pub release_point_ned_m: Vector3<f64>,
     pub impact: Impact,
     /// Where the target is when the payload lands (eq 2 at t_f).
@@ -115,9 +117,11 @@ impl ReleaseProblem {
             velocity_ned_m_s: self.uav_velocity_ned_m_s,
         };
         let impact = impact(env, &release, self.ground_down_m)?;
-        let target = self.target.at(leaves_at + impact.fall_time_s);
+        let impact_in_s = leaves_at + impact.fall_time_s;
+        let target = self.target.at(impact_in_s);
         Ok(ReleaseSolution {
             command_in_s,
+            impact_in_s,
             release_point_ned_m: release.position_ned_m,
             impact,
             target_at_impact_ned_m: target,

@@ -238,13 +238,19 @@ fn finite(uav: &UavState) -> bool {
         .all(|v| v.is_finite())
 }
 
+/// A horizontal offset (or its rate) from the UAV over the UAV's height above the ground: how
+/// far a metre of height error moves a point located along that line of sight.
+fn per_height(c: &PlannerConfig, uav_down_m: f64, offset: Vector3<f64>) -> Vector3<f64> {
+    // Below a metre the line of sight is no guide to the track's error (nor is the track).
+    let height = (c.ground_down_m - uav_down_m).max(1.0);
+    Vector3::new(offset.x, offset.y, 0.0) / height
+}
+
 /// The UAV's horizontal offset to the track over its height above the ground, as the turn fit
 /// takes a sample (see `turn::Sighting`).
 fn sight_per_height(c: &PlannerConfig, track: &Track, uav: &UavState) -> Vector2<f64> {
     let uav_p = Vector3::from(uav.position_ned_m);
-    // Below a metre the line of sight is no guide to the track's error (nor is the track).
-    let height = (c.ground_down_m - uav_p.z).max(1.0);
-    (Vector3::from(track.position_ned_m) - uav_p).xy() / height
+    per_height(c, uav_p.z, Vector3::from(track.position_ned_m) - uav_p).xy()
 }
 
 /// Even-odd rule.
@@ -410,10 +416,11 @@ impl Planner {
         solution: &ReleaseSolution,
     ) -> Option<Dispersion> {
         let c = &self.config;
-        let to_impact_s = solution.command_in_s + c.release_latency_s + solution.impact.fall_time_s;
-        let wander = self.fit.wander_sigma_m(now_ns, to_impact_s).powi(2);
-        let height = (c.ground_down_m - problem.uav_position_ned_m.z).max(1.0);
-        let horizontal = |v: Vector3<f64>| Vector3::new(v.x, v.y, 0.0);
+        let wander = self
+            .fit
+            .wander_sigma_m(now_ns, solution.impact_in_s)
+            .powi(2);
+        let uav_down_m = problem.uav_position_ned_m.z;
         let uncertainty = Uncertainty {
             // Where the line puts the target at the impact is off by what the UAV's position
             // wandered while the samples were located from it (see `wander`).
@@ -424,22 +431,24 @@ impl Planner {
             // did over the window, or turn back.
             target_acceleration_cov_m2_s4: fit.acceleration_ned_m_s2
                 * fit.acceleration_ned_m_s2.transpose(),
-            // A rate taken bends with the track's slow errors; none taken is drawn with the
-            // fit's own sigma of none.
-            target_turn_rate_sigma_rad_s: if fit.turn.rate_rad_s == 0.0 {
-                fit.turn.sigma_rad_s
-            } else {
-                fit.turn.sigma_rad_s * c.turn_rate_variance_inflation.sqrt()
-            },
+            target_turn_rate_sigma_rad_s: fit
+                .turn
+                .drawn_sigma_rad_s(c.turn_rate_variance_inflation),
             target_turn_lever: fit.turn_lever,
             // The target was located from the height the fall is planned from: a UAV higher
             // than it is taken to be saw it further off along each line of sight, and those
             // lines turn as the UAV closes on it.
             target_height_lever: Lever {
-                position_ned_m: horizontal(fit.position_ned_m - problem.uav_position_ned_m)
-                    / height,
-                velocity_ned_m_s: horizontal(fit.velocity_ned_m_s - problem.uav_velocity_ned_m_s)
-                    / height,
+                position_ned_m: per_height(
+                    c,
+                    uav_down_m,
+                    fit.position_ned_m - problem.uav_position_ned_m,
+                ),
+                velocity_ned_m_s: per_height(
+                    c,
+                    uav_down_m,
+                    fit.velocity_ned_m_s - problem.uav_velocity_ned_m_s,
+                ),
             },
             // What the readings show of it, and what they cannot (an error they share).
             uav_velocity_sigma_m_s: c.uav_velocity_sigma_m_s.hypot(uav_v.sigma_m_s),

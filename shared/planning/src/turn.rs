@@ -47,6 +47,18 @@ impl TurnRate {
         rate_rad_s: 0.0,
         sigma_rad_s: 0.0,
     };
+
+    /// The sigma a prediction draws the rate with: a rate taken bends with the track's slow
+    /// errors, which the fit's residuals do not show, so its variance is scaled by
+    /// `inflation`; a rate within `SIGNIFICANT_SIGMAS` of none, taken as none, keeps the
+    /// fit's own sigma of none.
+    pub fn drawn_sigma_rad_s(&self, inflation: f64) -> f64 {
+        if self.rate_rad_s == 0.0 {
+            self.sigma_rad_s
+        } else {
+            self.sigma_rad_s * inflation.sqrt()
+        }
+    }
 }
 
 /// A sample of the track as the turn is fitted to it: where the target was seen, and from

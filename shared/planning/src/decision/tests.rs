@@ -128,6 +128,35 @@ fn fly_over(
     (plans, releases)
 }
 
+/// The scene from `SEEN_BEFORE_S` before its start, authorized, until the planner releases
+/// (within 15 s, or `None`): each step's UAV state through `alter` (given the scene's time)
+/// and each decision through `check` (given that state).
+fn until_release(
+    planner: &mut Planner,
+    mut alter: impl FnMut(f64, &mut UavState),
+    mut check: impl FnMut(&UavState, &Decision),
+) -> Option<Decision> {
+    let authorizer = authorized();
+    let mut scene = Scene {
+        t: -SEEN_BEFORE_S,
+        accel_m_s2: 0.0,
+    };
+    while scene.t < 15.0 {
+        let (track, mut uav) = (scene.track(), scene.uav());
+        alter(scene.t, &mut uav);
+        let d = planner.step(
+            &scene.inputs(Some(&track), Some(&uav), None, None),
+            &authorizer,
+        );
+        check(&uav, &d);
+        if d.release.is_some() {
+            return Some(d);
+        }
+        scene.t += 0.05;
+    }
+    None
+}
+
 fn guide(planner: &mut Planner, fit: &crate::target_fit::Fit, uav: &UavState) -> GuidanceSetpoint {
     let drift = planner.wind_drift(uav, uav.velocity_ned_m_s.into());
     approach(&planner.config, &mut planner.repositioning, fit, uav, drift)
@@ -242,26 +271,8 @@ fn the_predicted_scatter_holds_what_the_positions_wander_does_to_the_line() {
         dispersion_samples: 4000,
         ..PlannerConfig::default()
     };
-    let mut planner = Planner::new(config);
-    let (mut scene, authorizer) = (
-        Scene {
-            t: -SEEN_BEFORE_S,
-            accel_m_s2: 0.0,
-        },
-        authorized(),
-    );
-    let predicted = loop {
-        let (track, uav) = (scene.track(), scene.uav());
-        let d = planner.step(
-            &scene.inputs(Some(&track), Some(&uav), None, None),
-            &authorizer,
-        );
-        if d.release.is_some() {
-            break d.predicted.unwrap();
-        }
-        scene.t += 0.05;
-        assert!(scene.t < 15.0, "no release");
-    };
+    let release = until_release(&mut Planner::new(config), |_, _| {}, |_, _| {});
+    let predicted = release.expect("no release").predicted.unwrap();
     let ts: Vec<f64> = (0..=60).map(|k| k as f64 * 0.05).collect();
     let sigma = |ahead: f64| wander.line_sigma_m(&ts, 3.0 + ahead, 3.0);
     let rayleigh = (2.0 * 2f64.ln()).sqrt();
@@ -278,27 +289,21 @@ fn one_state_with_no_position_does_not_keep_the_release_from_coming() {
     // A NaN position from the autopilot, once, 1 s into the track: refused for that step as no
     // state, and no NaN guidance; the turn fit's window, which keeps its samples 10 s, past the
     // release, is not given it.
-    let mut planner = Planner::new(PlannerConfig::default());
-    let auth = authorized();
-    let mut scene = Scene {
-        t: -SEEN_BEFORE_S,
-        accel_m_s2: 0.0,
-    };
-    let mut released = false;
-    while scene.t < 15.0 && !released {
-        let (track, mut uav) = (scene.track(), scene.uav());
-        if (scene.t + 3.0).abs() < 0.01 {
-            uav.position_ned_m = [f64::NAN; 3];
-        }
-        let d = planner.step(&scene.inputs(Some(&track), Some(&uav), None, None), &auth);
-        if uav.position_ned_m[0].is_nan() {
-            assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
-            assert!(d.guidance.is_none());
-        }
-        released = d.release.is_some();
-        scene.t += 0.05;
-    }
-    assert!(released);
+    let release = until_release(
+        &mut Planner::new(PlannerConfig::default()),
+        |t, uav| {
+            if (t + 3.0).abs() < 0.01 {
+                uav.position_ned_m = [f64::NAN; 3];
+            }
+        },
+        |uav, d| {
+            if uav.position_ned_m[0].is_nan() {
+                assert_eq!(d.plan.refusal, RefusalReason::AutopilotLinkLost);
+                assert!(d.guidance.is_none());
+            }
+        },
+    );
+    assert!(release.is_some());
 }
 
 #[test]
